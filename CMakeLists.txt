@@ -1,0 +1,39 @@
+cmake_minimum_required(VERSION 3.20)
+project(demd VERSION 0.1.0 LANGUAGES C CXX)
+
+set(CMAKE_CXX_STANDARD 20)
+set(CMAKE_CXX_STANDARD_REQUIRED ON)
+set(CMAKE_CXX_EXTENSIONS OFF)
+set(CMAKE_EXPORT_COMPILE_COMMANDS ON)
+if(NOT CMAKE_BUILD_TYPE)
+  set(CMAKE_BUILD_TYPE Release CACHE STRING "Build type" FORCE)
+endif()
+
+option(DEM_SANITIZE "Build with -fsanitize=address,undefined" OFF)
+option(DEM_BUILD_TESTS "Build the tests" ON)
+option(DEM_BUILD_BENCH "Build the benchmarks" ON)
+
+# Warnings are errors everywhere in the project (not in system headers).
+add_compile_options(-Wall -Wextra -Wpedantic -Wshadow -Wconversion -Wno-sign-conversion -Werror)
+if(DEM_SANITIZE)
+  add_compile_options(-fsanitize=address,undefined -fno-omit-frame-pointer -fno-sanitize-recover=all)
+  add_link_options(-fsanitize=address,undefined)
+endif()
+
+find_package(OpenMP REQUIRED)
+find_package(nlohmann_json 3 REQUIRED)
+find_package(HDF5 REQUIRED COMPONENTS C)
+find_package(Threads REQUIRED)
+
+add_subdirectory(engine)
+add_subdirectory(proto)
+add_subdirectory(server)
+
+if(DEM_BUILD_TESTS)
+  enable_testing()
+  find_package(GTest REQUIRED)
+  add_subdirectory(tests)
+endif()
+if(DEM_BUILD_BENCH)
+  add_subdirectory(bench)
+endif()

@@ -1,0 +1,13 @@
+add_library(dem_engine
+  particles.cpp
+  neighbour_list.cpp
+  simulation.cpp
+  observables.cpp
+  relaxation.cpp
+  restitution.cpp
+  timestep.cpp
+  setup.cpp)
+add_library(dem::engine ALIAS dem_engine)
+target_include_directories(dem_engine PUBLIC ${PROJECT_SOURCE_DIR})
+target_link_libraries(dem_engine PUBLIC OpenMP::OpenMP_CXX)
+target_compile_options(dem_engine PRIVATE $<$<CONFIG:Release>:-O3>)

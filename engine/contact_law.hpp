@@ -1,0 +1,86 @@
+// The contact law of the paper (Delaney et al., "Virtual experiments on complex materials"),
+// as free functions over a plain parameter struct. Reduced units: d = 1, m = 1, g = 1.
+//
+// For a contact with unit normal n (pointing from the other body to this one), overlap xi > 0,
+// relative velocity v of this body's surface against the other's at the contact point, and
+// effective mass m_eff = m_i m_j / (m_i + m_j) (m_i for a wall):
+//
+//   normal (paper eq. 1 plus its viscoelastic term):
+//       F_n = k_n xi^{3/2} - gamma_n xi^{1/2} v_n,   v_n = v . n  (> 0 when separating)
+//   i.e. the damping opposes the normal relative velocity (the paper's "-gamma_n xi^{1/2} xi_dot
+//   with xi_dot the normal velocity"). F_n is clamped at 0: contacts never attract.
+//
+//   tangential (paper eq. 2, Cundall-Strack with history):
+//       xi_t += v_t dt, then xi_t is projected onto the current tangent plane
+//       F_t = -k_t xi^{1/2} xi_t - D,   D = gamma_t v_t               ("viscous", the paper's)
+//                                   or D = gamma_t m_eff xi^{1/2} v_t  ("hertzian", LAMMPS's)
+//       Coulomb: if |F_t| > mu F_n the contact slides: F_t is scaled to mu F_n and xi_t is
+//       rescaled so that the spring alone gives that force with the same damping,
+//       xi_t = -(F_t + D) / (k_t xi^{1/2}).
+//
+// The torque on a sphere of radius R from the tangential force is -R n x F_t (lever arm R, as in
+// LAMMPS's gran/hertz/history, so that the two codes integrate the same equations).
+#pragma once
+
+#include "engine/vec3.hpp"
+
+#include <algorithm>
+#include <cmath>
+
+namespace dem::engine {
+
+enum class TangentialDamping { viscous, hertzian };
+
+struct ContactParams {
+    double k_n = 1e5;    // Hertz stiffness: F_n = k_n xi^{3/2}
+    double k_t = 4e4;    // tangential stiffness: F_t = -k_t xi^{1/2} xi_t
+    double mu = 0.4;     // Coulomb friction coefficient
+    double gamma_n = 50; // normal viscoelastic damping, F = -gamma_n xi^{1/2} v_n
+    double gamma_t = 2;  // tangential damping (see TangentialDamping)
+    TangentialDamping tangential_damping = TangentialDamping::viscous;
+};
+
+struct ContactForce {
+    Vec3 force;     // total force on this body (normal + tangential)
+    Vec3 n_x_ft;    // n x F_t: the torque on a body of radius R is -R * n_x_ft
+    double f_n = 0; // magnitude of the (clamped) normal force
+};
+
+// Normal force magnitude alone (used by analytic helpers and the restitution solver).
+inline double hertz_normal_force(const ContactParams& p, double xi, double v_n) noexcept {
+    const double sqrt_xi = std::sqrt(xi);
+    return std::max(0.0, sqrt_xi * (p.k_n * xi - p.gamma_n * v_n));
+}
+
+// Full contact force; updates the tangential history xi_t in place.
+inline ContactForce contact_force(const ContactParams& p, const Vec3& n, double xi, const Vec3& v,
+                                  double m_eff, double dt, Vec3& xi_t) noexcept {
+    const double sqrt_xi = std::sqrt(xi);
+    const double v_n = dot(v, n);
+    const double f_n = std::max(0.0, sqrt_xi * (p.k_n * xi - p.gamma_n * v_n));
+    const Vec3 v_t = v - v_n * n;
+
+    // Spring history: integrate, then keep it in the current tangent plane.
+    xi_t += dt * v_t;
+    xi_t -= dot(xi_t, n) * n;
+
+    const double k_t_eff = p.k_t * sqrt_xi;
+    const double damp = p.tangential_damping == TangentialDamping::viscous
+                            ? p.gamma_t
+                            : p.gamma_t * m_eff * sqrt_xi;
+    const Vec3 d = damp * v_t;
+    Vec3 f_t = -(k_t_eff * xi_t + d);
+    const double ft2 = norm2(f_t);
+    const double f_max = p.mu * f_n;
+    if (ft2 > f_max * f_max) {
+        const double scale = f_max / std::sqrt(ft2);
+        f_t *= scale;
+        if (k_t_eff > 0)
+            xi_t = -(1.0 / k_t_eff) * (f_t + d);
+        else
+            xi_t = Vec3{};
+    }
+    return {f_n * n + f_t, cross(n, f_t), f_n};
+}
+
+} // namespace dem::engine

@@ -1,0 +1,332 @@
+#include "engine/neighbour_list.hpp"
+
+#include "engine/parallel.hpp"
+
+#include <algorithm>
+#include <cmath>
+#include <limits>
+#include <numeric>
+#include <stdexcept>
+#include <string>
+#include <utility>
+
+namespace dem::engine {
+
+namespace {
+
+// Uniform grid of cubic cells, each at least `cell` wide, over the spheres' bounding box.
+struct CellGrid {
+    Vec3 origin;
+    double inv_cell = 1;
+    int dims[3] = {1, 1, 1};
+    std::vector<std::uint32_t> start; // cell c holds items [start[c], start[c + 1])
+    std::vector<std::uint32_t> items; // local sphere indices, sorted by cell, then index
+
+    int coord(double x, int a) const noexcept {
+        const int c = static_cast<int>((x - origin[a]) * inv_cell);
+        return std::clamp(c, 0, dims[a] - 1);
+    }
+    std::size_t cell_of(const Vec3& x) const noexcept {
+        return (static_cast<std::size_t>(coord(x.z, 2)) * static_cast<std::size_t>(dims[1]) +
+                static_cast<std::size_t>(coord(x.y, 1))) *
+                   static_cast<std::size_t>(dims[0]) +
+               static_cast<std::size_t>(coord(x.x, 0));
+    }
+};
+
+CellGrid make_grid(const std::vector<Vec3>& x, std::size_t n, double cell) {
+    CellGrid g;
+    Vec3 lo{std::numeric_limits<double>::max(), std::numeric_limits<double>::max(),
+            std::numeric_limits<double>::max()};
+    Vec3 hi = -lo;
+    for (std::size_t i = 0; i < n; ++i)
+        for (int a = 0; a < 3; ++a) {
+            lo[a] = std::min(lo[a], x[i][a]);
+            hi[a] = std::max(hi[a], x[i][a]);
+        }
+    // Keep the number of cells of the order of the number of spheres for sparse systems.
+    double size = cell;
+    for (;;) {
+        double cells = 1;
+        for (int a = 0; a < 3; ++a)
+            cells *= std::floor((hi[a] - lo[a]) / size) + 1;
+        if (cells <= 4.0 * static_cast<double>(n) + 64)
+            break;
+        size *= 1.25;
+    }
+    g.origin = lo;
+    g.inv_cell = 1.0 / size;
+    for (int a = 0; a < 3; ++a)
+        g.dims[a] = static_cast<int>(std::floor((hi[a] - lo[a]) / size)) + 1;
+    const std::size_t n_cells = static_cast<std::size_t>(g.dims[0]) *
+                                static_cast<std::size_t>(g.dims[1]) *
+                                static_cast<std::size_t>(g.dims[2]);
+    std::vector<std::uint32_t> cell_of(n);
+    g.start.assign(n_cells + 1, 0);
+    for (std::size_t i = 0; i < n; ++i) {
+        cell_of[i] = static_cast<std::uint32_t>(g.cell_of(x[i]));
+        ++g.start[cell_of[i] + 1];
+    }
+    std::partial_sum(g.start.begin(), g.start.end(), g.start.begin());
+    g.items.resize(n);
+    std::vector<std::uint32_t> fill(g.start.begin(), g.start.end() - 1);
+    for (std::size_t i = 0; i < n; ++i)
+        g.items[fill[cell_of[i]]++] = static_cast<std::uint32_t>(i);
+    return g;
+}
+
+// Interleaves the low 21 bits of three cell coordinates (Morton / Z order).
+std::uint64_t spread_bits(std::uint64_t v) {
+    v &= 0x1fffff;
+    v = (v | v << 32) & 0x1f00000000ffffULL;
+    v = (v | v << 16) & 0x1f0000ff0000ffULL;
+    v = (v | v << 8) & 0x100f00f00f00f00fULL;
+    v = (v | v << 4) & 0x10c30c30c30c30c3ULL;
+    v = (v | v << 2) & 0x1249249249249249ULL;
+    return v;
+}
+
+void reorder_spatially(Particles& p, double cell) {
+    const std::size_t n = p.n_owned;
+    const CellGrid g = make_grid(p.position, n, cell);
+    std::vector<std::uint64_t> key(n);
+    for (std::size_t i = 0; i < n; ++i) {
+        const Vec3& x = p.position[i];
+        key[i] = spread_bits(static_cast<std::uint64_t>(g.coord(x.x, 0))) |
+                 spread_bits(static_cast<std::uint64_t>(g.coord(x.y, 1))) << 1 |
+                 spread_bits(static_cast<std::uint64_t>(g.coord(x.z, 2))) << 2;
+    }
+    std::vector<std::uint32_t> order(n);
+    std::iota(order.begin(), order.end(), 0u);
+    std::stable_sort(order.begin(), order.end(),
+                     [&](std::uint32_t a, std::uint32_t b) { return key[a] < key[b]; });
+    p.permute_owned(order);
+}
+
+void wrap_into_box(Particles& p, const Domain& d) {
+    for (int a = 0; a < 3; ++a) {
+        if (!d.periodic[a])
+            continue;
+        const double len = d.hi[a] - d.lo[a];
+        for (std::size_t i = 0; i < p.n_owned; ++i) {
+            double& x = p.position[i][a];
+            if (x >= d.lo[a] && x < d.hi[a])
+                continue;
+            const double shift = -std::floor((x - d.lo[a]) / len) * len;
+            x += shift;
+            if (x >= d.hi[a]) // rounding at the upper face
+                x = d.lo[a];
+            p.wrap_offset[i][a] -= shift;
+        }
+    }
+}
+
+void make_ghosts(Particles& p, const Domain& d, double range) {
+    p.clear_ghosts();
+    if (!d.any_periodic())
+        return;
+    const Vec3 len = d.length();
+    for (int a = 0; a < 3; ++a)
+        if (d.periodic[a] && len[a] < 2 * range)
+            throw std::invalid_argument(
+                "periodic box too small: length " + std::to_string(len[a]) + " along axis " +
+                std::to_string(a) + " is below twice the interaction range " +
+                std::to_string(range) + " (two largest radii plus the skin)");
+    const std::size_t n = p.n_owned;
+    for (std::size_t i = 0; i < n; ++i) {
+        // Shifts that bring an image of sphere i within range of the box, per axis.
+        double options[3][2];
+        int count[3];
+        for (int a = 0; a < 3; ++a) {
+            options[a][0] = 0;
+            count[a] = 1;
+            if (!d.periodic[a])
+                continue;
+            const double x = p.position[i][a];
+            if (x < d.lo[a] + range)
+                options[a][count[a]++] = len[a];
+            else if (x >= d.hi[a] - range)
+                options[a][count[a]++] = -len[a];
+        }
+        for (int cx = 0; cx < count[0]; ++cx)
+            for (int cy = 0; cy < count[1]; ++cy)
+                for (int cz = 0; cz < count[2]; ++cz) {
+                    if (cx == 0 && cy == 0 && cz == 0)
+                        continue;
+                    p.add_ghost(i, {options[0][cx], options[1][cy], options[2][cz]});
+                }
+    }
+}
+
+std::uint64_t pair_key(std::int64_t a, std::int64_t b) {
+    return static_cast<std::uint64_t>(a) << 32 | static_cast<std::uint64_t>(b);
+}
+
+// Old contacts with a non-zero spring, sorted by key, for lookup by the new list.
+std::vector<std::pair<std::uint64_t, Vec3>> saved_history(const std::vector<std::uint64_t>& keys,
+                                                          const std::vector<Vec3>& shear) {
+    std::vector<std::pair<std::uint64_t, Vec3>> h;
+    for (std::size_t k = 0; k < keys.size(); ++k)
+        if (shear[k].x != 0 || shear[k].y != 0 || shear[k].z != 0)
+            h.emplace_back(keys[k], shear[k]);
+    std::sort(h.begin(), h.end(), [](const auto& a, const auto& b) { return a.first < b.first; });
+    return h;
+}
+
+Vec3 lookup(const std::vector<std::pair<std::uint64_t, Vec3>>& h, std::uint64_t key) {
+    auto it = std::lower_bound(h.begin(), h.end(), key,
+                               [](const auto& e, std::uint64_t k) { return e.first < k; });
+    return it != h.end() && it->first == key ? it->second : Vec3{};
+}
+
+} // namespace
+
+double interaction_range(const Particles& p, double skin) {
+    double r_max = 0;
+    for (std::size_t i = 0; i < p.n_owned; ++i)
+        r_max = std::max(r_max, p.radius[i]);
+    return 2 * r_max + skin;
+}
+
+bool needs_rebuild(const Particles& p, const NeighbourList& nl) {
+    if (nl.position_at_build.size() != p.n_owned)
+        return true;
+    const double limit2 = 0.25 * nl.skin * nl.skin;
+    const std::ptrdiff_t n = static_cast<std::ptrdiff_t>(p.n_owned);
+    int moved = 0;
+#pragma omp parallel for schedule(static) reduction(| : moved) if (n > parallel_threshold)
+    for (std::ptrdiff_t i = 0; i < n; ++i)
+        if (!p.fixed[i] && norm2(p.position[i] - nl.position_at_build[i]) > limit2)
+            moved = 1;
+    return moved != 0;
+}
+
+void update_ghosts(Particles& p) {
+    const std::size_t ng = p.n_ghosts();
+    for (std::size_t k = 0; k < ng; ++k) {
+        const std::size_t g = p.n_owned + k;
+        const std::size_t o = p.ghost_owner[k];
+        p.position[g] = p.position[o] + p.ghost_shift[k];
+        p.velocity[g] = p.velocity[o];
+        p.angular_velocity[g] = p.angular_velocity[o];
+    }
+}
+
+void rebuild_neighbours(Particles& p, const Domain& domain, const std::vector<Wall>& walls,
+                        const NeighbourSettings& settings, NeighbourList& nl) {
+    if (p.size() >= (std::size_t{1} << 31))
+        throw std::invalid_argument("too many spheres for one process");
+
+    // Remember the springs by global ids: the local indices change below.
+    std::vector<std::uint64_t> old_keys(nl.first.size());
+    for (std::size_t k = 0; k < nl.first.size(); ++k)
+        old_keys[k] = pair_key(p.id[nl.first[k]], p.id[nl.second[k]]);
+    const auto pair_history = saved_history(old_keys, nl.shear);
+    std::vector<std::uint64_t> old_wall_keys(nl.wall_sphere.size());
+    for (std::size_t k = 0; k < nl.wall_sphere.size(); ++k)
+        old_wall_keys[k] = pair_key(p.id[nl.wall_sphere[k]], nl.wall_index[k]);
+    const auto wall_history = saved_history(old_wall_keys, nl.wall_shear);
+
+    const double skin = settings.skin;
+    const double range = interaction_range(p, skin);
+    p.clear_ghosts();
+    wrap_into_box(p, domain);
+    if (settings.reorder_every > 0 && nl.builds % settings.reorder_every == 0)
+        reorder_spatially(p, range);
+    make_ghosts(p, domain, range);
+
+    const std::size_t n_owned = p.n_owned;
+    const CellGrid grid = make_grid(p.position, p.size(), range);
+
+    // Pass 1 counts each owned sphere's pairs, pass 2 writes them at its prefix offset: the list
+    // comes out in the same order whatever the number of threads.
+    auto for_each_partner = [&](std::size_t i, auto&& emit) {
+        const Vec3 xi = p.position[i];
+        const int cx = grid.coord(xi.x, 0), cy = grid.coord(xi.y, 1), cz = grid.coord(xi.z, 2);
+        for (int z = std::max(cz - 1, 0); z <= std::min(cz + 1, grid.dims[2] - 1); ++z)
+            for (int y = std::max(cy - 1, 0); y <= std::min(cy + 1, grid.dims[1] - 1); ++y)
+                for (int x = std::max(cx - 1, 0); x <= std::min(cx + 1, grid.dims[0] - 1); ++x) {
+                    const std::size_t c =
+                        (static_cast<std::size_t>(z) * static_cast<std::size_t>(grid.dims[1]) +
+                         static_cast<std::size_t>(y)) *
+                            static_cast<std::size_t>(grid.dims[0]) +
+                        static_cast<std::size_t>(x);
+                    for (std::uint32_t s = grid.start[c]; s < grid.start[c + 1]; ++s) {
+                        const std::uint32_t j = grid.items[s];
+                        const std::size_t o = p.owner_of(j);
+                        if (o == i || p.id[i] >= p.id[o] || (p.fixed[i] && p.fixed[j]))
+                            continue;
+                        const double cut = p.radius[i] + p.radius[j] + skin;
+                        if (norm2(xi - p.position[j]) < cut * cut)
+                            emit(j);
+                    }
+                }
+    };
+    const std::ptrdiff_t n = static_cast<std::ptrdiff_t>(n_owned);
+    std::vector<std::uint32_t> offset(n_owned + 1, 0);
+#pragma omp parallel for schedule(static) if (n > parallel_threshold)
+    for (std::ptrdiff_t i = 0; i < n; ++i) {
+        std::uint32_t c = 0;
+        for_each_partner(static_cast<std::size_t>(i), [&](std::uint32_t) { ++c; });
+        offset[i + 1] = c;
+    }
+    std::partial_sum(offset.begin(), offset.end(), offset.begin());
+    const std::size_t n_pairs = offset[n_owned];
+    nl.first.resize(n_pairs);
+    nl.second.resize(n_pairs);
+#pragma omp parallel for schedule(static) if (n > parallel_threshold)
+    for (std::ptrdiff_t i = 0; i < n; ++i) {
+        std::uint32_t k = offset[i];
+        for_each_partner(static_cast<std::size_t>(i), [&](std::uint32_t j) {
+            nl.first[k] = static_cast<std::uint32_t>(i);
+            nl.second[k] = j;
+            ++k;
+        });
+    }
+
+    nl.shear.resize(n_pairs);
+    const std::ptrdiff_t np = static_cast<std::ptrdiff_t>(n_pairs);
+#pragma omp parallel for schedule(static) if (np > parallel_threshold)
+    for (std::ptrdiff_t k = 0; k < np; ++k)
+        nl.shear[k] = lookup(pair_history, pair_key(p.id[nl.first[k]], p.id[nl.second[k]]));
+    nl.pair_force.assign(n_pairs, Vec3{});
+    nl.pair_n_x_ft.assign(n_pairs, Vec3{});
+
+    // Incidence rows: each owned sphere's pairs, in pair order.
+    nl.row.assign(n_owned + 1, 0);
+    for (std::size_t k = 0; k < n_pairs; ++k) {
+        ++nl.row[nl.first[k] + 1];
+        ++nl.row[p.owner_of(nl.second[k]) + 1];
+    }
+    std::partial_sum(nl.row.begin(), nl.row.end(), nl.row.begin());
+    nl.entry.resize(2 * n_pairs);
+    std::vector<std::uint32_t> fill(nl.row.begin(), nl.row.end() - 1);
+    for (std::size_t k = 0; k < n_pairs; ++k) {
+        const auto code = static_cast<std::uint32_t>(k << 1);
+        nl.entry[fill[nl.first[k]]++] = code;
+        nl.entry[fill[p.owner_of(nl.second[k])]++] = code | 1u;
+    }
+
+    // Sphere-wall pairs of mobile spheres.
+    nl.wall_sphere.clear();
+    nl.wall_index.clear();
+    nl.wall_shear.clear();
+    for (std::size_t i = 0; i < n_owned; ++i) {
+        if (p.fixed[i])
+            continue;
+        for (std::size_t w = 0; w < walls.size(); ++w) {
+            if (wall_gap(walls[w], p.position[i]).distance < p.radius[i] + skin) {
+                nl.wall_sphere.push_back(static_cast<std::uint32_t>(i));
+                nl.wall_index.push_back(static_cast<std::uint32_t>(w));
+                nl.wall_shear.push_back(
+                    lookup(wall_history, pair_key(p.id[i], static_cast<std::int64_t>(w))));
+            }
+        }
+    }
+
+    nl.position_at_build.assign(p.position.begin(), p.position.begin() + n);
+    nl.skin = skin;
+    ++nl.builds;
+}
+
+} // namespace dem::engine

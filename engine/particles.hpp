@@ -1,0 +1,54 @@
+// Particle data as a structure of arrays. Local index i is the position in these arrays; id[i]
+// is the global id (the sphere's 0-based order in the input), which survives reordering and, later,
+// migration between MPI ranks. Owned spheres come first, [0, n_owned); ghosts (periodic images
+// now, spheres of neighbouring ranks later) follow in [n_owned, size()).
+#pragma once
+
+#include "engine/vec3.hpp"
+
+#include <cstddef>
+#include <cstdint>
+#include <vector>
+
+namespace dem::engine {
+
+struct Particles {
+    std::vector<std::int64_t> id;
+    std::vector<Vec3> position;
+    std::vector<Vec3> velocity;
+    std::vector<Vec3> angular_velocity;
+    std::vector<Vec3> force;
+    std::vector<Vec3> torque;
+    std::vector<double> radius;
+    std::vector<double> mass;        // d^3: one density for all spheres
+    std::vector<double> inv_mass;    // 1 / mass
+    std::vector<double> inv_inertia; // 1 / (2/5 m R^2)
+    std::vector<std::uint8_t> fixed; // 1: excluded from integration, still exerts forces
+    // Sum of the periodic wraps applied to the position: the unwrapped (continuous) trajectory
+    // is position + wrap_offset. Owned spheres only matter; ghosts copy their owner's.
+    std::vector<Vec3> wrap_offset;
+
+    std::size_t n_owned = 0;
+    // For ghost g (local index n_owned + k): the owner's local index and the image shift,
+    // position[g] = position[ghost_owner[k]] + ghost_shift[k].
+    std::vector<std::uint32_t> ghost_owner;
+    std::vector<Vec3> ghost_shift;
+
+    std::size_t size() const noexcept { return id.size(); }
+    std::size_t n_ghosts() const noexcept { return id.size() - n_owned; }
+    // Local index of the owned sphere a local index stands for (itself when owned).
+    std::size_t owner_of(std::size_t i) const noexcept {
+        return i < n_owned ? i : ghost_owner[i - n_owned];
+    }
+
+    // Appends an owned sphere at rest (only before ghosts exist).
+    void add(std::int64_t global_id, const Vec3& x, double diameter, bool is_fixed);
+    // Drops all ghosts (before they are rebuilt).
+    void clear_ghosts();
+    // Appends a ghost image of owned sphere `owner` shifted by `shift`.
+    void add_ghost(std::size_t owner, const Vec3& shift);
+    // Reorders the owned spheres: new index k holds old index order[k]. No ghosts may exist.
+    void permute_owned(const std::vector<std::uint32_t>& order);
+};
+
+} // namespace dem::engine

@@ -1,0 +1,118 @@
+#include "engine/relaxation.hpp"
+
+#include <chrono>
+
+namespace dem::engine {
+
+const char* to_string(StopReason r) {
+    switch (r) {
+    case StopReason::converged:
+        return "converged";
+    case StopReason::max_steps:
+        return "max_steps";
+    case StopReason::max_wall_seconds:
+        return "max_wall_seconds";
+    case StopReason::cancelled:
+        return "cancelled";
+    case StopReason::blow_up:
+        return "blow_up";
+    }
+    return "unknown";
+}
+
+namespace {
+
+bool criteria_hold(const StopCriteria& c, const Observables& o) {
+    if (c.kinetic_energy_per_sphere &&
+        !(o.kinetic_energy_per_sphere < *c.kinetic_energy_per_sphere))
+        return false;
+    if (c.max_velocity && !(o.max_velocity < *c.max_velocity))
+        return false;
+    if (c.max_force && !(o.max_force < *c.max_force))
+        return false;
+    return true;
+}
+
+bool any_criterion(const std::optional<StopCriteria>& c) {
+    return c && (c->kinetic_energy_per_sphere || c->max_velocity || c->max_force);
+}
+
+} // namespace
+
+RelaxationResult relax(Simulation& sim, const RunControls& controls,
+                       const std::vector<Vec3>& reference_by_id, double initial_mean_height,
+                       const RelaxationCallbacks& callbacks) {
+    using clock = std::chrono::steady_clock;
+    const auto start = clock::now();
+    auto elapsed = [&] { return std::chrono::duration<double>(clock::now() - start).count(); };
+    const Vec3 g = sim.config().gravity;
+    const bool stopping = any_criterion(controls.stop);
+    const std::int64_t check_every = stopping ? controls.stop->check_every : 0;
+
+    auto sample = [&] {
+        Sample s;
+        s.step = sim.step_count();
+        s.time = sim.time();
+        s.obs = measure(sim.particles(), g, reference_by_id);
+        s.mean_height_normalised =
+            initial_mean_height != 0 ? s.obs.mean_height / initial_mean_height : 1.0;
+        s.wall_seconds = elapsed();
+        return s;
+    };
+
+    RelaxationResult result;
+    std::int64_t held = 0;
+    std::int64_t last_sampled = -1;
+    auto emit = [&](const Sample& s) {
+        last_sampled = s.step;
+        if (callbacks.on_sample)
+            callbacks.on_sample(s);
+    };
+    auto finish = [&](StopReason reason, std::string message) {
+        result.reason = reason;
+        result.message = std::move(message);
+        result.steps = sim.step_count();
+        result.wall_seconds = elapsed();
+        result.last = sample();
+        if (last_sampled != result.last.step)
+            emit(result.last);
+        return result;
+    };
+
+    if (sim.step_count() % controls.sample_every == 0)
+        emit(sample());
+    for (;;) {
+        if (!sim.blow_up().empty())
+            return finish(StopReason::blow_up, sim.blow_up());
+        if (controls.cancel && controls.cancel->load(std::memory_order_relaxed))
+            return finish(StopReason::cancelled, "cancelled");
+        if (sim.step_count() >= controls.max_steps)
+            return finish(StopReason::max_steps, stopping
+                                                     ? "step cap reached before the stop criterion"
+                                                     : "ran the requested number of steps");
+        if ((sim.step_count() & 15) == 0 && elapsed() > controls.max_wall_seconds)
+            return finish(StopReason::max_wall_seconds, "wall-clock cap reached");
+
+        sim.step();
+        if (callbacks.on_step)
+            callbacks.on_step(sim, elapsed());
+        const std::int64_t step = sim.step_count();
+        const bool check = stopping && step % check_every == 0;
+        const bool sampled = step % controls.sample_every == 0;
+        if (!check && !sampled)
+            continue;
+        sim.check_finite();
+        if (!sim.blow_up().empty())
+            continue;
+        const Sample s = sample();
+        if (sampled)
+            emit(s);
+        if (check) {
+            held = criteria_hold(*controls.stop, s.obs) ? held + 1 : 0;
+            if (held >= controls.stop->consecutive)
+                return finish(StopReason::converged, "stop criterion met");
+        }
+    }
+}
+
+} // namespace dem::engine

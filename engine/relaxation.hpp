@@ -1,0 +1,64 @@
+// The relaxation driver: steps a Simulation until a stop criterion holds for a number of
+// consecutive checks, or a cap (steps, wall clock) is reached, or another thread cancels.
+#pragma once
+
+#include "engine/observables.hpp"
+#include "engine/simulation.hpp"
+
+#include <atomic>
+#include <cstdint>
+#include <functional>
+#include <optional>
+#include <string>
+#include <vector>
+
+namespace dem::engine {
+
+// Every criterion given must hold at once; an absent one is not checked.
+struct StopCriteria {
+    std::optional<double> kinetic_energy_per_sphere = 1e-8; // translational + rotational
+    std::optional<double> max_velocity;
+    std::optional<double> max_force; // in units of the sphere's weight m g
+    std::int64_t check_every = 100;
+    std::int64_t consecutive = 10;
+};
+
+struct RunControls {
+    std::int64_t max_steps = 2'000'000; // total steps, counted from step 0
+    double max_wall_seconds = 86400;
+    std::optional<StopCriteria> stop = StopCriteria{}; // none: run exactly max_steps steps
+    std::int64_t sample_every = 100;
+    const std::atomic<bool>* cancel = nullptr; // set by another thread to stop early
+};
+
+enum class StopReason { converged, max_steps, max_wall_seconds, cancelled, blow_up };
+const char* to_string(StopReason r);
+
+struct Sample {
+    std::int64_t step = 0;
+    double time = 0;
+    Observables obs;
+    double mean_height_normalised = 1;
+    double wall_seconds = 0;
+};
+
+struct RelaxationCallbacks {
+    std::function<void(const Sample&)> on_sample; // every sample_every steps and at the end
+    std::function<void(const Simulation&, double wall_seconds)> on_step; // after every step
+};
+
+struct RelaxationResult {
+    StopReason reason = StopReason::max_steps;
+    std::string message;
+    std::int64_t steps = 0;
+    double wall_seconds = 0;
+    Sample last;
+};
+
+// `reference_by_id`: unwrapped initial positions by global id (displacements, and the initial mean
+// height that normalises the height series is `initial_mean_height`).
+RelaxationResult relax(Simulation& sim, const RunControls& controls,
+                       const std::vector<Vec3>& reference_by_id, double initial_mean_height,
+                       const RelaxationCallbacks& callbacks = {});
+
+} // namespace dem::engine

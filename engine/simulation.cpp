@@ -1,0 +1,208 @@
+#include "engine/simulation.hpp"
+
+#include "engine/parallel.hpp"
+
+#include <omp.h>
+
+#include <cmath>
+#include <sstream>
+#include <utility>
+
+namespace dem::engine {
+
+Simulation::Simulation(Particles particles, SimulationConfig config)
+    : p_(std::move(particles)), cfg_(std::move(config)) {
+    if (cfg_.threads > 0)
+        omp_set_num_threads(cfg_.threads);
+    for (std::size_t i = 0; i < p_.n_owned; ++i)
+        if (p_.fixed[i]) {
+            p_.velocity[i] = {};
+            p_.angular_velocity[i] = {};
+        }
+    rebuild_neighbours(p_, cfg_.domain, cfg_.walls, cfg_.neighbour, nl_);
+    compute_forces();
+}
+
+void Simulation::kick(double half_dt) {
+    const std::ptrdiff_t n = static_cast<std::ptrdiff_t>(p_.n_owned);
+#pragma omp parallel for schedule(static) if (n > parallel_threshold)
+    for (std::ptrdiff_t i = 0; i < n; ++i) {
+        if (p_.fixed[i])
+            continue;
+        p_.velocity[i] += (half_dt * p_.inv_mass[i]) * p_.force[i];
+        p_.angular_velocity[i] += (half_dt * p_.inv_inertia[i]) * p_.torque[i];
+    }
+}
+
+void Simulation::drift() {
+    const std::ptrdiff_t n = static_cast<std::ptrdiff_t>(p_.n_owned);
+    const double dt = cfg_.dt;
+#pragma omp parallel for schedule(static) if (n > parallel_threshold)
+    for (std::ptrdiff_t i = 0; i < n; ++i)
+        if (!p_.fixed[i])
+            p_.position[i] += dt * p_.velocity[i];
+}
+
+void Simulation::step() {
+    kick(0.5 * cfg_.dt);
+    drift();
+    if (force_rebuild_ || needs_rebuild(p_, nl_)) {
+        rebuild_neighbours(p_, cfg_.domain, cfg_.walls, cfg_.neighbour, nl_);
+        force_rebuild_ = false;
+    } else {
+        update_ghosts(p_);
+    }
+    compute_forces();
+    kick(0.5 * cfg_.dt);
+    ++step_;
+    time_ = static_cast<double>(step_) * cfg_.dt;
+}
+
+void Simulation::compute_forces() {
+    const ContactParams cp = cfg_.contact;
+    const double dt = cfg_.dt;
+    const Vec3* x = p_.position.data();
+    const Vec3* v = p_.velocity.data();
+    const Vec3* w = p_.angular_velocity.data();
+    const double* rad = p_.radius.data();
+    const double* mass = p_.mass.data();
+    const std::uint8_t* fixed = p_.fixed.data();
+    const std::uint32_t* first = nl_.first.data();
+    const std::uint32_t* second = nl_.second.data();
+    Vec3* shear = nl_.shear.data();
+    Vec3* pf = nl_.pair_force.data();
+    Vec3* pt = nl_.pair_n_x_ft.data();
+
+    // 1. Each pair once: its force and the torque direction, into the pair's own slots.
+    double worst = 0;
+    const std::ptrdiff_t n_pairs = static_cast<std::ptrdiff_t>(nl_.first.size());
+#pragma omp parallel for schedule(static) reduction(max : worst) if (n_pairs > parallel_threshold)
+    for (std::ptrdiff_t k = 0; k < n_pairs; ++k) {
+        const std::uint32_t i = first[k], j = second[k];
+        const Vec3 d = x[i] - x[j];
+        const double r2 = norm2(d);
+        const double sum_r = rad[i] + rad[j];
+        if (!(r2 < sum_r * sum_r)) {
+            shear[k] = Vec3{};
+            pf[k] = Vec3{};
+            pt[k] = Vec3{};
+            continue;
+        }
+        const double r = std::sqrt(r2);
+        const Vec3 n = (1.0 / r) * d;
+        const double xi = sum_r - r;
+        worst = std::max(worst, xi / sum_r);
+        // A fixed sphere is an infinite mass, as a wall is.
+        const double m_eff = fixed[i]   ? mass[j]
+                             : fixed[j] ? mass[i]
+                                        : mass[i] * mass[j] / (mass[i] + mass[j]);
+        const Vec3 v_rel = v[i] - v[j] - cross(rad[i] * w[i] + rad[j] * w[j], n);
+        const ContactForce c = contact_force(cp, n, xi, v_rel, m_eff, dt, shear[k]);
+        pf[k] = c.force;
+        pt[k] = c.n_x_ft;
+    }
+
+    // 2. Every owned sphere sums its pairs in a fixed order: the same bits for any thread count.
+    const Vec3 g = cfg_.gravity;
+    const std::uint32_t* row = nl_.row.data();
+    const std::uint32_t* entry = nl_.entry.data();
+    Vec3* f = p_.force.data();
+    Vec3* t = p_.torque.data();
+    const std::ptrdiff_t n = static_cast<std::ptrdiff_t>(p_.n_owned);
+#pragma omp parallel for schedule(static) if (n > parallel_threshold)
+    for (std::ptrdiff_t i = 0; i < n; ++i) {
+        Vec3 fi = mass[i] * g;
+        Vec3 ti{};
+        for (std::uint32_t s = row[i]; s < row[i + 1]; ++s) {
+            const std::uint32_t e = entry[s];
+            const std::uint32_t k = e >> 1;
+            if (e & 1u)
+                fi -= pf[k];
+            else
+                fi += pf[k];
+            ti -= rad[i] * pt[k];
+        }
+        f[i] = fi;
+        t[i] = ti;
+    }
+
+    // 3. Walls (few contacts, near the boundary): in list order.
+    for (std::size_t k = 0; k < nl_.wall_sphere.size(); ++k) {
+        const std::uint32_t i = nl_.wall_sphere[k];
+        const WallGap gap = wall_gap(cfg_.walls[nl_.wall_index[k]], x[i]);
+        const double xi = rad[i] - gap.distance;
+        if (!(xi > 0)) {
+            nl_.wall_shear[k] = Vec3{};
+            continue;
+        }
+        worst = std::max(worst, xi / rad[i]);
+        const Vec3 v_rel = v[i] - rad[i] * cross(w[i], gap.normal);
+        const ContactForce c =
+            contact_force(cp, gap.normal, xi, v_rel, mass[i], dt, nl_.wall_shear[k]);
+        f[i] += c.force;
+        t[i] -= rad[i] * c.n_x_ft;
+    }
+
+    max_overlap_ = worst;
+    if (blow_up_.empty() && (worst > cfg_.max_overlap_fraction || std::isnan(worst))) {
+        std::ostringstream s;
+        s << "runaway overlap at step " << step_ << ": " << worst << " of the sum of radii (limit "
+          << cfg_.max_overlap_fraction << "); dt too large for the stiffness?";
+        blow_up_ = s.str();
+    }
+}
+
+void Simulation::check_finite() {
+    if (!blow_up_.empty())
+        return;
+    for (std::size_t i = 0; i < p_.n_owned; ++i)
+        if (!is_finite(p_.position[i]) || !is_finite(p_.velocity[i]) ||
+            !is_finite(p_.angular_velocity[i])) {
+            std::ostringstream s;
+            s << "non-finite state of sphere " << p_.id[i] << " at step " << step_;
+            blow_up_ = s.str();
+            return;
+        }
+}
+
+} // namespace dem::engine
+
+namespace dem::engine {
+
+double Simulation::normal_elastic_energy() const {
+    double e = 0;
+    const double k = cfg_.contact.k_n;
+    for (std::size_t q = 0; q < nl_.first.size(); ++q) {
+        const std::uint32_t i = nl_.first[q], j = nl_.second[q];
+        const double xi = p_.radius[i] + p_.radius[j] - norm(p_.position[i] - p_.position[j]);
+        if (xi > 0)
+            e += 0.4 * k * xi * xi * std::sqrt(xi);
+    }
+    for (std::size_t q = 0; q < nl_.wall_sphere.size(); ++q) {
+        const std::uint32_t i = nl_.wall_sphere[q];
+        const double xi =
+            p_.radius[i] - wall_gap(cfg_.walls[nl_.wall_index[q]], p_.position[i]).distance;
+        if (xi > 0)
+            e += 0.4 * k * xi * xi * std::sqrt(xi);
+    }
+    return e;
+}
+
+std::vector<int> Simulation::contact_counts() const {
+    std::vector<int> c(p_.n_owned, 0);
+    for (std::size_t q = 0; q < nl_.first.size(); ++q) {
+        const std::uint32_t i = nl_.first[q], j = nl_.second[q];
+        if (norm(p_.position[i] - p_.position[j]) < p_.radius[i] + p_.radius[j]) {
+            ++c[i];
+            ++c[p_.owner_of(j)];
+        }
+    }
+    for (std::size_t q = 0; q < nl_.wall_sphere.size(); ++q) {
+        const std::uint32_t i = nl_.wall_sphere[q];
+        if (wall_gap(cfg_.walls[nl_.wall_index[q]], p_.position[i]).distance < p_.radius[i])
+            ++c[i];
+    }
+    return c;
+}
+
+} // namespace dem::engine

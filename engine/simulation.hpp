@@ -1,0 +1,79 @@
+// The state of one DEM run and the velocity-Verlet step that advances it.
+//
+// A step: half kick (v += dt/2 F/m, w += dt/2 T/I) and drift (x += dt v) of the mobile spheres;
+// a neighbour rebuild if a sphere moved more than half the skin (else the ghosts follow their
+// owners); forces at the new positions (velocities at the half step, as LAMMPS's nve/sphere);
+// second half kick. Fixed spheres never move and have zero velocity.
+#pragma once
+
+#include "engine/boundaries.hpp"
+#include "engine/contact_law.hpp"
+#include "engine/neighbour_list.hpp"
+#include "engine/particles.hpp"
+
+#include <cstdint>
+#include <string>
+#include <vector>
+
+namespace dem::engine {
+
+struct SimulationConfig {
+    ContactParams contact;
+    Vec3 gravity{0, 0, -1};
+    Domain domain;
+    std::vector<Wall> walls;
+    double dt = 1e-3;
+    NeighbourSettings neighbour;
+    // An overlap beyond this fraction of R_i + R_j (or of R for a wall) is a numerical blow-up.
+    double max_overlap_fraction = 0.5;
+    int threads = 0; // 0: OpenMP's default (all cores)
+};
+
+class Simulation {
+public:
+    // Takes the spheres (owned, at rest or with velocities) and computes the initial forces.
+    Simulation(Particles particles, SimulationConfig config);
+
+    void step();
+    void compute_forces();
+
+    const Particles& particles() const noexcept { return p_; }
+    Particles& particles() noexcept { return p_; }
+    const NeighbourList& neighbours() const noexcept { return nl_; }
+    const SimulationConfig& config() const noexcept { return cfg_; }
+
+    std::int64_t step_count() const noexcept { return step_; }
+    double time() const noexcept { return time_; }
+    // Largest overlap at the last force computation, as a fraction of R_i + R_j (or R).
+    double max_overlap_fraction() const noexcept { return max_overlap_; }
+    // Empty while the run is sane; else why it blew up (NaN, runaway overlap).
+    const std::string& blow_up() const noexcept { return blow_up_; }
+    // Energy stored in the normal springs, sum of 2/5 k_n xi^{5/2} over sphere and wall contacts.
+    double normal_elastic_energy() const;
+    // Contacts with overlap > 0 per owned sphere (with spheres, fixed ones included, and walls).
+    std::vector<int> contact_counts() const;
+    // Checks positions and velocities for NaN/inf (O(N); call at check intervals).
+    void check_finite();
+    // Forces a neighbour rebuild at the next step (for tests of history carry-over).
+    void force_rebuild_next_step() noexcept { force_rebuild_ = true; }
+    // Restores the clock (after loading a checkpoint).
+    void set_clock(std::int64_t step, double time) noexcept {
+        step_ = step;
+        time_ = time;
+    }
+
+private:
+    void kick(double half_dt);
+    void drift();
+
+    Particles p_;
+    SimulationConfig cfg_;
+    NeighbourList nl_;
+    std::int64_t step_ = 0;
+    double time_ = 0;
+    double max_overlap_ = 0;
+    std::string blow_up_;
+    bool force_rebuild_ = false;
+};
+
+} // namespace dem::engine

@@ -1,0 +1,64 @@
+// A 3-vector of doubles with the few operations the engine needs; plain data, no SIMD tricks.
+#pragma once
+
+#include <cmath>
+
+namespace dem::engine {
+
+struct Vec3 {
+    double x = 0, y = 0, z = 0;
+
+    constexpr double& operator[](int a) noexcept { return a == 0 ? x : (a == 1 ? y : z); }
+    constexpr double operator[](int a) const noexcept { return a == 0 ? x : (a == 1 ? y : z); }
+    constexpr Vec3& operator+=(const Vec3& o) noexcept {
+        x += o.x;
+        y += o.y;
+        z += o.z;
+        return *this;
+    }
+    constexpr Vec3& operator-=(const Vec3& o) noexcept {
+        x -= o.x;
+        y -= o.y;
+        z -= o.z;
+        return *this;
+    }
+    constexpr Vec3& operator*=(double s) noexcept {
+        x *= s;
+        y *= s;
+        z *= s;
+        return *this;
+    }
+};
+
+constexpr Vec3 operator+(Vec3 a, const Vec3& b) noexcept {
+    return a += b;
+}
+constexpr Vec3 operator-(Vec3 a, const Vec3& b) noexcept {
+    return a -= b;
+}
+constexpr Vec3 operator-(const Vec3& a) noexcept {
+    return {-a.x, -a.y, -a.z};
+}
+constexpr Vec3 operator*(double s, Vec3 a) noexcept {
+    return a *= s;
+}
+constexpr Vec3 operator*(Vec3 a, double s) noexcept {
+    return a *= s;
+}
+constexpr double dot(const Vec3& a, const Vec3& b) noexcept {
+    return a.x * b.x + a.y * b.y + a.z * b.z;
+}
+constexpr Vec3 cross(const Vec3& a, const Vec3& b) noexcept {
+    return {a.y * b.z - a.z * b.y, a.z * b.x - a.x * b.z, a.x * b.y - a.y * b.x};
+}
+constexpr double norm2(const Vec3& a) noexcept {
+    return dot(a, a);
+}
+inline double norm(const Vec3& a) noexcept {
+    return std::sqrt(dot(a, a));
+}
+inline bool is_finite(const Vec3& a) noexcept {
+    return std::isfinite(a.x) && std::isfinite(a.y) && std::isfinite(a.z);
+}
+
+} // namespace dem::engine

@@ -1,0 +1,4 @@
+add_library(dem_proto job_spec.cpp packing_text.cpp)
+add_library(dem::proto ALIAS dem_proto)
+target_include_directories(dem_proto PUBLIC ${PROJECT_SOURCE_DIR})
+target_link_libraries(dem_proto PUBLIC nlohmann_json::nlohmann_json)

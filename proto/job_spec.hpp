@@ -1,0 +1,177 @@
+// The job spec (DESIGN §3): the C++ types, their defaults, and the reader that validates a JSON
+// spec into them. Field names are the contract; proto/job_spec.schema.json and docs/job-spec.md
+// document every field for users. Lengths are in input units unless said otherwise; "d" is the
+// reduced length unit (one length_unit).
+#pragma once
+
+#include <array>
+#include <cstddef>
+#include <cstdint>
+#include <nlohmann/json_fwd.hpp>
+#include <optional>
+#include <stdexcept>
+#include <string>
+#include <string_view>
+#include <vector>
+
+#include "proto/packing_text.hpp"
+
+namespace dem::proto {
+
+// An invalid spec. what() == field + ": " + message, e.g. "model.kn: must be > 0, got -1",
+// "run.stop.consecutve: unknown field", "packing: exactly one of path, text, input, positions
+// must be given". field is the full path of the offending value ("packing.positions[3][1]";
+// "spec" for the document as a whole).
+struct SpecError : std::runtime_error {
+    SpecError(std::string field, std::string message);
+    std::string field;
+    std::string message;
+};
+
+// Where the spheres come from: exactly one kind.
+struct PackingSource {
+    enum class Kind { path, text, input, arrays };
+    Kind kind = Kind::path;
+    std::string path;  // Kind::path: a packing text file, read by the worker
+    std::string text;  // Kind::text: the packing text as given
+    std::string input; // Kind::input: an id from input.upload, read by the worker
+    // Kind::arrays: positions [+ diameters] as given (lines empty). Kind::text: the parsed text,
+    // so that nobody has to parse it twice (lines = source lines). Empty for path and input.
+    PackingData arrays;
+
+    bool operator==(const PackingSource&) const = default;
+};
+
+// Contact model (DESIGN §1), reduced units. Normal: F_n = k_n xi^{3/2} - gamma_n xi^{1/2} dxi/dt;
+// tangential trial force F_t = -k_t xi^{1/2} xi_t - gamma_t v_t, Coulomb cap mu F_n.
+struct ModelSpec {
+    double kn = 1e5;         // Hertz normal stiffness k_n
+    double kt_over_kn = 0.4; // k_t / k_n
+    double mu = 0.4;         // Coulomb friction coefficient (sphere-sphere and sphere-wall)
+    double gamma_n = 50;     // normal damping; ignored when restitution is given
+    double gamma_t = 2;      // tangential damping
+    std::optional<double> restitution; // e in (0, 1] at restitution_velocity: solve gamma_n
+    double restitution_velocity = 1.0; // the reference impact speed of restitution
+    enum class TangentialDamping { viscous, hertzian };
+    // viscous: F_t damping -gamma_t v_t; hertzian: -gamma_t xi^{1/2} v_t (scaled like gamma_n)
+    TangentialDamping tangential_damping = TangentialDamping::viscous;
+    std::array<double, 3> gravity{0, 0, -1}; // in units of g
+
+    bool operator==(const ModelSpec&) const = default;
+};
+
+struct ContainerSpec {
+    enum class Type { cylinder, box };
+    Type type = Type::cylinder;
+    // cylinder. axis: 0/1/2 from "x"/"y"/"z". center (the 2 coordinates in the plane normal to
+    // the axis, in axis order: (y, z) for x, (x, z) for y, (x, y) for z), radius, bottom (the
+    // lowest coordinate along the axis): each nullopt = fit to the packing (the engine fits it).
+    // top: nullopt = open top.
+    int axis = 2;
+    std::optional<std::array<double, 2>> center;
+    std::optional<double> radius;
+    std::optional<double> bottom;
+    std::optional<double> top;
+    // box: lo, hi nullopt = fit to the packing; periodic per axis.
+    std::optional<std::array<double, 3>> lo;
+    std::optional<std::array<double, 3>> hi;
+    std::array<bool, 3> periodic{false, false, false};
+    bool walls = true; // walls on the container's (non-periodic) faces
+
+    bool operator==(const ContainerSpec&) const = default;
+};
+
+struct FixedSpec {
+    double boundary_distance = 4.0;   // in d: fix spheres within this of the side wall and bottom
+    std::vector<std::size_t> indices; // also fix these: 0-based sphere order in the input
+
+    bool operator==(const FixedSpec&) const = default;
+};
+
+// Stop when every criterion that is set holds for `consecutive` checks in a row, one check
+// every `check_every` steps. A threshold of nullopt disables that criterion.
+struct StopSpec {
+    std::optional<double> kinetic_energy_per_sphere = 1e-8; // per mobile sphere, in m g d
+    std::optional<double> max_velocity;                     // max |v|, in sqrt(g d)
+    std::optional<double> max_force;                        // max net force, in m g
+    std::int64_t check_every = 100;
+    std::int64_t consecutive = 10;
+
+    bool operator==(const StopSpec&) const = default;
+};
+
+struct RunSpec {
+    std::optional<double> dt;           // time step in sqrt(d/g); nullopt = from the Hertz time
+    std::int64_t max_steps = 2'000'000; // step cap
+    double max_wall_seconds = 86400;    // wall-clock cap
+    int threads = 0;                    // 0 = all cores
+    std::optional<StopSpec> stop = StopSpec{}; // JSON "stop": null => no stop criterion
+    std::int64_t sample_every = 100;           // series sample period in steps, from step 0
+    double checkpoint_every_seconds = 60;      // wall-clock seconds between checkpoints
+    std::optional<double> skin;                // extension: Verlet skin in d; nullopt = default
+
+    bool operator==(const RunSpec&) const = default;
+};
+
+struct HistogramSpec {
+    double r_max = 4.0; // in d
+    std::int64_t bins = 400;
+
+    bool operator==(const HistogramSpec&) const = default;
+};
+
+struct AnalysisSpec {
+    double interior_margin = 4.0; // in d: reference spheres this far inside walls and free top
+    HistogramSpec rdf{4.0, 400};
+    HistogramSpec neighbours{3.0, 600};
+    bool contacts = true;
+    bool stress = true;
+
+    bool operator==(const AnalysisSpec&) const = default;
+};
+
+struct JobSpec {
+    std::string name = "job";
+    PackingSource packing;
+    std::optional<double> length_unit; // input length of d; nullopt = mean diameter, else 1
+    bool monodisperse = false;         // give every sphere diameter 1 d
+    ModelSpec model;
+    ContainerSpec container;
+    FixedSpec fixed;
+    RunSpec run;
+    AnalysisSpec analysis;
+
+    bool operator==(const JobSpec&) const = default;
+};
+
+// Operator limits (the daemon's configuration); every violation names its limit.
+struct SpecLimits {
+    std::size_t max_spheres = 2'000'000;     // inline packings (text, positions)
+    std::int64_t max_steps = 1'000'000'000;  // run.max_steps
+    std::size_t max_text_bytes = 256u << 20; // packing.text
+};
+
+// Validates a spec and fills in the defaults. Inline packings (text, positions) are parsed and
+// checked completely (validate_packing, with the length unit the job will use), and
+// fixed.indices are checked against their sphere count; path and input are only recorded.
+// An absent run.max_steps is the default capped at limits.max_steps. Throws SpecError.
+JobSpec parse_job_spec(const nlohmann::json& j, const SpecLimits& limits = {});
+
+// The same from JSON text (parse_json_strict, then parse_job_spec). Throws SpecError.
+JobSpec parse_job_spec_text(std::string_view json_text, const SpecLimits& limits = {});
+
+// Parses JSON text and rejects duplicate object keys (SpecError "model.kn: duplicate key"),
+// which a plain parse would silently resolve. Malformed JSON throws
+// SpecError("spec", "invalid JSON at byte N (line L, column C): ...").
+nlohmann::json parse_json_strict(std::string_view json_text);
+
+// The complete spec, every default filled in, nulls as JSON null; the packing as given.
+// parse_job_spec(to_json(s)) == s for every spec that parse_job_spec returned.
+nlohmann::json to_json(const JobSpec& s);
+
+// JSON names of the enums ("viscous", "box", "z").
+std::string_view to_string(ModelSpec::TangentialDamping v);
+std::string_view to_string(ContainerSpec::Type v);
+std::string_view axis_name(int axis);
+
+} // namespace dem::proto

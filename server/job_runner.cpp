@@ -1,0 +1,298 @@
+#include "server/job_runner.hpp"
+
+#include "server/h5_file.hpp"
+
+#include <omp.h>
+
+#include <chrono>
+#include <cmath>
+#include <filesystem>
+#include <fstream>
+#include <stdexcept>
+
+#ifndef DEM_VERSION
+#define DEM_VERSION "0.0.0"
+#endif
+
+namespace dem::server {
+
+const char* engine_version() {
+    return DEM_VERSION;
+}
+
+namespace {
+
+using engine::Vec3;
+using nlohmann::json;
+
+// The time series of DESIGN §2, one entry per sample.
+struct Series {
+    std::vector<std::int64_t> step;
+    std::vector<double> time, mean_height, mean_height_normalised, kinetic_energy,
+        kinetic_energy_total, kinetic_translational, kinetic_rotational, max_velocity, max_force,
+        mean_force, mean_displacement, max_overlap, wall_seconds;
+
+    void add(const engine::Sample& s, double overlap) {
+        step.push_back(s.step);
+        time.push_back(s.time);
+        mean_height.push_back(s.obs.mean_height);
+        mean_height_normalised.push_back(s.mean_height_normalised);
+        kinetic_energy.push_back(s.obs.kinetic_energy_per_sphere);
+        kinetic_energy_total.push_back(s.obs.kinetic_energy);
+        kinetic_translational.push_back(s.obs.kinetic_translational);
+        kinetic_rotational.push_back(s.obs.kinetic_rotational);
+        max_velocity.push_back(s.obs.max_velocity);
+        max_force.push_back(s.obs.max_force);
+        mean_force.push_back(s.obs.mean_force);
+        mean_displacement.push_back(s.obs.mean_displacement);
+        max_overlap.push_back(overlap);
+        wall_seconds.push_back(s.wall_seconds);
+    }
+};
+
+// Remaining wall seconds: from the kinetic energy's recent exponential decay towards the
+// threshold when there is one, else from the step cap.
+double estimate_eta(const Series& s, const engine::RunControls& rc, double steps_per_second) {
+    if (s.step.empty() || steps_per_second <= 0)
+        return -1;
+    const std::int64_t now = s.step.back();
+    double remaining = static_cast<double>(rc.max_steps - now);
+    if (rc.stop && rc.stop->kinetic_energy_per_sphere && s.step.size() >= 4) {
+        const std::size_t last = s.step.size() - 1, back = last - last / 4;
+        const double e1 = s.kinetic_energy[back], e2 = s.kinetic_energy[last];
+        const double target = *rc.stop->kinetic_energy_per_sphere;
+        if (e1 > 0 && e2 > 0 && e2 < e1 && s.step[last] > s.step[back]) {
+            const double rate =
+                std::log(e1 / e2) / static_cast<double>(s.step[last] - s.step[back]);
+            const double needed = e2 > target ? std::log(e2 / target) / rate : 0.0;
+            remaining = std::min(remaining, needed + static_cast<double>(rc.stop->check_every *
+                                                                         rc.stop->consecutive));
+        }
+    }
+    return std::max(0.0, remaining) / steps_per_second;
+}
+
+engine::RunControls controls_from(const proto::RunSpec& r, const std::atomic<bool>* cancel) {
+    engine::RunControls rc;
+    rc.max_steps = r.max_steps;
+    rc.max_wall_seconds = r.max_wall_seconds;
+    rc.sample_every = r.sample_every;
+    rc.cancel = cancel;
+    if (r.stop) {
+        engine::StopCriteria c;
+        c.kinetic_energy_per_sphere = r.stop->kinetic_energy_per_sphere;
+        c.max_velocity = r.stop->max_velocity;
+        c.max_force = r.stop->max_force;
+        c.check_every = r.stop->check_every;
+        c.consecutive = r.stop->consecutive;
+        rc.stop = c;
+    } else {
+        rc.stop.reset();
+    }
+    return rc;
+}
+
+void write_json_atomically(const std::string& path, const json& j) {
+    const std::string tmp = path + ".tmp";
+    {
+        std::ofstream f(tmp, std::ios::trunc);
+        f << j.dump(2) << '\n';
+        f.flush();
+        if (!f)
+            throw std::runtime_error("cannot write " + tmp);
+    }
+    std::filesystem::rename(tmp, path);
+}
+
+std::vector<double> flatten(const std::vector<Vec3>& v, double scale = 1.0) {
+    std::vector<double> out;
+    out.reserve(3 * v.size());
+    for (const Vec3& x : v) {
+        out.push_back(x.x * scale);
+        out.push_back(x.y * scale);
+        out.push_back(x.z * scale);
+    }
+    return out;
+}
+
+void write_rows3(H5File& f, const std::string& path, const std::vector<Vec3>& v,
+                 double scale = 1.0) {
+    const std::vector<double> flat = flatten(v, scale);
+    f.write_rows(path, flat.data(), v.size(), 3);
+}
+
+} // namespace
+
+JobOutcome run_job(const proto::JobSpec& spec, PreparedJob job, const std::string& out_dir,
+                   const std::atomic<bool>* cancel, const EventSink& on_event) {
+    namespace fs = std::filesystem;
+    fs::create_directories(out_dir);
+    std::ofstream log(fs::path(out_dir) / "log.txt", std::ios::trunc);
+    auto say = [&](const std::string& line) { log << line << '\n' << std::flush; };
+
+    const std::size_t n = job.particles.n_owned;
+    const double initial_mean_height =
+        engine::measure(job.particles, job.config.gravity, {}).mean_height;
+    const engine::RunControls rc = controls_from(spec.run, cancel);
+    const std::vector<Vec3> reference = job.initial_position;
+
+    engine::Simulation sim(std::move(job.particles), job.config);
+    const int threads = omp_get_max_threads();
+    say("dem-worker " + std::string(engine_version()) + ": job '" + spec.name + "'");
+    say("spheres " + std::to_string(n) + ", mobile " + std::to_string(job.n_mobile) + ", fixed " +
+        std::to_string(n - job.n_mobile) + ", length unit " + std::to_string(job.length_unit));
+    say("dt " + std::to_string(job.config.dt) + (job.dt_from_default ? " (default)" : "") +
+        ", gamma_n " + std::to_string(job.gamma_n) + ", threads " + std::to_string(threads) +
+        ", skin " + std::to_string(job.config.neighbour.skin));
+    if (on_event)
+        on_event({{"event", "start"},
+                  {"spheres", n},
+                  {"mobile", job.n_mobile},
+                  {"dt", job.config.dt},
+                  {"threads", threads},
+                  {"max_steps", rc.max_steps}});
+
+    Series series;
+    using clock = std::chrono::steady_clock;
+    auto last_report = clock::now() - std::chrono::seconds(10);
+    engine::RelaxationCallbacks cb;
+    cb.on_sample = [&](const engine::Sample& s) {
+        series.add(s, sim.max_overlap_fraction());
+        const auto now = clock::now();
+        const bool final = s.step >= rc.max_steps;
+        if (!on_event || (now - last_report < std::chrono::milliseconds(250) && !final))
+            return;
+        last_report = now;
+        const double rate = s.wall_seconds > 0 ? static_cast<double>(s.step) / s.wall_seconds : 0;
+        const double eta = estimate_eta(series, rc, rate);
+        on_event({{"event", "progress"},
+                  {"step", s.step},
+                  {"time", s.time},
+                  {"kinetic_energy", s.obs.kinetic_energy_per_sphere},
+                  {"mean_height", s.obs.mean_height},
+                  {"mean_height_normalised", s.mean_height_normalised},
+                  {"max_velocity", s.obs.max_velocity},
+                  {"max_force", s.obs.max_force},
+                  {"fraction", rc.max_steps > 0
+                                   ? static_cast<double>(s.step) / static_cast<double>(rc.max_steps)
+                                   : 1.0},
+                  {"steps_per_second", rate},
+                  {"eta_seconds", eta}});
+    };
+    const engine::RelaxationResult r = engine::relax(sim, rc, reference, initial_mean_height, cb);
+
+    JobOutcome out;
+    out.relaxation = r;
+    const bool met_goal = r.reason == engine::StopReason::converged ||
+                          (r.reason == engine::StopReason::max_steps && !rc.stop);
+    out.exit_code = met_goal                                    ? exit_ok
+                    : r.reason == engine::StopReason::cancelled ? exit_cancelled
+                    : r.reason == engine::StopReason::blow_up   ? exit_blow_up
+                                                                : exit_cap_reached;
+
+    // Final state by global id (the engine reorders spheres).
+    const auto& p = sim.particles();
+    std::vector<Vec3> x(n), v(n), w(n), f(n);
+    std::vector<std::int32_t> contacts(n);
+    const std::vector<int> counts = sim.contact_counts();
+    double contacts_mobile = 0;
+    for (std::size_t i = 0; i < n; ++i) {
+        const auto id = static_cast<std::size_t>(p.id[i]);
+        x[id] = p.position[i];
+        v[id] = p.velocity[i];
+        w[id] = p.angular_velocity[i];
+        f[id] = p.force[i];
+        contacts[id] = counts[i];
+        if (!p.fixed[i])
+            contacts_mobile += counts[i];
+    }
+    const double z_mobile =
+        job.n_mobile > 0 ? contacts_mobile / static_cast<double>(job.n_mobile) : 0.0;
+
+    json summary = {
+        {"name", spec.name},
+        {"steps", r.steps},
+        {"time", sim.time()},
+        {"stop_reason", engine::to_string(r.reason)},
+        {"stop_message", r.message},
+        {"converged", r.reason == engine::StopReason::converged},
+        {"exit_code", out.exit_code},
+        {"spheres", n},
+        {"mobile", job.n_mobile},
+        {"fixed", n - job.n_mobile},
+        {"dt", job.config.dt},
+        {"gamma_n", job.gamma_n},
+        {"length_unit", job.length_unit},
+        {"initial_mean_height", initial_mean_height},
+        {"final_mean_height", r.last.obs.mean_height},
+        {"final_mean_height_normalised", r.last.mean_height_normalised},
+        {"max_mean_height_normalised",
+         series.mean_height_normalised.empty()
+             ? 1.0
+             : *std::max_element(series.mean_height_normalised.begin(),
+                                 series.mean_height_normalised.end())},
+        {"mean_displacement", r.last.obs.mean_displacement},
+        {"max_displacement", r.last.obs.max_displacement},
+        {"contact_number_mobile", z_mobile},
+        {"kinetic_energy_per_sphere", r.last.obs.kinetic_energy_per_sphere},
+        {"max_velocity", r.last.obs.max_velocity},
+        {"max_force", r.last.obs.max_force},
+        {"neighbour_builds", sim.neighbours().builds},
+        {"threads", threads},
+        {"wall_seconds", r.wall_seconds},
+        {"steps_per_second",
+         r.wall_seconds > 0 ? static_cast<double>(r.steps) / r.wall_seconds : 0.0},
+        {"engine_version", engine_version()},
+    };
+    if (r.reason == engine::StopReason::blow_up)
+        summary["error"] = {{"code", "blow_up"}, {"message", r.message}};
+
+    if (r.reason != engine::StopReason::blow_up) {
+        const json full_spec = proto::to_json(spec);
+        write_file_atomically((fs::path(out_dir) / "result.h5").string(), [&](H5File& h5) {
+            std::vector<std::int64_t> ids(n);
+            for (std::size_t i = 0; i < n; ++i)
+                ids[i] = static_cast<std::int64_t>(i);
+            h5.write("/particles/id", ids);
+            h5.write("/particles/diameter", job.diameter);
+            h5.write("/particles/fixed", job.fixed);
+            write_rows3(h5, "/particles/initial/position", job.initial_position);
+            write_rows3(h5, "/particles/initial/position_input_units", job.initial_position,
+                        job.length_unit);
+            write_rows3(h5, "/particles/final/position", x);
+            write_rows3(h5, "/particles/final/position_input_units", x, job.length_unit);
+            write_rows3(h5, "/particles/final/velocity", v);
+            write_rows3(h5, "/particles/final/angular_velocity", w);
+            write_rows3(h5, "/particles/final/force", f);
+            h5.write("/particles/final/contact_number", contacts);
+            h5.write("/series/step", series.step);
+            h5.write("/series/time", series.time);
+            h5.write("/series/mean_height", series.mean_height);
+            h5.write("/series/mean_height_normalised", series.mean_height_normalised);
+            h5.write("/series/kinetic_energy", series.kinetic_energy);
+            h5.write("/series/kinetic_energy_total", series.kinetic_energy_total);
+            h5.write("/series/kinetic_energy_translational", series.kinetic_translational);
+            h5.write("/series/kinetic_energy_rotational", series.kinetic_rotational);
+            h5.write("/series/max_velocity", series.max_velocity);
+            h5.write("/series/max_force", series.max_force);
+            h5.write("/series/mean_force", series.mean_force);
+            h5.write("/series/mean_displacement", series.mean_displacement);
+            h5.write("/series/max_overlap", series.max_overlap);
+            h5.write("/series/wall_seconds", series.wall_seconds);
+            h5.write_attribute("/", "spec", full_spec.dump());
+            h5.write_attribute("/", "engine_version", engine_version());
+            h5.write_attribute("/", "stop_reason", engine::to_string(r.reason));
+            h5.write_attribute("/", "summary", summary.dump());
+            h5.write_attribute("/", "length_unit", job.length_unit);
+            h5.write_attribute("/", "dt", job.config.dt);
+            h5.write_attribute("/", "wall_seconds", r.wall_seconds);
+        });
+    }
+    write_json_atomically((fs::path(out_dir) / "summary.json").string(), summary);
+    say("end: " + std::string(engine::to_string(r.reason)) + " (" + r.message + ") after " +
+        std::to_string(r.steps) + " steps, " + std::to_string(r.wall_seconds) + " s");
+    out.summary = std::move(summary);
+    return out;
+}
+
+} // namespace dem::server

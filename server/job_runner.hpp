@@ -1,0 +1,42 @@
+// Runs one prepared job to its end and writes its result files into a folder:
+// result.h5 (DESIGN §4), summary.json and log.txt. Result files are written however the run
+// ends (converged, step or wall-clock cap, cancelled); a numerical blow-up writes summary.json
+// with the error and log.txt, never result.h5.
+#pragma once
+
+#include "engine/relaxation.hpp"
+#include "proto/job_spec.hpp"
+#include "server/job_setup.hpp"
+
+#include <nlohmann/json.hpp>
+
+#include <atomic>
+#include <functional>
+#include <string>
+
+namespace dem::server {
+
+// dem-worker's exit codes (also what the daemon maps job outcomes from).
+enum ExitCode : int {
+    exit_ok = 0,          // stop criterion met, or exactly max_steps steps with run.stop null
+    exit_internal = 1,    // I/O or internal failure
+    exit_bad_input = 2,   // spec or packing rejected; nothing written
+    exit_cap_reached = 3, // step or wall-clock cap before the stop criterion
+    exit_cancelled = 4,   // SIGTERM/SIGINT or cancel flag
+    exit_blow_up = 5,     // NaN or runaway overlap
+};
+
+struct JobOutcome {
+    engine::RelaxationResult relaxation;
+    nlohmann::json summary;
+    int exit_code = exit_ok;
+};
+
+using EventSink = std::function<void(const nlohmann::json&)>;
+
+JobOutcome run_job(const proto::JobSpec& spec, PreparedJob job, const std::string& out_dir,
+                   const std::atomic<bool>* cancel, const EventSink& on_event);
+
+const char* engine_version();
+
+} // namespace dem::server

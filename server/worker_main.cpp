@@ -1,0 +1,144 @@
+// dem-worker --spec job.json --out DIR: runs one relaxation without the daemon (and is what the
+// daemon launches). Progress goes to stdout as JSON lines; exit codes in job_runner.hpp.
+#include "proto/job_spec.hpp"
+#include "server/job_runner.hpp"
+#include "server/job_setup.hpp"
+
+#include <nlohmann/json.hpp>
+
+#include <atomic>
+#include <csignal>
+#include <cstdlib>
+#include <filesystem>
+#include <fstream>
+#include <iostream>
+#include <sstream>
+#include <string>
+
+namespace {
+
+std::atomic<bool> g_cancel{false};
+static_assert(std::atomic<bool>::is_always_lock_free);
+
+extern "C" void on_signal(int) {
+    g_cancel.store(true);
+}
+
+void emit(const nlohmann::json& j) {
+    std::cout << j.dump() << '\n' << std::flush;
+}
+
+const char* usage =
+    "usage: dem-worker --spec FILE|- --out DIR [--threads N] [--max-spheres N] [--max-steps N]\n"
+    "                  [--quiet]\n"
+    "Runs one DEM relaxation job. Progress: JSON lines on stdout. Exit: 0 done, 2 bad input,\n"
+    "3 step or wall-clock cap reached, 4 cancelled (SIGTERM/SIGINT), 5 numerical blow-up,\n"
+    "1 internal or I/O error.\n";
+
+int bad_input(const std::string& message, const nlohmann::json& extra = nlohmann::json::object()) {
+    nlohmann::json j = {{"event", "error"}, {"code", "bad_input"}, {"message", message}};
+    j.update(extra);
+    emit(j);
+    std::cerr << "dem-worker: " << message << '\n';
+    return dem::server::exit_bad_input;
+}
+
+long long parse_count(const std::string& flag, const std::string& value) {
+    std::size_t used = 0;
+    long long v = -1;
+    try {
+        v = std::stoll(value, &used);
+    } catch (const std::exception&) {
+        used = 0;
+    }
+    if (used != value.size() || v < 0)
+        throw std::invalid_argument(flag + ": expected a non-negative integer, got '" + value +
+                                    "'");
+    return v;
+}
+
+} // namespace
+
+int main(int argc, char** argv) {
+    std::string spec_path, out_dir;
+    int threads = 0;
+    bool quiet = false;
+    dem::proto::SpecLimits limits;
+    try {
+        for (int k = 1; k < argc; ++k) {
+            const std::string a = argv[k];
+            auto value = [&]() -> std::string {
+                if (k + 1 >= argc)
+                    throw std::invalid_argument(a + " needs a value");
+                return argv[++k];
+            };
+            if (a == "--spec")
+                spec_path = value();
+            else if (a == "--out")
+                out_dir = value();
+            else if (a == "--threads")
+                threads = static_cast<int>(parse_count(a, value()));
+            else if (a == "--max-spheres")
+                limits.max_spheres = static_cast<std::size_t>(parse_count(a, value()));
+            else if (a == "--max-steps")
+                limits.max_steps = parse_count(a, value());
+            else if (a == "--quiet")
+                quiet = true;
+            else if (a == "--help" || a == "-h") {
+                std::cout << usage;
+                return 0;
+            } else
+                throw std::invalid_argument("unknown option '" + a + "'");
+        }
+        if (spec_path.empty() || out_dir.empty())
+            throw std::invalid_argument("--spec and --out are required");
+    } catch (const std::invalid_argument& e) {
+        std::cerr << "dem-worker: " << e.what() << '\n' << usage;
+        return dem::server::exit_bad_input;
+    }
+
+    std::signal(SIGTERM, on_signal);
+    std::signal(SIGINT, on_signal);
+
+    dem::proto::JobSpec spec;
+    dem::server::PreparedJob job;
+    try {
+        std::string text;
+        std::string base_dir;
+        if (spec_path == "-") {
+            std::ostringstream s;
+            s << std::cin.rdbuf();
+            text = s.str();
+        } else {
+            std::ifstream f(spec_path);
+            if (!f)
+                return bad_input("cannot read spec '" + spec_path + "'");
+            std::ostringstream s;
+            s << f.rdbuf();
+            text = s.str();
+            base_dir = std::filesystem::path(spec_path).parent_path().string();
+        }
+        spec = dem::proto::parse_job_spec_text(text, limits);
+        job = dem::server::prepare_job(spec, base_dir, {limits.max_spheres}, threads);
+    } catch (const dem::proto::SpecError& e) {
+        return bad_input(e.what(), {{"field", e.field}});
+    } catch (const dem::proto::PackingError& e) {
+        return bad_input(std::string("packing: ") + e.what(),
+                         {{"field", "packing"}, {"line", e.line}});
+    } catch (const std::invalid_argument& e) {
+        return bad_input(e.what());
+    }
+
+    try {
+        const auto sink = quiet ? dem::server::EventSink{} : dem::server::EventSink{emit};
+        const auto outcome = dem::server::run_job(spec, std::move(job), out_dir, &g_cancel, sink);
+        emit({{"event", "end"}, {"summary", outcome.summary}});
+        return outcome.exit_code;
+    } catch (const std::invalid_argument& e) {
+        return bad_input(e.what());
+    } catch (const std::exception& e) {
+        emit({{"event", "error"}, {"code", "internal"}, {"message", e.what()}});
+        std::cerr << "dem-worker: " << e.what() << '\n';
+        return dem::server::exit_internal;
+    }
+}

@@ -1,0 +1,95 @@
+// The shipped example relaxed the paper's way (monodisperse d = 1, 4 d fixed shell, top open,
+// mu 0.4, k_n 1e5, k_t/k_n 0.4, gamma_n 50, gamma_t 0, dt 1e-3), through the same setup and
+// runner that dem-worker uses; and the engine's determinism on it.
+//
+// Reference (../shared/data/README.md): LAMMPS's gran/hertz/history with the same law stops after
+// about 1.03e5 steps with mean height +0.08 %, contact number 4.96 and mean displacement 0.151 d.
+// The bounds below are the issue's: they hold for any correct implementation of this law (the
+// path to rest is chaotic in detail, its statistics are not).
+#include "proto/job_spec.hpp"
+#include "server/job_runner.hpp"
+#include "server/job_setup.hpp"
+
+#include <gtest/gtest.h>
+
+#include <filesystem>
+#include <fstream>
+#include <sstream>
+
+using namespace dem;
+
+namespace {
+
+const std::string example_dir = std::string(DEM_SOURCE_DIR) + "/examples/cylinder-2k";
+
+proto::JobSpec example_spec() {
+    std::ifstream f(example_dir + "/spec.json");
+    std::ostringstream s;
+    s << f.rdbuf();
+    return proto::parse_job_spec_text(s.str());
+}
+
+std::string temp_dir(const std::string& name) {
+    const auto d = std::filesystem::temp_directory_path() /
+                   ("dem-test-" + name + "-" + std::to_string(::getpid()));
+    std::filesystem::remove_all(d);
+    return d.string();
+}
+
+// Final positions by id after `steps` steps on `threads` threads.
+std::vector<engine::Vec3> run_steps(std::int64_t steps, int threads) {
+    proto::JobSpec spec = example_spec();
+    spec.run.max_steps = steps;
+    spec.run.stop.reset();
+    server::PreparedJob job = server::prepare_job(spec, example_dir, {}, threads);
+    engine::Simulation sim(std::move(job.particles), job.config);
+    for (std::int64_t s = 0; s < steps; ++s)
+        sim.step();
+    const auto& p = sim.particles();
+    std::vector<engine::Vec3> x(p.n_owned);
+    for (std::size_t i = 0; i < p.n_owned; ++i)
+        x[p.id[i]] = p.position[i];
+    return x;
+}
+
+} // namespace
+
+TEST(Relax2k, ExampleSetupMatchesThePaperProtocol) {
+    const server::PreparedJob job = server::prepare_job(example_spec(), example_dir, {}, 1);
+    EXPECT_EQ(job.particles.n_owned, 2500u);
+    EXPECT_EQ(job.n_mobile, 222u); // ../shared/data/README.md: 222 mobile, 2278 fixed
+    EXPECT_DOUBLE_EQ(job.config.dt, 1e-3);
+}
+
+TEST(Relax2k, BitIdenticalRunsAndThreadCounts) {
+    const auto a = run_steps(3000, 1);
+    const auto b = run_steps(3000, 1);
+    const auto c = run_steps(3000, 2);
+    ASSERT_EQ(a.size(), c.size());
+    for (std::size_t i = 0; i < a.size(); ++i) {
+        for (int k = 0; k < 3; ++k) {
+            ASSERT_EQ(a[i][k], b[i][k]) << "sphere " << i << ": same input, same threads";
+            ASSERT_EQ(a[i][k], c[i][k]) << "sphere " << i << ": 1 vs 2 threads";
+        }
+    }
+}
+
+TEST(Relax2k, ReachesRestLikeThePaper) {
+    const proto::JobSpec spec = example_spec();
+    server::PreparedJob job = server::prepare_job(spec, example_dir, {}, 0);
+    const std::string out = temp_dir("relax2k");
+    const server::JobOutcome r = server::run_job(spec, std::move(job), out, nullptr, {});
+    const auto& s = r.summary;
+    std::cout << "relax 2k: " << s.dump(2) << "\n";
+    ASSERT_EQ(r.relaxation.reason, engine::StopReason::converged) << r.relaxation.message;
+    EXPECT_EQ(r.exit_code, server::exit_ok);
+    EXPECT_LT(s["kinetic_energy_per_sphere"].get<double>(), 1e-8);
+    EXPECT_NEAR(s["final_mean_height_normalised"].get<double>(), 1.0, 0.005);
+    const double z = s["contact_number_mobile"].get<double>();
+    EXPECT_GT(z, 4.5);
+    EXPECT_LT(z, 6.5);
+    EXPECT_LT(s["mean_displacement"].get<double>(), 0.25);
+    EXPECT_TRUE(std::filesystem::exists(out + "/result.h5"));
+    EXPECT_TRUE(std::filesystem::exists(out + "/summary.json"));
+    std::filesystem::remove_all(out);
+}
