@@ -7,7 +7,9 @@ packages=(
   build-essential cmake pkg-config git
   nlohmann-json3-dev libhdf5-dev hdf5-tools
   libgtest-dev libgmock-dev googletest libbenchmark-dev
-  python3
+  libboost-dev libsqlite3-dev sqlite3 libssl-dev
+  python3 python3-numpy python3-h5py python3-matplotlib
+  curl procps
 )
 
 missing=()

@@ -16,6 +16,8 @@ const char* to_string(StopReason r) {
         return "cancelled";
     case StopReason::blow_up:
         return "blow_up";
+    case StopReason::suspended:
+        return "suspended";
     }
     return "unknown";
 }
@@ -44,7 +46,10 @@ RelaxationResult relax(Simulation& sim, const RunControls& controls,
                        const RelaxationCallbacks& callbacks) {
     using clock = std::chrono::steady_clock;
     const auto start = clock::now();
-    auto elapsed = [&] { return std::chrono::duration<double>(clock::now() - start).count(); };
+    auto elapsed = [&] {
+        return controls.wall_seconds_before +
+               std::chrono::duration<double>(clock::now() - start).count();
+    };
     const Vec3 g = sim.config().gravity;
     const bool stopping = any_criterion(controls.stop);
     const std::int64_t check_every = stopping ? controls.stop->check_every : 0;
@@ -61,8 +66,8 @@ RelaxationResult relax(Simulation& sim, const RunControls& controls,
     };
 
     RelaxationResult result;
-    std::int64_t held = 0;
-    std::int64_t last_sampled = -1;
+    std::int64_t held = controls.held_at_start;
+    std::int64_t last_sampled = controls.resumed ? sim.step_count() : -1;
     auto emit = [&](const Sample& s) {
         last_sampled = s.step;
         if (callbacks.on_sample)
@@ -73,19 +78,22 @@ RelaxationResult relax(Simulation& sim, const RunControls& controls,
         result.message = std::move(message);
         result.steps = sim.step_count();
         result.wall_seconds = elapsed();
+        result.held = held;
         result.last = sample();
-        if (last_sampled != result.last.step)
+        if (last_sampled != result.last.step && reason != StopReason::suspended)
             emit(result.last);
         return result;
     };
 
-    if (sim.step_count() % controls.sample_every == 0)
+    if (!controls.resumed && sim.step_count() % controls.sample_every == 0)
         emit(sample());
     for (;;) {
         if (!sim.blow_up().empty())
             return finish(StopReason::blow_up, sim.blow_up());
         if (controls.cancel && controls.cancel->load(std::memory_order_relaxed))
             return finish(StopReason::cancelled, "cancelled");
+        if (controls.suspend && controls.suspend->load(std::memory_order_relaxed))
+            return finish(StopReason::suspended, "suspended for a checkpoint");
         if (sim.step_count() >= controls.max_steps)
             return finish(StopReason::max_steps, stopping
                                                      ? "step cap reached before the stop criterion"
@@ -94,24 +102,24 @@ RelaxationResult relax(Simulation& sim, const RunControls& controls,
             return finish(StopReason::max_wall_seconds, "wall-clock cap reached");
 
         sim.step();
-        if (callbacks.on_step)
-            callbacks.on_step(sim, elapsed());
         const std::int64_t step = sim.step_count();
         const bool check = stopping && step % check_every == 0;
         const bool sampled = step % controls.sample_every == 0;
-        if (!check && !sampled)
-            continue;
-        sim.check_finite();
-        if (!sim.blow_up().empty())
-            continue;
-        const Sample s = sample();
-        if (sampled)
-            emit(s);
-        if (check) {
-            held = criteria_hold(*controls.stop, s.obs) ? held + 1 : 0;
-            if (held >= controls.stop->consecutive)
-                return finish(StopReason::converged, "stop criterion met");
+        if (check || sampled) {
+            sim.check_finite();
+            if (!sim.blow_up().empty())
+                continue;
+            const Sample s = sample();
+            if (sampled)
+                emit(s);
+            if (check) {
+                held = criteria_hold(*controls.stop, s.obs) ? held + 1 : 0;
+                if (held >= controls.stop->consecutive)
+                    return finish(StopReason::converged, "stop criterion met");
+            }
         }
+        if (callbacks.on_step)
+            callbacks.on_step(sim, elapsed(), held);
     }
 }
 

@@ -28,10 +28,17 @@ struct RunControls {
     double max_wall_seconds = 86400;
     std::optional<StopCriteria> stop = StopCriteria{}; // none: run exactly max_steps steps
     std::int64_t sample_every = 100;
-    const std::atomic<bool>* cancel = nullptr; // set by another thread to stop early
+    const std::atomic<bool>* cancel = nullptr;  // set by another thread to stop early
+    const std::atomic<bool>* suspend = nullptr; // stop for a checkpoint (no final sample)
+
+    // Continuing from a checkpoint: the state of the stop rule and the wall time already spent;
+    // the sample of the current step was taken before the checkpoint.
+    bool resumed = false;
+    std::int64_t held_at_start = 0;
+    double wall_seconds_before = 0;
 };
 
-enum class StopReason { converged, max_steps, max_wall_seconds, cancelled, blow_up };
+enum class StopReason { converged, max_steps, max_wall_seconds, cancelled, blow_up, suspended };
 const char* to_string(StopReason r);
 
 struct Sample {
@@ -44,14 +51,17 @@ struct Sample {
 
 struct RelaxationCallbacks {
     std::function<void(const Sample&)> on_sample; // every sample_every steps and at the end
-    std::function<void(const Simulation&, double wall_seconds)> on_step; // after every step
+    // At the end of every step, once its checks and samples are done: a consistent point for a
+    // checkpoint. `held`: consecutive checks that met the stop rule so far.
+    std::function<void(const Simulation&, double wall_seconds, std::int64_t held)> on_step;
 };
 
 struct RelaxationResult {
     StopReason reason = StopReason::max_steps;
     std::string message;
     std::int64_t steps = 0;
-    double wall_seconds = 0;
+    double wall_seconds = 0; // including wall_seconds_before
+    std::int64_t held = 0;   // stop-rule state at the end (for a checkpoint when suspended)
     Sample last;
 };
 

@@ -1,6 +1,7 @@
 #include "engine/simulation.hpp"
 
 #include "engine/parallel.hpp"
+#include "engine/state_io.hpp"
 
 #include <omp.h>
 
@@ -203,6 +204,110 @@ std::vector<int> Simulation::contact_counts() const {
             ++c[i];
     }
     return c;
+}
+
+} // namespace dem::engine
+
+namespace dem::engine {
+
+namespace {
+constexpr std::uint64_t state_magic = 0x31544154534d4544ULL; // "DEMSTAT1"
+}
+
+void Simulation::save_state(std::ostream& out) const {
+    using namespace state_io;
+    put(out, state_magic);
+    put(out, step_);
+    put(out, time_);
+    put(out, static_cast<std::uint64_t>(p_.n_owned));
+    put_vec(out, p_.id);
+    put_vec(out, p_.position);
+    put_vec(out, p_.velocity);
+    put_vec(out, p_.angular_velocity);
+    put_vec(out, p_.force);
+    put_vec(out, p_.torque);
+    put_vec(out, p_.radius);
+    put_vec(out, p_.mass);
+    put_vec(out, p_.inv_mass);
+    put_vec(out, p_.inv_inertia);
+    put_vec(out, p_.fixed);
+    put_vec(out, p_.wrap_offset);
+    put_vec(out, p_.ghost_owner);
+    put_vec(out, p_.ghost_shift);
+    put_vec(out, nl_.first);
+    put_vec(out, nl_.second);
+    put_vec(out, nl_.shear);
+    put_vec(out, nl_.row);
+    put_vec(out, nl_.entry);
+    put_vec(out, nl_.wall_sphere);
+    put_vec(out, nl_.wall_index);
+    put_vec(out, nl_.wall_shear);
+    put_vec(out, nl_.position_at_build);
+    put(out, nl_.skin);
+    put(out, nl_.builds);
+    put(out, max_overlap_);
+    put(out, state_magic);
+}
+
+void Simulation::restore_state(std::istream& in) {
+    using namespace state_io;
+    std::uint64_t magic = 0, n_owned = 0;
+    get(in, magic);
+    if (magic != state_magic)
+        throw std::runtime_error("not a simulation state");
+    get(in, step_);
+    get(in, time_);
+    get(in, n_owned);
+    get_vec(in, p_.id);
+    get_vec(in, p_.position);
+    get_vec(in, p_.velocity);
+    get_vec(in, p_.angular_velocity);
+    get_vec(in, p_.force);
+    get_vec(in, p_.torque);
+    get_vec(in, p_.radius);
+    get_vec(in, p_.mass);
+    get_vec(in, p_.inv_mass);
+    get_vec(in, p_.inv_inertia);
+    get_vec(in, p_.fixed);
+    get_vec(in, p_.wrap_offset);
+    get_vec(in, p_.ghost_owner);
+    get_vec(in, p_.ghost_shift);
+    p_.n_owned = static_cast<std::size_t>(n_owned);
+    get_vec(in, nl_.first);
+    get_vec(in, nl_.second);
+    get_vec(in, nl_.shear);
+    get_vec(in, nl_.row);
+    get_vec(in, nl_.entry);
+    get_vec(in, nl_.wall_sphere);
+    get_vec(in, nl_.wall_index);
+    get_vec(in, nl_.wall_shear);
+    get_vec(in, nl_.position_at_build);
+    get(in, nl_.skin);
+    get(in, nl_.builds);
+    get(in, max_overlap_);
+    get(in, magic);
+    if (magic != state_magic)
+        throw std::runtime_error("simulation state corrupt (end marker)");
+    const std::size_t n = p_.id.size();
+    if (p_.position.size() != n || p_.fixed.size() != n || p_.n_owned > n ||
+        p_.ghost_owner.size() != n - p_.n_owned || nl_.first.size() != nl_.second.size() ||
+        nl_.shear.size() != nl_.first.size() || nl_.row.size() != p_.n_owned + 1)
+        throw std::runtime_error("simulation state inconsistent");
+    for (std::size_t k = 0; k < nl_.first.size(); ++k)
+        if (nl_.first[k] >= p_.n_owned || nl_.second[k] >= n)
+            throw std::runtime_error("simulation state inconsistent: pair index");
+    for (std::uint32_t e : nl_.entry)
+        if ((e >> 1) >= nl_.first.size())
+            throw std::runtime_error("simulation state inconsistent: incidence");
+    for (std::size_t k = 0; k < nl_.wall_sphere.size(); ++k)
+        if (nl_.wall_sphere[k] >= p_.n_owned || nl_.wall_index[k] >= cfg_.walls.size())
+            throw std::runtime_error("simulation state inconsistent: wall pair");
+    for (std::uint32_t o : p_.ghost_owner)
+        if (o >= p_.n_owned)
+            throw std::runtime_error("simulation state inconsistent: ghost owner");
+    nl_.pair_force.assign(nl_.first.size(), Vec3{});
+    nl_.pair_n_x_ft.assign(nl_.first.size(), Vec3{});
+    blow_up_.clear();
 }
 
 } // namespace dem::engine

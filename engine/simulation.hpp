@@ -12,6 +12,8 @@
 #include "engine/particles.hpp"
 
 #include <cstdint>
+#include <istream>
+#include <ostream>
 #include <string>
 #include <vector>
 
@@ -56,11 +58,11 @@ public:
     void check_finite();
     // Forces a neighbour rebuild at the next step (for tests of history carry-over).
     void force_rebuild_next_step() noexcept { force_rebuild_ = true; }
-    // Restores the clock (after loading a checkpoint).
-    void set_clock(std::int64_t step, double time) noexcept {
-        step_ = step;
-        time_ = time;
-    }
+    // The complete dynamic state (spheres in local order, ghosts, neighbour list with springs,
+    // clock), so that a restored run continues bit for bit as the uninterrupted one would.
+    void save_state(std::ostream& out) const;
+    // Replaces the state with one saved by save_state under the same configuration.
+    void restore_state(std::istream& in);
 
 private:
     void kick(double half_dt);

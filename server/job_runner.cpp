@@ -1,5 +1,6 @@
 #include "server/job_runner.hpp"
 
+#include "engine/state_io.hpp"
 #include "server/h5_file.hpp"
 
 #include <omp.h>
@@ -9,6 +10,9 @@
 #include <filesystem>
 #include <fstream>
 #include <stdexcept>
+
+#include <fcntl.h>
+#include <unistd.h>
 
 #ifndef DEM_VERSION
 #define DEM_VERSION "0.0.0"
@@ -48,7 +52,92 @@ struct Series {
         max_overlap.push_back(overlap);
         wall_seconds.push_back(s.wall_seconds);
     }
+
+    template <class F>
+    void for_each_column(F&& f) {
+        f(time);
+        f(mean_height);
+        f(mean_height_normalised);
+        f(kinetic_energy);
+        f(kinetic_energy_total);
+        f(kinetic_translational);
+        f(kinetic_rotational);
+        f(max_velocity);
+        f(max_force);
+        f(mean_force);
+        f(mean_displacement);
+        f(max_overlap);
+        f(wall_seconds);
+    }
 };
+
+// checkpoint.bin: magic, the spec it belongs to, the driver's state, the series so far, and the
+// simulation state.
+constexpr std::uint64_t checkpoint_magic = 0x31544b43504d4544ULL; // "DEMPCKT1"
+
+void fsync_file(const std::string& path) {
+    const int fd = ::open(path.c_str(), O_RDONLY);
+    if (fd >= 0) {
+        ::fsync(fd);
+        ::close(fd);
+    }
+}
+
+void write_checkpoint(const std::string& path, const std::string& spec_text,
+                      const engine::Simulation& sim, std::int64_t held, double wall_seconds,
+                      Series& series) {
+    using namespace engine::state_io;
+    const std::string tmp = path + ".tmp";
+    {
+        std::ofstream f(tmp, std::ios::binary | std::ios::trunc);
+        put(f, checkpoint_magic);
+        put_string(f, spec_text);
+        put(f, held);
+        put(f, wall_seconds);
+        put_vec(f, series.step);
+        series.for_each_column([&](std::vector<double>& v) { put_vec(f, v); });
+        sim.save_state(f);
+        put(f, checkpoint_magic);
+        f.flush();
+        if (!f)
+            throw std::runtime_error("cannot write checkpoint " + tmp);
+    }
+    fsync_file(tmp);
+    std::filesystem::rename(tmp, path);
+}
+
+struct Resumed {
+    std::int64_t held = 0;
+    double wall_seconds = 0;
+};
+
+Resumed read_checkpoint(const std::string& path, const std::string& spec_text,
+                        engine::Simulation& sim, Series& series) {
+    using namespace engine::state_io;
+    std::ifstream f(path, std::ios::binary);
+    if (!f)
+        throw std::runtime_error("cannot read checkpoint " + path);
+    std::uint64_t magic = 0;
+    get(f, magic);
+    if (magic != checkpoint_magic)
+        throw std::runtime_error(path + " is not a dem-worker checkpoint");
+    if (get_string(f) != spec_text)
+        throw std::invalid_argument("checkpoint " + path + " belongs to another spec");
+    Resumed r;
+    get(f, r.held);
+    get(f, r.wall_seconds);
+    get_vec(f, series.step);
+    series.for_each_column([&](std::vector<double>& v) {
+        get_vec(f, v);
+        if (v.size() != series.step.size())
+            throw std::runtime_error("checkpoint series corrupt");
+    });
+    sim.restore_state(f);
+    get(f, magic);
+    if (magic != checkpoint_magic)
+        throw std::runtime_error("checkpoint corrupt (end marker)");
+    return r;
+}
 
 // Remaining wall seconds: from the kinetic energy's recent exponential decay towards the
 // threshold when there is one, else from the step cap.
@@ -124,16 +213,20 @@ void write_rows3(H5File& f, const std::string& path, const std::vector<Vec3>& v,
 } // namespace
 
 JobOutcome run_job(const proto::JobSpec& spec, PreparedJob job, const std::string& out_dir,
-                   const std::atomic<bool>* cancel, const EventSink& on_event) {
+                   const RunOptions& options, const EventSink& on_event) {
     namespace fs = std::filesystem;
     fs::create_directories(out_dir);
-    std::ofstream log(fs::path(out_dir) / "log.txt", std::ios::trunc);
+    const std::string checkpoint_path = (fs::path(out_dir) / "checkpoint.bin").string();
+    const bool resuming = options.resume && fs::exists(checkpoint_path);
+    std::ofstream log(fs::path(out_dir) / "log.txt", resuming ? std::ios::app : std::ios::trunc);
     auto say = [&](const std::string& line) { log << line << '\n' << std::flush; };
 
     const std::size_t n = job.particles.n_owned;
     const double initial_mean_height =
         engine::measure(job.particles, job.config.gravity, {}).mean_height;
-    const engine::RunControls rc = controls_from(spec.run, cancel);
+    engine::RunControls rc = controls_from(spec.run, options.cancel);
+    rc.suspend = options.suspend;
+    const std::string spec_text = proto::to_json(spec).dump();
     const std::vector<Vec3> reference = job.initial_position;
 
     engine::Simulation sim(std::move(job.particles), job.config);
@@ -153,6 +246,16 @@ JobOutcome run_job(const proto::JobSpec& spec, PreparedJob job, const std::strin
                   {"max_steps", rc.max_steps}});
 
     Series series;
+    if (resuming) {
+        const Resumed r = read_checkpoint(checkpoint_path, spec_text, sim, series);
+        rc.resumed = true;
+        rc.held_at_start = r.held;
+        rc.wall_seconds_before = r.wall_seconds;
+        say("resumed from checkpoint at step " + std::to_string(sim.step_count()));
+        if (on_event)
+            on_event({{"event", "resumed"}, {"step", sim.step_count()}});
+    }
+    auto last_checkpoint = std::chrono::steady_clock::now();
     using clock = std::chrono::steady_clock;
     auto last_report = clock::now() - std::chrono::seconds(10);
     engine::RelaxationCallbacks cb;
@@ -179,10 +282,27 @@ JobOutcome run_job(const proto::JobSpec& spec, PreparedJob job, const std::strin
                   {"steps_per_second", rate},
                   {"eta_seconds", eta}});
     };
+    cb.on_step = [&](const engine::Simulation& s, double wall, std::int64_t held) {
+        const auto now = clock::now();
+        if (std::chrono::duration<double>(now - last_checkpoint).count() <
+            spec.run.checkpoint_every_seconds)
+            return;
+        write_checkpoint(checkpoint_path, spec_text, s, held, wall, series);
+        last_checkpoint = clock::now();
+        if (on_event)
+            on_event({{"event", "checkpoint"}, {"step", s.step_count()}});
+    };
     const engine::RelaxationResult r = engine::relax(sim, rc, reference, initial_mean_height, cb);
 
     JobOutcome out;
     out.relaxation = r;
+    if (r.reason == engine::StopReason::suspended) {
+        write_checkpoint(checkpoint_path, spec_text, sim, r.held, r.wall_seconds, series);
+        say("suspended at step " + std::to_string(sim.step_count()) + ": checkpoint written");
+        out.exit_code = exit_suspended;
+        out.summary = {{"stop_reason", "suspended"}, {"steps", sim.step_count()}};
+        return out;
+    }
     const bool met_goal = r.reason == engine::StopReason::converged ||
                           (r.reason == engine::StopReason::max_steps && !rc.stop);
     out.exit_code = met_goal                                    ? exit_ok
@@ -289,6 +409,8 @@ JobOutcome run_job(const proto::JobSpec& spec, PreparedJob job, const std::strin
         });
     }
     write_json_atomically((fs::path(out_dir) / "summary.json").string(), summary);
+    std::error_code ignored;
+    fs::remove(checkpoint_path, ignored);
     say("end: " + std::string(engine::to_string(r.reason)) + " (" + r.message + ") after " +
         std::to_string(r.steps) + " steps, " + std::to_string(r.wall_seconds) + " s");
     out.summary = std::move(summary);

@@ -24,6 +24,13 @@ enum ExitCode : int {
     exit_cap_reached = 3, // step or wall-clock cap before the stop criterion
     exit_cancelled = 4,   // SIGTERM/SIGINT or cancel flag
     exit_blow_up = 5,     // NaN or runaway overlap
+    exit_suspended = 6,   // SIGUSR1: checkpoint written, no result files; resume with --resume
+};
+
+struct RunOptions {
+    const std::atomic<bool>* cancel = nullptr;  // stop, write results, exit_cancelled
+    const std::atomic<bool>* suspend = nullptr; // write a checkpoint and stop, exit_suspended
+    bool resume = false; // continue from out_dir/checkpoint.bin when it exists
 };
 
 struct JobOutcome {
@@ -34,8 +41,10 @@ struct JobOutcome {
 
 using EventSink = std::function<void(const nlohmann::json&)>;
 
+// Writes out_dir/checkpoint.bin (atomically) every run.checkpoint_every_seconds of wall time and
+// on suspend; removes it once the result files are written.
 JobOutcome run_job(const proto::JobSpec& spec, PreparedJob job, const std::string& out_dir,
-                   const std::atomic<bool>* cancel, const EventSink& on_event);
+                   const RunOptions& options, const EventSink& on_event);
 
 const char* engine_version();
 

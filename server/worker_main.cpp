@@ -18,10 +18,14 @@
 namespace {
 
 std::atomic<bool> g_cancel{false};
+std::atomic<bool> g_suspend{false};
 static_assert(std::atomic<bool>::is_always_lock_free);
 
 extern "C" void on_signal(int) {
     g_cancel.store(true);
+}
+extern "C" void on_suspend(int) {
+    g_suspend.store(true);
 }
 
 void emit(const nlohmann::json& j) {
@@ -30,10 +34,12 @@ void emit(const nlohmann::json& j) {
 
 const char* usage =
     "usage: dem-worker --spec FILE|- --out DIR [--threads N] [--max-spheres N] [--max-steps N]\n"
-    "                  [--quiet]\n"
-    "Runs one DEM relaxation job. Progress: JSON lines on stdout. Exit: 0 done, 2 bad input,\n"
-    "3 step or wall-clock cap reached, 4 cancelled (SIGTERM/SIGINT), 5 numerical blow-up,\n"
-    "1 internal or I/O error.\n";
+    "                  [--resume] [--quiet]\n"
+    "Runs one DEM relaxation job. Progress: JSON lines on stdout. Writes DIR/checkpoint.bin\n"
+    "every run.checkpoint_every_seconds; --resume continues from it when present.\n"
+    "Signals: SIGTERM/SIGINT cancel (results written), SIGUSR1 checkpoint and exit.\n"
+    "Exit: 0 done, 2 bad input, 3 step or wall-clock cap reached, 4 cancelled,\n"
+    "5 numerical blow-up, 6 suspended (checkpoint written), 1 internal or I/O error.\n";
 
 int bad_input(const std::string& message, const nlohmann::json& extra = nlohmann::json::object()) {
     nlohmann::json j = {{"event", "error"}, {"code", "bad_input"}, {"message", message}};
@@ -63,6 +69,7 @@ int main(int argc, char** argv) {
     std::string spec_path, out_dir;
     int threads = 0;
     bool quiet = false;
+    bool resume = false;
     dem::proto::SpecLimits limits;
     try {
         for (int k = 1; k < argc; ++k) {
@@ -84,6 +91,8 @@ int main(int argc, char** argv) {
                 limits.max_steps = parse_count(a, value());
             else if (a == "--quiet")
                 quiet = true;
+            else if (a == "--resume")
+                resume = true;
             else if (a == "--help" || a == "-h") {
                 std::cout << usage;
                 return 0;
@@ -99,6 +108,7 @@ int main(int argc, char** argv) {
 
     std::signal(SIGTERM, on_signal);
     std::signal(SIGINT, on_signal);
+    std::signal(SIGUSR1, on_suspend);
 
     dem::proto::JobSpec spec;
     dem::server::PreparedJob job;
@@ -131,7 +141,11 @@ int main(int argc, char** argv) {
 
     try {
         const auto sink = quiet ? dem::server::EventSink{} : dem::server::EventSink{emit};
-        const auto outcome = dem::server::run_job(spec, std::move(job), out_dir, &g_cancel, sink);
+        dem::server::RunOptions options;
+        options.cancel = &g_cancel;
+        options.suspend = &g_suspend;
+        options.resume = resume;
+        const auto outcome = dem::server::run_job(spec, std::move(job), out_dir, options, sink);
         emit({{"event", "end"}, {"summary", outcome.summary}});
         return outcome.exit_code;
     } catch (const std::invalid_argument& e) {

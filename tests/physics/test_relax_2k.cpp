@@ -78,7 +78,7 @@ TEST(Relax2k, ReachesRestLikeThePaper) {
     const proto::JobSpec spec = example_spec();
     server::PreparedJob job = server::prepare_job(spec, example_dir, {}, 0);
     const std::string out = temp_dir("relax2k");
-    const server::JobOutcome r = server::run_job(spec, std::move(job), out, nullptr, {});
+    const server::JobOutcome r = server::run_job(spec, std::move(job), out, {}, {});
     const auto& s = r.summary;
     std::cout << "relax 2k: " << s.dump(2) << "\n";
     ASSERT_EQ(r.relaxation.reason, engine::StopReason::converged) << r.relaxation.message;

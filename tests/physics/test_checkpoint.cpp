@@ -1,0 +1,173 @@
+// Checkpoints: a run saved and restored mid-way continues bit for bit as the uninterrupted run,
+// in the engine, and through dem-worker killed with SIGKILL and restarted with --resume.
+#include "proto/job_spec.hpp"
+#include "server/h5_file.hpp"
+#include "server/job_setup.hpp"
+
+#include <gtest/gtest.h>
+#include <nlohmann/json.hpp>
+
+#include <chrono>
+#include <csignal>
+#include <cstdlib>
+#include <filesystem>
+#include <fstream>
+#include <sstream>
+#include <thread>
+
+#include <sys/wait.h>
+#include <unistd.h>
+
+using namespace dem;
+namespace fs = std::filesystem;
+
+namespace {
+
+const std::string example_dir = std::string(DEM_SOURCE_DIR) + "/examples/cylinder-2k";
+
+proto::JobSpec example_spec() {
+    std::ifstream f(example_dir + "/spec.json");
+    std::ostringstream s;
+    s << f.rdbuf();
+    return proto::parse_job_spec_text(s.str());
+}
+
+std::vector<double> positions_by_id(const engine::Simulation& sim) {
+    const auto& p = sim.particles();
+    std::vector<double> x(3 * p.n_owned);
+    for (std::size_t i = 0; i < p.n_owned; ++i)
+        for (int k = 0; k < 3; ++k)
+            x[3 * static_cast<std::size_t>(p.id[i]) + k] = p.position[i][k];
+    return x;
+}
+
+// Runs dem-worker to the end; returns its exit status.
+int run_worker(const std::vector<std::string>& args, pid_t* pid_out = nullptr,
+               bool wait_for_it = true) {
+    const pid_t pid = fork();
+    if (pid == 0) {
+        std::vector<char*> argv;
+        std::string bin = DEM_WORKER;
+        argv.push_back(bin.data());
+        std::vector<std::string> copy = args;
+        for (auto& a : copy)
+            argv.push_back(a.data());
+        argv.push_back(nullptr);
+        std::freopen("/dev/null", "w", stdout);
+        execv(bin.c_str(), argv.data());
+        _exit(127);
+    }
+    if (pid_out)
+        *pid_out = pid;
+    if (!wait_for_it)
+        return -1;
+    int status = 0;
+    waitpid(pid, &status, 0);
+    return WIFEXITED(status) ? WEXITSTATUS(status) : -WTERMSIG(status);
+}
+
+std::string write_spec(const std::string& dir, const proto::JobSpec& spec) {
+    fs::create_directories(dir);
+    const std::string path = dir + "/spec.json";
+    std::ofstream(path) << proto::to_json(spec).dump(2);
+    return path;
+}
+
+} // namespace
+
+TEST(Checkpoint, EngineStateRestoresBitForBit) {
+    proto::JobSpec spec = example_spec();
+    server::PreparedJob job = server::prepare_job(spec, example_dir, {}, 0);
+    engine::Simulation a(job.particles, job.config);
+    for (int s = 0; s < 1500; ++s)
+        a.step();
+    std::stringstream saved;
+    a.save_state(saved);
+    for (int s = 0; s < 1500; ++s)
+        a.step();
+
+    // A new simulation from the same setup, then the saved state.
+    engine::Simulation b(job.particles, job.config);
+    b.restore_state(saved);
+    EXPECT_EQ(b.step_count(), 1500);
+    for (int s = 0; s < 1500; ++s)
+        b.step();
+    EXPECT_EQ(positions_by_id(a), positions_by_id(b));
+    EXPECT_GT(a.neighbours().builds, 10) << "the test must cross rebuilds";
+}
+
+TEST(Checkpoint, CorruptStateIsRejected) {
+    proto::JobSpec spec = example_spec();
+    server::PreparedJob job = server::prepare_job(spec, example_dir, {}, 1);
+    engine::Simulation a(job.particles, job.config);
+    std::stringstream saved;
+    a.save_state(saved);
+    std::string bytes = saved.str();
+    std::stringstream truncated(bytes.substr(0, bytes.size() / 2));
+    EXPECT_THROW(a.restore_state(truncated), std::runtime_error);
+    std::stringstream garbage(std::string(1000, 'x'));
+    EXPECT_THROW(a.restore_state(garbage), std::runtime_error);
+}
+
+TEST(Checkpoint, WorkerKilledAndResumedGivesTheSameResult) {
+    const std::string root =
+        (fs::temp_directory_path() / ("dem-ckpt-" + std::to_string(getpid()))).string();
+    fs::remove_all(root);
+    proto::JobSpec spec = example_spec();
+    spec.packing.path = example_dir + "/cylinder-2k.txt";
+    spec.run.stop.reset();
+    spec.run.max_steps = 12000;
+    spec.run.checkpoint_every_seconds = 0.05;
+    spec.run.threads = 1;
+    const std::string spec_path = write_spec(root, spec);
+
+    ASSERT_EQ(run_worker({"--spec", spec_path, "--out", root + "/straight"}), 0);
+
+    // Start, wait for a checkpoint, kill -9, resume.
+    pid_t pid = 0;
+    run_worker({"--spec", spec_path, "--out", root + "/killed"}, &pid, false);
+    const std::string ckpt = root + "/killed/checkpoint.bin";
+    for (int i = 0; i < 600 && !fs::exists(ckpt); ++i)
+        std::this_thread::sleep_for(std::chrono::milliseconds(10));
+    std::this_thread::sleep_for(std::chrono::milliseconds(200));
+    kill(pid, SIGKILL);
+    int status = 0;
+    waitpid(pid, &status, 0);
+    ASSERT_TRUE(fs::exists(ckpt)) << "no checkpoint was written";
+    ASSERT_TRUE(WIFSIGNALED(status)) << "the worker finished before it could be killed";
+    EXPECT_FALSE(fs::exists(root + "/killed/result.h5"));
+    ASSERT_EQ(run_worker({"--spec", spec_path, "--out", root + "/killed", "--resume"}), 0);
+
+    auto a = server::H5File::open_read(root + "/straight/result.h5");
+    auto b = server::H5File::open_read(root + "/killed/result.h5");
+    EXPECT_EQ(a.read_doubles("/particles/final/position"),
+              b.read_doubles("/particles/final/position"));
+    EXPECT_EQ(a.read_doubles("/particles/final/velocity"),
+              b.read_doubles("/particles/final/velocity"));
+    EXPECT_EQ(a.read_doubles("/series/kinetic_energy"), b.read_doubles("/series/kinetic_energy"));
+    EXPECT_FALSE(fs::exists(ckpt)) << "the checkpoint is removed once the results exist";
+    fs::remove_all(root);
+}
+
+TEST(Checkpoint, SuspendWritesACheckpointAndExits6) {
+    const std::string root =
+        (fs::temp_directory_path() / ("dem-susp-" + std::to_string(getpid()))).string();
+    fs::remove_all(root);
+    proto::JobSpec spec = example_spec();
+    spec.packing.path = example_dir + "/cylinder-2k.txt";
+    spec.run.stop.reset();
+    spec.run.max_steps = 200000;
+    spec.run.threads = 1;
+    const std::string spec_path = write_spec(root, spec);
+    pid_t pid = 0;
+    run_worker({"--spec", spec_path, "--out", root + "/out"}, &pid, false);
+    std::this_thread::sleep_for(std::chrono::milliseconds(500));
+    kill(pid, SIGUSR1);
+    int status = 0;
+    waitpid(pid, &status, 0);
+    ASSERT_TRUE(WIFEXITED(status));
+    EXPECT_EQ(WEXITSTATUS(status), 6);
+    EXPECT_TRUE(fs::exists(root + "/out/checkpoint.bin"));
+    EXPECT_FALSE(fs::exists(root + "/out/result.h5"));
+    fs::remove_all(root);
+}
