@@ -1,3 +1,8 @@
 dem_test(test_job_spec unit SOURCES test_job_spec.cpp LIBS dem::proto)
 dem_test(test_packing_text unit SOURCES test_packing_text.cpp LIBS dem::proto)
 dem_test(test_h5_file unit SOURCES test_h5_file.cpp LIBS dem::h5)
+dem_test(test_neighbour_list unit SOURCES test_neighbour_list.cpp LIBS dem::engine)
+dem_test(test_contact_law unit SOURCES test_contact_law.cpp LIBS dem::engine)
+dem_test(test_worker_cli unit SOURCES test_worker_cli.cpp LIBS nlohmann_json::nlohmann_json)
+target_compile_definitions(test_worker_cli PRIVATE DEM_WORKER="$<TARGET_FILE:dem-worker>")
+add_dependencies(test_worker_cli dem-worker)

@@ -1,0 +1,222 @@
+// dem-worker as a program: exit codes, what it writes (and does not write) for each way a run
+// can end, and the errors it gives for bad input.
+#include <gtest/gtest.h>
+#include <nlohmann/json.hpp>
+
+#include <chrono>
+#include <csignal>
+#include <cstdlib>
+#include <filesystem>
+#include <fstream>
+#include <sstream>
+#include <thread>
+
+#include <sys/wait.h>
+#include <unistd.h>
+
+namespace fs = std::filesystem;
+using nlohmann::json;
+
+namespace {
+
+class WorkerCli : public ::testing::Test {
+protected:
+    void SetUp() override {
+        dir_ = fs::temp_directory_path() /
+               ("dem-cli-" + std::to_string(getpid()) + "-" +
+                ::testing::UnitTest::GetInstance()->current_test_info()->name());
+        fs::remove_all(dir_);
+        fs::create_directories(dir_);
+    }
+    void TearDown() override { fs::remove_all(dir_); }
+
+    // A small column of spheres on a 3 x 3 grid in a cylinder of radius 2.5, 4 layers.
+    static std::string column_text() {
+        std::ostringstream s;
+        s << "# x y z d\n";
+        for (int k = 0; k < 4; ++k)
+            for (int i = -1; i <= 1; ++i)
+                for (int j = -1; j <= 1; ++j)
+                    s << i * 1.01 << ' ' << j * 1.01 << ' ' << 0.5 + 1.01 * k << " 1.0\n";
+        return s.str();
+    }
+
+    static json base_spec() {
+        return json{{"name", "cli"},
+                    {"packing", {{"text", column_text()}}},
+                    {"container", {{"type", "cylinder"}, {"radius", 2.5}, {"center", {0, 0}}}},
+                    {"fixed", {{"boundary_distance", 0.0}}},
+                    {"run", {{"dt", 1e-3}, {"max_steps", 3000}, {"threads", 1}}}};
+    }
+
+    struct Result {
+        int code = -1;
+        std::vector<json> events;
+        std::string err;
+    };
+
+    Result run(const json& spec, const std::vector<std::string>& extra = {}) {
+        const fs::path spec_path = dir_ / "spec.json";
+        std::ofstream(spec_path) << spec.dump();
+        std::string cmd = std::string(DEM_WORKER) + " --spec " + spec_path.string() + " --out " +
+                          (dir_ / "out").string();
+        for (const auto& e : extra)
+            cmd += " " + e;
+        cmd += " > " + (dir_ / "stdout").string() + " 2> " + (dir_ / "stderr").string();
+        const int status = std::system(cmd.c_str());
+        return collect(WIFEXITED(status) ? WEXITSTATUS(status) : -1);
+    }
+
+    Result collect(int code) {
+        Result r;
+        r.code = code;
+        std::ifstream out(dir_ / "stdout");
+        for (std::string line; std::getline(out, line);)
+            r.events.push_back(json::parse(line));
+        std::ifstream err(dir_ / "stderr");
+        std::ostringstream e;
+        e << err.rdbuf();
+        r.err = e.str();
+        return r;
+    }
+
+    json summary() const {
+        std::ifstream f(dir_ / "out" / "summary.json");
+        return json::parse(f);
+    }
+    bool exists(const std::string& name) const { return fs::exists(dir_ / "out" / name); }
+
+    fs::path dir_;
+};
+
+} // namespace
+
+TEST_F(WorkerCli, ConvergesAndWritesEverything) {
+    json spec = base_spec();
+    spec["run"]["max_steps"] = 200000;
+    const Result r = run(spec);
+    ASSERT_EQ(r.code, 0) << r.err;
+    EXPECT_TRUE(exists("result.h5"));
+    EXPECT_TRUE(exists("log.txt"));
+    EXPECT_EQ(summary()["stop_reason"], "converged");
+    EXPECT_LT(summary()["kinetic_energy_per_sphere"].get<double>(), 1e-8);
+    EXPECT_EQ(r.events.front()["event"], "start");
+    EXPECT_EQ(r.events.back()["event"], "end");
+    bool progress = false;
+    for (const auto& e : r.events)
+        progress = progress || (e["event"] == "progress" && e.contains("eta_seconds"));
+    EXPECT_TRUE(progress);
+}
+
+TEST_F(WorkerCli, ExactStepCountWithoutStopRule) {
+    json spec = base_spec();
+    spec["run"]["stop"] = nullptr;
+    spec["run"]["max_steps"] = 1234;
+    const Result r = run(spec);
+    ASSERT_EQ(r.code, 0) << r.err;
+    EXPECT_EQ(summary()["steps"], 1234);
+    EXPECT_EQ(summary()["stop_reason"], "max_steps");
+}
+
+TEST_F(WorkerCli, StepCapBeforeTheStopRuleIsExit3WithResults) {
+    json spec = base_spec();
+    spec["run"]["max_steps"] = 500;
+    const Result r = run(spec);
+    EXPECT_EQ(r.code, 3);
+    EXPECT_TRUE(exists("result.h5"));
+    EXPECT_EQ(summary()["stop_reason"], "max_steps");
+    EXPECT_EQ(summary()["steps"], 500);
+}
+
+TEST_F(WorkerCli, WallClockCapIsExit3) {
+    json spec = base_spec();
+    spec["run"]["max_steps"] = 100000000;
+    spec["run"]["max_wall_seconds"] = 0.3;
+    spec["run"]["stop"] = {{"kinetic_energy_per_sphere", 1e-30}};
+    const Result r = run(spec);
+    EXPECT_EQ(r.code, 3);
+    EXPECT_EQ(summary()["stop_reason"], "max_wall_seconds");
+    EXPECT_TRUE(exists("result.h5"));
+}
+
+TEST_F(WorkerCli, SigtermCancelsAndKeepsResults) {
+    json spec = base_spec();
+    spec["run"]["max_steps"] = 100000000;
+    spec["run"]["stop"] = nullptr;
+    std::ofstream(dir_ / "spec.json") << spec.dump();
+    const pid_t pid = fork();
+    if (pid == 0) {
+        std::freopen((dir_ / "stdout").c_str(), "w", stdout);
+        execl(DEM_WORKER, DEM_WORKER, "--spec", (dir_ / "spec.json").c_str(), "--out",
+              (dir_ / "out").c_str(), static_cast<char*>(nullptr));
+        _exit(127);
+    }
+    std::this_thread::sleep_for(std::chrono::milliseconds(400));
+    kill(pid, SIGTERM);
+    int status = 0;
+    waitpid(pid, &status, 0);
+    ASSERT_TRUE(WIFEXITED(status));
+    EXPECT_EQ(WEXITSTATUS(status), 4);
+    EXPECT_EQ(summary()["stop_reason"], "cancelled");
+    EXPECT_TRUE(exists("result.h5"));
+}
+
+TEST_F(WorkerCli, BlowUpIsDetectedAndNotWrittenAsResults) {
+    json spec = base_spec();
+    spec["run"]["dt"] = 0.2; // far beyond the contact time
+    spec["model"] = {{"gravity", {0, 0, -50}}};
+    const Result r = run(spec);
+    EXPECT_EQ(r.code, 5) << r.err;
+    EXPECT_FALSE(exists("result.h5"));
+    EXPECT_EQ(summary()["stop_reason"], "blow_up");
+    EXPECT_EQ(summary()["error"]["code"], "blow_up");
+}
+
+TEST_F(WorkerCli, BadInputWritesNothing) {
+    struct Case {
+        std::string what;
+        json spec;
+        std::string expect; // in the error message
+    };
+    std::vector<Case> cases;
+    json s = base_spec();
+    s["model"] = {{"kN", 1e5}};
+    cases.push_back({"unknown field", s, "model.kN"});
+    s = base_spec();
+    s["packing"] = {{"text", "0 0 0.5 1\n1 1 abc 1\n"}};
+    cases.push_back({"bad number", s, "line 2"});
+    s = base_spec();
+    s["packing"] = {{"text", "0 0 0.5 1\n0 0 0.5 1\n"}};
+    cases.push_back({"coincident centres", s, "apart"});
+    s = base_spec();
+    s["packing"] = {{"path", "no-such-file.txt"}};
+    cases.push_back({"missing file", s, "no-such-file.txt"});
+    s = base_spec();
+    s["fixed"] = {{"indices", {1000}}};
+    cases.push_back({"fixed index out of range", s, "fixed.indices"});
+    for (const auto& c : cases) {
+        fs::remove_all(dir_ / "out");
+        const Result r = run(c.spec);
+        EXPECT_EQ(r.code, 2) << c.what;
+        EXPECT_FALSE(fs::exists(dir_ / "out")) << c.what << ": nothing may be written";
+        ASSERT_FALSE(r.events.empty()) << c.what;
+        EXPECT_EQ(r.events.back()["event"], "error") << c.what;
+        EXPECT_NE(r.events.back()["message"].get<std::string>().find(c.expect), std::string::npos)
+            << c.what << ": " << r.events.back()["message"];
+    }
+}
+
+TEST_F(WorkerCli, SphereLimitIsItsOwnError) {
+    const Result r = run(base_spec(), {"--max-spheres", "10"});
+    EXPECT_EQ(r.code, 2);
+    ASSERT_FALSE(r.events.empty());
+    EXPECT_NE(r.events.back()["message"].get<std::string>().find("max_spheres"), std::string::npos)
+        << r.events.back()["message"];
+    EXPECT_FALSE(fs::exists(dir_ / "out"));
+}
+
+TEST_F(WorkerCli, UnknownOptionIsExit2) {
+    const Result r = run(base_spec(), {"--frobnicate"});
+    EXPECT_EQ(r.code, 2);
+    EXPECT_NE(r.err.find("--frobnicate"), std::string::npos);
+}
