@@ -2,6 +2,8 @@
 
 #include "engine/parallel.hpp"
 
+#include <omp.h>
+
 #include <algorithm>
 #include <cmath>
 #include <limits>
@@ -179,6 +181,48 @@ Vec3 lookup(const std::vector<std::pair<std::uint64_t, Vec3>>& h, std::uint64_t 
     return it != h.end() && it->first == key ? it->second : Vec3{};
 }
 
+// The springs of the pairs in contact, indexed by the global id of the pair's first sphere.
+class PairHistory {
+public:
+    PairHistory(const Particles& p, const std::vector<std::uint32_t>& first,
+                const std::vector<std::uint32_t>& second, const std::vector<Vec3>& shear) {
+        std::int64_t max_id = -1;
+        for (std::size_t i = 0; i < p.n_owned; ++i)
+            max_id = std::max(max_id, p.id[i]);
+        start_.assign(static_cast<std::size_t>(max_id + 2), 0);
+        auto active = [&](std::size_t k) {
+            return shear[k].x != 0 || shear[k].y != 0 || shear[k].z != 0;
+        };
+        for (std::size_t k = 0; k < first.size(); ++k)
+            if (active(k))
+                ++start_[static_cast<std::size_t>(p.id[first[k]]) + 1];
+        std::partial_sum(start_.begin(), start_.end(), start_.begin());
+        other_.resize(start_.back());
+        shear_.resize(start_.back());
+        std::vector<std::uint32_t> fill(start_.begin(), start_.end() - 1);
+        for (std::size_t k = 0; k < first.size(); ++k)
+            if (active(k)) {
+                const std::uint32_t slot = fill[static_cast<std::size_t>(p.id[first[k]])]++;
+                other_[slot] = p.id[second[k]];
+                shear_[slot] = shear[k];
+            }
+    }
+    Vec3 find(std::int64_t a, std::int64_t b) const {
+        const auto ia = static_cast<std::size_t>(a);
+        if (ia + 1 >= start_.size())
+            return {};
+        for (std::uint32_t s = start_[ia]; s < start_[ia + 1]; ++s)
+            if (other_[s] == b)
+                return shear_[s];
+        return {};
+    }
+
+private:
+    std::vector<std::uint32_t> start_;
+    std::vector<std::int64_t> other_;
+    std::vector<Vec3> shear_;
+};
+
 } // namespace
 
 double interaction_range(const Particles& p, double skin) {
@@ -218,10 +262,7 @@ void rebuild_neighbours(Particles& p, const Domain& domain, const std::vector<Wa
         throw std::invalid_argument("too many spheres for one process");
 
     // Remember the springs by global ids: the local indices change below.
-    std::vector<std::uint64_t> old_keys(nl.first.size());
-    for (std::size_t k = 0; k < nl.first.size(); ++k)
-        old_keys[k] = pair_key(p.id[nl.first[k]], p.id[nl.second[k]]);
-    const auto pair_history = saved_history(old_keys, nl.shear);
+    const PairHistory pair_history(p, nl.first, nl.second, nl.shear);
     std::vector<std::uint64_t> old_wall_keys(nl.wall_sphere.size());
     for (std::size_t k = 0; k < nl.wall_sphere.size(); ++k)
         old_wall_keys[k] = pair_key(p.id[nl.wall_sphere[k]], nl.wall_index[k]);
@@ -238,74 +279,93 @@ void rebuild_neighbours(Particles& p, const Domain& domain, const std::vector<Wa
     const std::size_t n_owned = p.n_owned;
     const CellGrid grid = make_grid(p.position, p.size(), range);
 
-    // Pass 1 counts each owned sphere's pairs, pass 2 writes them at its prefix offset: the list
-    // comes out in the same order whatever the number of threads.
+    // Only mobile spheres search: a pair of two fixed spheres is never listed. A mobile-fixed
+    // pair is listed by its mobile sphere, a mobile-mobile pair by the one with the lower id, so
+    // `first` is always mobile and owned and each pair's orientation is the same at every build.
     auto for_each_partner = [&](std::size_t i, auto&& emit) {
         const Vec3 xi = p.position[i];
+        const double ri = p.radius[i];
+        const std::int64_t id_i = p.id[i];
         const int cx = grid.coord(xi.x, 0), cy = grid.coord(xi.y, 1), cz = grid.coord(xi.z, 2);
+        const int x0 = std::max(cx - 1, 0), x1 = std::min(cx + 1, grid.dims[0] - 1);
         for (int z = std::max(cz - 1, 0); z <= std::min(cz + 1, grid.dims[2] - 1); ++z)
-            for (int y = std::max(cy - 1, 0); y <= std::min(cy + 1, grid.dims[1] - 1); ++y)
-                for (int x = std::max(cx - 1, 0); x <= std::min(cx + 1, grid.dims[0] - 1); ++x) {
-                    const std::size_t c =
-                        (static_cast<std::size_t>(z) * static_cast<std::size_t>(grid.dims[1]) +
-                         static_cast<std::size_t>(y)) *
-                            static_cast<std::size_t>(grid.dims[0]) +
-                        static_cast<std::size_t>(x);
-                    for (std::uint32_t s = grid.start[c]; s < grid.start[c + 1]; ++s) {
-                        const std::uint32_t j = grid.items[s];
-                        const std::size_t o = p.owner_of(j);
-                        if (o == i || p.id[i] >= p.id[o] || (p.fixed[i] && p.fixed[j]))
-                            continue;
-                        const double cut = p.radius[i] + p.radius[j] + skin;
-                        if (norm2(xi - p.position[j]) < cut * cut)
-                            emit(j);
-                    }
+            for (int y = std::max(cy - 1, 0); y <= std::min(cy + 1, grid.dims[1] - 1); ++y) {
+                const std::size_t row =
+                    (static_cast<std::size_t>(z) * static_cast<std::size_t>(grid.dims[1]) +
+                     static_cast<std::size_t>(y)) *
+                    static_cast<std::size_t>(grid.dims[0]);
+                // Cells x0..x1 of a row are contiguous in the item array.
+                const std::uint32_t s0 = grid.start[row + static_cast<std::size_t>(x0)];
+                const std::uint32_t s1 = grid.start[row + static_cast<std::size_t>(x1) + 1];
+                for (std::uint32_t s = s0; s < s1; ++s) {
+                    const std::uint32_t j = grid.items[s];
+                    const std::size_t o = p.owner_of(j);
+                    if (o == i || (!p.fixed[j] && id_i >= p.id[o]))
+                        continue;
+                    const double cut = ri + p.radius[j] + skin;
+                    if (norm2(xi - p.position[j]) < cut * cut)
+                        emit(j);
                 }
+            }
     };
+    // One pass; each thread fills its own buffer for a contiguous range of spheres, and the
+    // buffers are joined in range order: the list is the same whatever the number of threads.
     const std::ptrdiff_t n = static_cast<std::ptrdiff_t>(n_owned);
-    std::vector<std::uint32_t> offset(n_owned + 1, 0);
-#pragma omp parallel for schedule(static) if (n > parallel_threshold)
-    for (std::ptrdiff_t i = 0; i < n; ++i) {
-        std::uint32_t c = 0;
-        for_each_partner(static_cast<std::size_t>(i), [&](std::uint32_t) { ++c; });
-        offset[i + 1] = c;
+    const int max_threads = n > parallel_threshold ? omp_get_max_threads() : 1;
+    if (nl.scratch.size() < static_cast<std::size_t>(max_threads))
+        nl.scratch.resize(static_cast<std::size_t>(max_threads));
+    int used_threads = 1;
+#pragma omp parallel num_threads(max_threads) if (max_threads > 1)
+    {
+        const int t = omp_get_thread_num(), nt = omp_get_num_threads();
+#pragma omp single
+        used_threads = nt;
+        auto& buf = nl.scratch[static_cast<std::size_t>(t)];
+        buf.clear();
+        const std::ptrdiff_t lo = n * t / nt, hi = n * (t + 1) / nt;
+        for (std::ptrdiff_t i = lo; i < hi; ++i) {
+            if (p.fixed[i])
+                continue;
+            for_each_partner(static_cast<std::size_t>(i), [&](std::uint32_t j) {
+                buf.push_back(static_cast<std::uint32_t>(i));
+                buf.push_back(j);
+            });
+        }
     }
-    std::partial_sum(offset.begin(), offset.end(), offset.begin());
-    const std::size_t n_pairs = offset[n_owned];
+    std::size_t n_pairs = 0;
+    for (int t = 0; t < used_threads; ++t)
+        n_pairs += nl.scratch[static_cast<std::size_t>(t)].size() / 2;
     nl.first.resize(n_pairs);
     nl.second.resize(n_pairs);
-#pragma omp parallel for schedule(static) if (n > parallel_threshold)
-    for (std::ptrdiff_t i = 0; i < n; ++i) {
-        std::uint32_t k = offset[i];
-        for_each_partner(static_cast<std::size_t>(i), [&](std::uint32_t j) {
-            nl.first[k] = static_cast<std::uint32_t>(i);
-            nl.second[k] = j;
-            ++k;
-        });
+    for (int t = 0, k = 0; t < used_threads; ++t) {
+        const auto& buf = nl.scratch[static_cast<std::size_t>(t)];
+        for (std::size_t q = 0; q < buf.size(); q += 2, ++k) {
+            nl.first[static_cast<std::size_t>(k)] = buf[q];
+            nl.second[static_cast<std::size_t>(k)] = buf[q + 1];
+        }
     }
 
     nl.shear.resize(n_pairs);
     const std::ptrdiff_t np = static_cast<std::ptrdiff_t>(n_pairs);
 #pragma omp parallel for schedule(static) if (np > parallel_threshold)
     for (std::ptrdiff_t k = 0; k < np; ++k)
-        nl.shear[k] = lookup(pair_history, pair_key(p.id[nl.first[k]], p.id[nl.second[k]]));
-    nl.pair_force.assign(n_pairs, Vec3{});
-    nl.pair_n_x_ft.assign(n_pairs, Vec3{});
-
-    // Incidence rows: each owned sphere's pairs, in pair order.
+        nl.shear[k] = pair_history.find(p.id[nl.first[k]], p.id[nl.second[k]]);
+    // Force slots: each owned sphere's pairs, in pair order.
     nl.row.assign(n_owned + 1, 0);
     for (std::size_t k = 0; k < n_pairs; ++k) {
         ++nl.row[nl.first[k] + 1];
         ++nl.row[p.owner_of(nl.second[k]) + 1];
     }
     std::partial_sum(nl.row.begin(), nl.row.end(), nl.row.begin());
-    nl.entry.resize(2 * n_pairs);
+    nl.slot_first.resize(n_pairs);
+    nl.slot_second.resize(n_pairs);
     std::vector<std::uint32_t> fill(nl.row.begin(), nl.row.end() - 1);
     for (std::size_t k = 0; k < n_pairs; ++k) {
-        const auto code = static_cast<std::uint32_t>(k << 1);
-        nl.entry[fill[nl.first[k]]++] = code;
-        nl.entry[fill[p.owner_of(nl.second[k])]++] = code | 1u;
+        nl.slot_first[k] = fill[nl.first[k]]++;
+        nl.slot_second[k] = fill[p.owner_of(nl.second[k])]++;
     }
+    nl.slot_force.assign(2 * n_pairs, Vec3{});
+    nl.slot_torque.assign(2 * n_pairs, Vec3{});
 
     // Sphere-wall pairs of mobile spheres.
     nl.wall_sphere.clear();

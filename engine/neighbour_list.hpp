@@ -2,11 +2,12 @@
 // cell list, with the tangential spring history stored beside each pair and carried across
 // rebuilds (matched by the pair's global ids), and the sphere-wall pairs with their history.
 //
-// Each physical pair appears once, oriented so that `first` is an owned sphere with the lower
-// global id; `second` may be a ghost (periodic image). Pairs of two fixed spheres are left out:
-// they exert no force that matters (neither moves). The force loop writes one result per pair;
-// the incidence rows then let every owned sphere sum its pairs in a fixed order, so the forces are
-// bit-identical for any thread count and Newton's third law holds exactly.
+// Each physical pair appears once; `first` is an owned mobile sphere (the one with the lower
+// global id when both are mobile), `second` may be fixed or a ghost (periodic image). Pairs of
+// two fixed spheres are left out: they exert no force that matters (neither moves). The force loop
+// writes one result per pair; the incidence rows then let every owned sphere sum its pairs in a
+// fixed order, so the forces are bit-identical for any thread count and Newton's third law holds
+// exactly.
 #pragma once
 
 #include "engine/boundaries.hpp"
@@ -26,12 +27,14 @@ struct NeighbourList {
     // Sphere pairs.
     std::vector<std::uint32_t> first, second; // local indices
     std::vector<Vec3> shear;                  // tangential history xi_t, in first's frame
-    std::vector<Vec3> pair_force;             // force on first from second (this step)
-    std::vector<Vec3> pair_n_x_ft;            // n x F_t (torque on a sphere of radius R: -R * it)
 
-    // Incidence rows over owned spheres: entries [row[i], row[i + 1]) are (pair << 1) | role,
-    // role 0 when i is the pair's first, 1 when i (or a ghost of it) is its second.
-    std::vector<std::uint32_t> row, entry;
+    // Force slots: owned sphere i owns slots [row[i], row[i + 1]), one per pair it (or a ghost of
+    // it) takes part in, in pair order. Pair k writes the force and torque on its first sphere
+    // into slot_first[k] and on its second into slot_second[k]; a sphere's total is the sum of
+    // its slots in order.
+    std::vector<std::uint32_t> row;
+    std::vector<std::uint32_t> slot_first, slot_second;
+    std::vector<Vec3> slot_force, slot_torque; // written by the force loop every step
 
     // Sphere-wall pairs, sorted by sphere.
     std::vector<std::uint32_t> wall_sphere; // owned local index
@@ -41,6 +44,8 @@ struct NeighbourList {
     std::vector<Vec3> position_at_build; // owned spheres
     double skin = 0.1;
     std::int64_t builds = 0;
+
+    std::vector<std::vector<std::uint32_t>> scratch; // per-thread pair buffers of the build
 };
 
 // Largest displacement of a mobile owned sphere since the last build exceeds skin / 2.

@@ -6,6 +6,7 @@
 #include <omp.h>
 
 #include <cmath>
+#include <limits>
 #include <sstream>
 #include <utility>
 
@@ -20,6 +21,9 @@ Simulation::Simulation(Particles particles, SimulationConfig config)
             p_.velocity[i] = {};
             p_.angular_velocity[i] = {};
         }
+    min_radius_ = std::numeric_limits<double>::max();
+    for (std::size_t i = 0; i < p_.n_owned; ++i)
+        min_radius_ = std::min(min_radius_, p_.radius[i]);
     rebuild_neighbours(p_, cfg_.domain, cfg_.walls, cfg_.neighbour, nl_);
     compute_forces();
 }
@@ -71,10 +75,13 @@ void Simulation::compute_forces() {
     const std::uint32_t* first = nl_.first.data();
     const std::uint32_t* second = nl_.second.data();
     Vec3* shear = nl_.shear.data();
-    Vec3* pf = nl_.pair_force.data();
-    Vec3* pt = nl_.pair_n_x_ft.data();
+    const std::uint32_t* slot_i = nl_.slot_first.data();
+    const std::uint32_t* slot_j = nl_.slot_second.data();
+    Vec3* sf = nl_.slot_force.data();
+    Vec3* st = nl_.slot_torque.data();
+    const bool need_m_eff = cp.tangential_damping == TangentialDamping::hertzian;
 
-    // 1. Each pair once: its force and the torque direction, into the pair's own slots.
+    // 1. Each pair once: force and torque on both spheres, into the spheres' slots.
     double worst = 0;
     const std::ptrdiff_t n_pairs = static_cast<std::ptrdiff_t>(nl_.first.size());
 #pragma omp parallel for schedule(static) reduction(max : worst) if (n_pairs > parallel_threshold)
@@ -83,30 +90,33 @@ void Simulation::compute_forces() {
         const Vec3 d = x[i] - x[j];
         const double r2 = norm2(d);
         const double sum_r = rad[i] + rad[j];
+        const std::uint32_t a = slot_i[k], b = slot_j[k];
         if (!(r2 < sum_r * sum_r)) {
             shear[k] = Vec3{};
-            pf[k] = Vec3{};
-            pt[k] = Vec3{};
+            sf[a] = sf[b] = st[a] = st[b] = Vec3{};
             continue;
         }
         const double r = std::sqrt(r2);
-        const Vec3 n = (1.0 / r) * d;
+        const double inv_r = 1.0 / r;
+        const Vec3 n = inv_r * d;
         const double xi = sum_r - r;
-        worst = std::max(worst, xi / sum_r);
-        // A fixed sphere is an infinite mass, as a wall is.
-        const double m_eff = fixed[i]   ? mass[j]
-                             : fixed[j] ? mass[i]
-                                        : mass[i] * mass[j] / (mass[i] + mass[j]);
+        worst = std::max(worst, xi);
+        // A fixed sphere is an infinite mass, as a wall is. (The first sphere is never fixed.)
+        const double m_eff =
+            need_m_eff ? (fixed[j] ? mass[i] : mass[i] * mass[j] / (mass[i] + mass[j])) : 0.0;
         const Vec3 v_rel = v[i] - v[j] - cross(rad[i] * w[i] + rad[j] * w[j], n);
         const ContactForce c = contact_force(cp, n, xi, v_rel, m_eff, dt, shear[k]);
-        pf[k] = c.force;
-        pt[k] = c.n_x_ft;
+        sf[a] = c.force;
+        sf[b] = -c.force;
+        st[a] = -rad[i] * c.n_x_ft;
+        st[b] = -rad[j] * c.n_x_ft;
     }
+    // Overlaps are compared with the smallest sum of radii (a bound; exact for monodisperse).
+    worst /= 2 * min_radius_;
 
     // 2. Every owned sphere sums its pairs in a fixed order: the same bits for any thread count.
     const Vec3 g = cfg_.gravity;
     const std::uint32_t* row = nl_.row.data();
-    const std::uint32_t* entry = nl_.entry.data();
     Vec3* f = p_.force.data();
     Vec3* t = p_.torque.data();
     const std::ptrdiff_t n = static_cast<std::ptrdiff_t>(p_.n_owned);
@@ -115,13 +125,8 @@ void Simulation::compute_forces() {
         Vec3 fi = mass[i] * g;
         Vec3 ti{};
         for (std::uint32_t s = row[i]; s < row[i + 1]; ++s) {
-            const std::uint32_t e = entry[s];
-            const std::uint32_t k = e >> 1;
-            if (e & 1u)
-                fi -= pf[k];
-            else
-                fi += pf[k];
-            ti -= rad[i] * pt[k];
+            fi += sf[s];
+            ti += st[s];
         }
         f[i] = fi;
         t[i] = ti;
@@ -238,7 +243,8 @@ void Simulation::save_state(std::ostream& out) const {
     put_vec(out, nl_.second);
     put_vec(out, nl_.shear);
     put_vec(out, nl_.row);
-    put_vec(out, nl_.entry);
+    put_vec(out, nl_.slot_first);
+    put_vec(out, nl_.slot_second);
     put_vec(out, nl_.wall_sphere);
     put_vec(out, nl_.wall_index);
     put_vec(out, nl_.wall_shear);
@@ -277,7 +283,8 @@ void Simulation::restore_state(std::istream& in) {
     get_vec(in, nl_.second);
     get_vec(in, nl_.shear);
     get_vec(in, nl_.row);
-    get_vec(in, nl_.entry);
+    get_vec(in, nl_.slot_first);
+    get_vec(in, nl_.slot_second);
     get_vec(in, nl_.wall_sphere);
     get_vec(in, nl_.wall_index);
     get_vec(in, nl_.wall_shear);
@@ -296,17 +303,19 @@ void Simulation::restore_state(std::istream& in) {
     for (std::size_t k = 0; k < nl_.first.size(); ++k)
         if (nl_.first[k] >= p_.n_owned || nl_.second[k] >= n)
             throw std::runtime_error("simulation state inconsistent: pair index");
-    for (std::uint32_t e : nl_.entry)
-        if ((e >> 1) >= nl_.first.size())
-            throw std::runtime_error("simulation state inconsistent: incidence");
+    for (std::size_t k = 0; k < nl_.first.size(); ++k)
+        if (nl_.slot_first.size() != nl_.first.size() ||
+            nl_.slot_second.size() != nl_.first.size() ||
+            nl_.slot_first[k] >= 2 * nl_.first.size() || nl_.slot_second[k] >= 2 * nl_.first.size())
+            throw std::runtime_error("simulation state inconsistent: force slots");
     for (std::size_t k = 0; k < nl_.wall_sphere.size(); ++k)
         if (nl_.wall_sphere[k] >= p_.n_owned || nl_.wall_index[k] >= cfg_.walls.size())
             throw std::runtime_error("simulation state inconsistent: wall pair");
     for (std::uint32_t o : p_.ghost_owner)
         if (o >= p_.n_owned)
             throw std::runtime_error("simulation state inconsistent: ghost owner");
-    nl_.pair_force.assign(nl_.first.size(), Vec3{});
-    nl_.pair_n_x_ft.assign(nl_.first.size(), Vec3{});
+    nl_.slot_force.assign(2 * nl_.first.size(), Vec3{});
+    nl_.slot_torque.assign(2 * nl_.first.size(), Vec3{});
     blow_up_.clear();
 }
 

@@ -46,7 +46,8 @@ public:
 
     std::int64_t step_count() const noexcept { return step_; }
     double time() const noexcept { return time_; }
-    // Largest overlap at the last force computation, as a fraction of R_i + R_j (or R).
+    // Largest overlap at the last force computation, as a fraction of the smallest R_i + R_j
+    // (of R for a wall).
     double max_overlap_fraction() const noexcept { return max_overlap_; }
     // Empty while the run is sane; else why it blew up (NaN, runaway overlap).
     const std::string& blow_up() const noexcept { return blow_up_; }
@@ -74,6 +75,7 @@ private:
     std::int64_t step_ = 0;
     double time_ = 0;
     double max_overlap_ = 0;
+    double min_radius_ = 1;
     std::string blow_up_;
     bool force_rebuild_ = false;
 };

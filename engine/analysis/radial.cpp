@@ -20,6 +20,7 @@ template <class Bin>
 std::vector<std::int64_t> pair_histogram(const PackingView& packing, const Container& container,
                                          const std::vector<std::uint8_t>& mask, double cutoff,
                                          std::size_t nbins, Bin bin) {
+    check_view(packing, "radial analysis");
     std::vector<std::int64_t> counts(nbins, 0);
     const std::size_t n = packing.size();
     if (n == 0 || nbins == 0 || !(cutoff > 0))
@@ -62,12 +63,11 @@ RadialResult radial_distribution(const PackingView& packing, const Container& co
     const auto nb = static_cast<std::size_t>(bins);
     const double dr = r_max / bins;
     const double inv_dr = bins / r_max;
-    const auto counts =
-        pair_histogram(packing, container, interior.mask, r_max, nb, [&](double d) {
-            // d in ((k) dr, (k + 1) dr] -> k
-            const double k = std::ceil(d * inv_dr) - 1;
-            return static_cast<std::size_t>(std::clamp(k, 0.0, static_cast<double>(nb - 1)));
-        });
+    const auto counts = pair_histogram(packing, container, interior.mask, r_max, nb, [&](double d) {
+        // d in ((k) dr, (k + 1) dr] -> k
+        const double k = std::ceil(d * inv_dr) - 1;
+        return static_cast<std::size_t>(std::clamp(k, 0.0, static_cast<double>(nb - 1)));
+    });
 
     RadialResult out;
     out.n_reference = interior.count;

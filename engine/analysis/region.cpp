@@ -6,8 +6,19 @@
 #include <cmath>
 #include <limits>
 #include <numbers>
+#include <stdexcept>
+#include <string>
 
 namespace dem::engine::analysis {
+
+void check_view(const PackingView& packing, const char* what) {
+    const std::size_t n = packing.position.size();
+    if (packing.radius.size() != n || (!packing.fixed.empty() && packing.fixed.size() != n))
+        throw std::invalid_argument(std::string(what) + ": " + std::to_string(n) +
+                                    " positions but " + std::to_string(packing.radius.size()) +
+                                    " radii and " + std::to_string(packing.fixed.size()) +
+                                    " fixed flags");
+}
 
 double region_volume(const Region& region) {
     if (const auto* c = std::get_if<CylinderRegion>(&region)) {
@@ -52,6 +63,7 @@ std::vector<std::uint8_t> region_mask(const std::vector<Vec3>& position, const R
 
 Region interior_region(const PackingView& packing, const Container& container, double margin,
                        const Vec3& gravity) {
+    check_view(packing, "interior_region");
     const std::vector<Vec3>& x = packing.position;
     if (const auto* cyl = std::get_if<CylinderContainer>(&container)) {
         CylinderRegion r;
@@ -100,6 +112,7 @@ Region interior_region(const PackingView& packing, const Container& container, d
 }
 
 Interior interior(const PackingView& packing, const Region& region) {
+    check_view(packing, "interior");
     Interior in;
     in.region = region;
     in.volume = region_volume(region);

@@ -27,6 +27,10 @@ struct PackingView {
     bool is_fixed(std::size_t i) const noexcept { return !fixed.empty() && fixed[i] != 0; }
 };
 
+// Throws std::invalid_argument unless radius has one entry per position and fixed is empty or
+// has one too (`what` names the caller in the message). Every analysis checks its view so.
+void check_view(const PackingView& packing, const char* what);
+
 // Cylinder along `axis` through `center` (its axis coordinate is ignored): points with distance
 // from the axis < radius and lo <= axis coordinate < hi.
 struct CylinderRegion {
@@ -48,9 +52,9 @@ using Region = std::variant<CylinderRegion, BoxRegion>;
 // The reference spheres of an analysis: the region, its volume, and which centres lie in it.
 struct Interior {
     Region region;
-    double volume = 0;               // of the region (0 when it is empty)
-    std::vector<std::uint8_t> mask;  // 1: centre inside the region
-    std::size_t count = 0;           // spheres with mask 1
+    double volume = 0;              // of the region (0 when it is empty)
+    std::vector<std::uint8_t> mask; // 1: centre inside the region
+    std::size_t count = 0;          // spheres with mask 1
 };
 
 // Volume of a region; 0 when it is empty (hi <= lo, radius <= 0).

@@ -1,5 +1,5 @@
 // The neighbour list against a brute-force search, with and without periodic images, and its
-// invariants: each pair once, oriented by global id, no fixed-fixed pairs, springs carried over
+// invariants: each pair once, listed by a mobile sphere, no fixed-fixed pairs, springs carried over
 // a rebuild that reorders the spheres.
 #include "engine/neighbour_list.hpp"
 #include "engine/setup.hpp"
@@ -51,8 +51,12 @@ std::set<std::pair<std::int64_t, std::int64_t>> listed_pairs(const Particles& p,
     for (std::size_t k = 0; k < nl.first.size(); ++k) {
         const std::int64_t a = p.id[nl.first[k]], b = p.id[nl.second[k]];
         EXPECT_LT(nl.first[k], p.n_owned) << "first must be owned";
-        EXPECT_LT(a, b) << "pairs are oriented by global id";
-        EXPECT_TRUE(out.insert({a, b}).second) << "pair listed twice: " << a << " " << b;
+        EXPECT_FALSE(p.fixed[nl.first[k]]) << "first must be mobile";
+        if (!p.fixed[nl.second[k]]) {
+            EXPECT_LT(a, b) << "mobile pairs are oriented by global id";
+        }
+        EXPECT_TRUE(out.insert({std::min(a, b), std::max(a, b)}).second)
+            << "pair listed twice: " << a << " " << b;
     }
     return out;
 }
@@ -93,7 +97,7 @@ TEST(NeighbourList, MatchesBruteForceWithPeriodicImages) {
     }
 }
 
-TEST(NeighbourList, IncidenceRowsListEveryPairTwice) {
+TEST(NeighbourList, EveryPairHasOneSlotInEachSpheresRow) {
     Particles p = random_spheres(2000, 12, 3, 0.2);
     Domain d;
     d.lo = {0, 0, 0};
@@ -101,16 +105,19 @@ TEST(NeighbourList, IncidenceRowsListEveryPairTwice) {
     d.periodic = {true, true, false};
     NeighbourList nl;
     rebuild_neighbours(p, d, {}, NeighbourSettings{}, nl);
-    std::vector<int> seen(nl.first.size(), 0);
-    for (std::size_t i = 0; i < p.n_owned; ++i)
-        for (std::uint32_t s = nl.row[i]; s < nl.row[i + 1]; ++s) {
-            const std::uint32_t k = nl.entry[s] >> 1;
-            const bool second = nl.entry[s] & 1u;
-            EXPECT_EQ(second ? p.owner_of(nl.second[k]) : nl.first[k], i);
-            seen[k] += second ? 10 : 1;
-        }
-    for (int v : seen)
-        EXPECT_EQ(v, 11);
+    std::vector<int> used(2 * nl.first.size(), 0);
+    auto in_row = [&](std::uint32_t slot, std::size_t sphere) {
+        return nl.row[sphere] <= slot && slot < nl.row[sphere + 1];
+    };
+    for (std::size_t k = 0; k < nl.first.size(); ++k) {
+        EXPECT_TRUE(in_row(nl.slot_first[k], nl.first[k]));
+        EXPECT_TRUE(in_row(nl.slot_second[k], p.owner_of(nl.second[k])));
+        ++used[nl.slot_first[k]];
+        ++used[nl.slot_second[k]];
+    }
+    for (int u : used)
+        EXPECT_EQ(u, 1);
+    EXPECT_EQ(nl.row.back(), 2 * nl.first.size());
 }
 
 TEST(NeighbourList, SpringsFollowTheirPairsThroughReordering) {
