@@ -128,7 +128,7 @@ ContactForces contact_forces(const ContactList& contacts, const ContactParams& p
 }
 
 Coordination coordination(const PackingView& packing, const ContactList& contacts,
-                          const std::vector<std::uint8_t>& interior_mask) {
+                          const std::vector<std::uint8_t>& interior_mask, double gap_tolerance) {
     check_view(packing, "coordination");
     check_contacts(contacts, packing.size(), "coordination");
     const std::size_t n = packing.size();
@@ -136,7 +136,7 @@ Coordination coordination(const PackingView& packing, const ContactList& contact
     z.per_sphere.assign(n, 0);
     z.walls.assign(n, 0);
     for (std::size_t c = 0; c < contacts.size(); ++c) {
-        if (!(contacts.overlap[c] > 0))
+        if (!(contacts.overlap[c] > -gap_tolerance))
             continue;
         const auto i = static_cast<std::size_t>(contacts.i[c]);
         if (contacts.is_wall(c)) {

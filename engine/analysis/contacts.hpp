@@ -69,10 +69,11 @@ struct Coordination {
         histogram_interior{};
 };
 
-// Contact numbers from a contact list (only contacts with overlap > 0 count, so a list made
-// with a gap tolerance gives the same numbers as a strict one). `interior_mask` may be empty.
+// Contact numbers from a contact list: contacts with overlap > -gap_tolerance count (default 0:
+// strict overlap, so a list made with a gap tolerance gives the same numbers as a strict one;
+// pass the list's tolerance to count the near contacts too). `interior_mask` may be empty.
 Coordination coordination(const PackingView& packing, const ContactList& contacts,
-                          const std::vector<std::uint8_t>& interior_mask);
+                          const std::vector<std::uint8_t>& interior_mask, double gap_tolerance = 0);
 
 // A contact is "in" a mask when every sphere it touches is (a wall contact: its sphere).
 std::vector<std::uint8_t> contacts_in(const ContactList& contacts,
