@@ -371,6 +371,7 @@ void rebuild_neighbours(Particles& p, const Domain& domain, const std::vector<Wa
     nl.wall_sphere.clear();
     nl.wall_index.clear();
     nl.wall_shear.clear();
+    nl.wall_force.clear();
     for (std::size_t i = 0; i < n_owned; ++i) {
         if (p.fixed[i])
             continue;
@@ -378,6 +379,7 @@ void rebuild_neighbours(Particles& p, const Domain& domain, const std::vector<Wa
             if (wall_gap(walls[w], p.position[i]).distance < p.radius[i] + skin) {
                 nl.wall_sphere.push_back(static_cast<std::uint32_t>(i));
                 nl.wall_index.push_back(static_cast<std::uint32_t>(w));
+                nl.wall_force.push_back(Vec3{});
                 nl.wall_shear.push_back(
                     lookup(wall_history, pair_key(p.id[i], static_cast<std::int64_t>(w))));
             }

@@ -40,6 +40,7 @@ struct NeighbourList {
     std::vector<std::uint32_t> wall_sphere; // owned local index
     std::vector<std::uint32_t> wall_index;  // index into the wall list
     std::vector<Vec3> wall_shear;
+    std::vector<Vec3> wall_force; // force of the wall on the sphere (this step)
 
     std::vector<Vec3> position_at_build; // owned spheres
     double skin = 0.1;

@@ -139,6 +139,7 @@ void Simulation::compute_forces() {
         const double xi = rad[i] - gap.distance;
         if (!(xi > 0)) {
             nl_.wall_shear[k] = Vec3{};
+            nl_.wall_force[k] = Vec3{};
             continue;
         }
         worst = std::max(worst, xi / rad[i]);
@@ -147,6 +148,7 @@ void Simulation::compute_forces() {
             contact_force(cp, gap.normal, xi, v_rel, mass[i], dt, nl_.wall_shear[k]);
         f[i] += c.force;
         t[i] -= rad[i] * c.n_x_ft;
+        nl_.wall_force[k] = c.force;
     }
 
     max_overlap_ = worst;
@@ -288,6 +290,7 @@ void Simulation::restore_state(std::istream& in) {
     get_vec(in, nl_.wall_sphere);
     get_vec(in, nl_.wall_index);
     get_vec(in, nl_.wall_shear);
+    nl_.wall_force.assign(nl_.wall_shear.size(), Vec3{});
     get_vec(in, nl_.position_at_build);
     get(in, nl_.skin);
     get(in, nl_.builds);

@@ -6,9 +6,9 @@ target_link_libraries(dem_h5 PUBLIC HDF5::HDF5)
 
 # dem-worker added below
 
-add_library(dem_worker_lib job_setup.cpp job_runner.cpp)
+add_library(dem_worker_lib job_setup.cpp job_runner.cpp result_analysis.cpp)
 add_library(dem::worker_lib ALIAS dem_worker_lib)
-target_link_libraries(dem_worker_lib PUBLIC dem::engine dem::proto dem::h5)
+target_link_libraries(dem_worker_lib PUBLIC dem::engine dem::analysis dem::proto dem::h5)
 target_compile_definitions(dem_worker_lib PRIVATE DEM_VERSION="${PROJECT_VERSION}")
 
 add_executable(dem-worker worker_main.cpp)

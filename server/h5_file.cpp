@@ -243,7 +243,9 @@ void H5File::write_dataset(const std::string& path, hid_t file_type, hid_t mem_t
     }
 
     const hsize_t dims[2] = {rows, cols};
-    const H5Handle space(H5Screate_simple(rank, dims, nullptr), H5Kind::dataspace);
+    // Rank 0 is a scalar dataset (one element).
+    const H5Handle space(rank == 0 ? H5Screate(H5S_SCALAR) : H5Screate_simple(rank, dims, nullptr),
+                         H5Kind::dataspace);
     if (!space) {
         fail("cannot make the dataspace of", path);
     }
@@ -279,6 +281,15 @@ void H5File::write_dataset(const std::string& path, hid_t file_type, hid_t mem_t
     if (count != 0 && H5Dwrite(dset.get(), mem_type, H5S_ALL, H5S_ALL, H5P_DEFAULT, data) < 0) {
         fail("cannot write dataset", path);
     }
+}
+
+void H5File::write_scalar(const std::string& path, double v) {
+    write_dataset(path, H5T_IEEE_F64LE, H5T_NATIVE_DOUBLE, sizeof(double), &v, 1, 1, 0);
+}
+
+void H5File::write_rows(const std::string& path, const std::int64_t* data, std::size_t rows,
+                        std::size_t cols) {
+    write_dataset(path, H5T_STD_I64LE, H5T_NATIVE_INT64, sizeof(std::int64_t), data, rows, cols, 2);
 }
 
 void H5File::write(const std::string& path, const std::vector<double>& v) {

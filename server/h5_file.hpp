@@ -69,6 +69,9 @@ public:
     // 1-D datasets of shape (v.size()); intermediate groups are created. Throws if the dataset
     // exists. Datasets over 64 KiB are chunked and shuffle+gzip(4) compressed when available.
     void write(const std::string& path, const std::vector<double>& v);
+    void write_scalar(const std::string& path, double v); // a scalar (rank 0) dataset
+    void write_rows(const std::string& path, const std::int64_t* data, std::size_t rows,
+                    std::size_t cols);
     void write(const std::string& path, const std::vector<std::int64_t>& v);
     void write(const std::string& path, const std::vector<std::int32_t>& v);
     void write(const std::string& path, const std::vector<std::uint8_t>& v);

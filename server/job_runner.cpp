@@ -2,6 +2,7 @@
 
 #include "engine/state_io.hpp"
 #include "server/h5_file.hpp"
+#include "server/result_analysis.hpp"
 
 #include <omp.h>
 
@@ -368,6 +369,10 @@ JobOutcome run_job(const proto::JobSpec& spec, PreparedJob job, const std::strin
         summary["error"] = {{"code", "blow_up"}, {"message", r.message}};
 
     if (r.reason != engine::StopReason::blow_up) {
+        const auto t0 = clock::now();
+        const AnalysisResults analysis = analyse(spec.analysis, job, sim, x);
+        summary["analysis"] = analysis.headline();
+        summary["analysis_seconds"] = std::chrono::duration<double>(clock::now() - t0).count();
         const json full_spec = proto::to_json(spec);
         write_file_atomically((fs::path(out_dir) / "result.h5").string(), [&](H5File& h5) {
             std::vector<std::int64_t> ids(n);
@@ -406,7 +411,10 @@ JobOutcome run_job(const proto::JobSpec& spec, PreparedJob job, const std::strin
             h5.write_attribute("/", "length_unit", job.length_unit);
             h5.write_attribute("/", "dt", job.config.dt);
             h5.write_attribute("/", "wall_seconds", r.wall_seconds);
+            analysis.write(h5);
         });
+        write_xdmf((fs::path(out_dir) / "result.xdmf").string(), n,
+                   spec.analysis.contacts ? analysis.contacts.n_pairs : 0, spec.analysis.stress);
     }
     write_json_atomically((fs::path(out_dir) / "summary.json").string(), summary);
     std::error_code ignored;

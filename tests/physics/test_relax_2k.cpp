@@ -7,6 +7,7 @@
 // The bounds below are the issue's: they hold for any correct implementation of this law (the
 // path to rest is chaotic in detail, its statistics are not).
 #include "proto/job_spec.hpp"
+#include "server/h5_file.hpp"
 #include "server/job_runner.hpp"
 #include "server/job_setup.hpp"
 
@@ -89,7 +90,39 @@ TEST(Relax2k, ReachesRestLikeThePaper) {
     EXPECT_GT(z, 4.5);
     EXPECT_LT(z, 6.5);
     EXPECT_LT(s["mean_displacement"].get<double>(), 0.25);
-    EXPECT_TRUE(std::filesystem::exists(out + "/result.h5"));
     EXPECT_TRUE(std::filesystem::exists(out + "/summary.json"));
+    EXPECT_TRUE(std::filesystem::exists(out + "/result.xdmf"));
+
+    // Static balance (issue 3): the mobile spheres' weight rests on the fixed spheres and the
+    // walls, so the vertical force the mobile spheres exert on them is their weight (internal
+    // mobile-mobile forces cancel exactly); the remainder is the sum of the residual net forces.
+    auto h5 = server::H5File::open_read(out + "/result.h5");
+    const auto ci = h5.read_int64("/contacts/i");
+    const auto cj = h5.read_int64("/contacts/j");
+    const auto normal = h5.read_doubles("/contacts/normal");
+    const auto fn = h5.read_doubles("/contacts/normal_force");
+    const auto ft = h5.read_doubles("/contacts/tangential_force");
+    const auto fixed = h5.read_int64("/particles/fixed");
+    double on_support = 0; // z force on fixed spheres and walls from mobile spheres
+    std::size_t mobile = 0;
+    for (auto f : fixed)
+        mobile += f ? 0 : 1;
+    for (std::size_t c = 0; c < ci.size(); ++c) {
+        const double fz = fn[c] * normal[3 * c + 2] + ft[3 * c + 2]; // on sphere i
+        const bool i_fixed = fixed[ci[c]] != 0;
+        if (cj[c] < 0) {
+            if (!i_fixed)
+                on_support -= fz;
+        } else if (!i_fixed && fixed[cj[c]]) {
+            on_support -= fz;
+        } else if (i_fixed && !fixed[cj[c]]) {
+            on_support += fz;
+        }
+    }
+    const double weight = static_cast<double>(mobile); // m g = 1 for d = 1
+    EXPECT_NEAR(-on_support / weight, 1.0, 0.01);
+    const auto mean_force = h5.read_doubles("/series/mean_force");
+    EXPECT_LT(mean_force.back(), 1e-3) << "mean |net force| / m g of the mobile spheres";
+    h5.close();
     std::filesystem::remove_all(out);
 }

@@ -116,7 +116,7 @@ TEST_F(H5FileTest, EmptyDatasets) {
         f.write("/i64", std::vector<std::int64_t>{});
         f.write("/i32", std::vector<std::int32_t>{});
         f.write("/u8", std::vector<std::uint8_t>{});
-        f.write_rows("/contacts/point", nullptr, 0, 3);
+        f.write_rows("/contacts/point", static_cast<const double*>(nullptr), 0, 3);
     }
     H5File f = H5File::open_read(path);
     EXPECT_TRUE(f.read_doubles("/d").empty());
