@@ -1,0 +1,295 @@
+#!/usr/bin/env python3
+"""demd vs LAMMPS on the same packing, same law, same dt and skin, same machine, one invocation.
+
+Sections (all by default; pick with --only):
+  check       100 steps from the same start: largest position difference between the codes
+  throughput  fixed number of steps after a warm-up, LAMMPS 1 and 2 MPI ranks vs demd 1 and 2
+              threads, A B A B alternation, --reps repetitions: wall s, steps/s, mobile
+              particle-steps/s, ratio demd / LAMMPS (median and spread), peak memory
+  scaling     demd on 2k, 36k and periodic replicas of ~300k and ~1M spheres: time per
+              particle-step, memory per sphere, 2-thread efficiency
+  rest        the whole 36k relaxation to the kinetic-energy stop with tangential damping, both
+              codes, same stop rule: wall s, steps, contact number, mean height
+"""
+import argparse
+import json
+import math
+import os
+import re
+import shutil
+import statistics
+import subprocess
+import sys
+import tempfile
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+WORKER = os.path.join(ROOT, "build", "server", "dem-worker")
+DATA36 = os.path.join(ROOT, "examples", "paper-36k", "cylinder-36k.txt")
+DATA2 = os.path.join(ROOT, "examples", "cylinder-2k", "cylinder-2k.txt")
+
+
+def timed(cmd, cwd=None, env=None):
+    """Runs cmd under GNU time; returns (stdout, stderr, peak RSS in KiB)."""
+    r = subprocess.run(["/usr/bin/time", "-v"] + cmd, cwd=cwd, env=env, capture_output=True,
+                       text=True)
+    m = re.search(r"Maximum resident set size \(kbytes\): (\d+)", r.stderr)
+    if r.returncode not in (0, 3):
+        sys.exit("failed (%d): %s\n%s" % (r.returncode, " ".join(cmd), r.stderr[-3000:]))
+    return r.stdout, r.stderr, int(m.group(1)) if m else 0
+
+
+def demd_spec(packing, steps, threads, skin, gamma_t=0.0, damping="viscous", stop=None,
+              container=None, fixed=4.0, sample_every=None):
+    return {
+        "name": "bench",
+        "packing": {"path": packing},
+        "length_unit": 1.0,
+        "monodisperse": True,
+        "model": {"kn": 1e5, "kt_over_kn": 0.4, "mu": 0.4, "gamma_n": 50, "gamma_t": gamma_t,
+                  "tangential_damping": damping},
+        "container": container or {"type": "cylinder", "axis": "z", "center": [0, 0],
+                                   "radius": 15.2, "bottom": 0.0, "walls": False},
+        "fixed": {"boundary_distance": fixed},
+        "run": {"dt": 1e-3, "max_steps": steps, "threads": threads, "skin": skin,
+                "stop": stop, "sample_every": sample_every or steps,
+                "max_wall_seconds": 86400, "checkpoint_every_seconds": 1e9},
+        "analysis": {"contacts": False, "stress": False},
+    }
+
+
+def run_demd(work, spec, warmup):
+    """Returns (seconds for the steps after warm-up, summary, peak KiB, h5 path)."""
+    os.makedirs(work, exist_ok=True)
+    path = os.path.join(work, "spec.json")
+    with open(path, "w") as f:
+        json.dump(spec, f)
+    out = os.path.join(work, "out")
+    shutil.rmtree(out, ignore_errors=True)
+    stdout, _, rss = timed([WORKER, "--spec", path, "--out", out, "--quiet"])
+    summary = json.loads(stdout.strip().splitlines()[-1])["summary"]
+    seconds = summary["wall_seconds"]
+    if warmup:
+        import h5py
+        with h5py.File(os.path.join(out, "result.h5")) as h:
+            steps = list(h["/series/step"][:])
+            wall = h["/series/wall_seconds"][:]
+            seconds = wall[-1] - wall[steps.index(warmup)]
+    return seconds, summary, rss, os.path.join(out, "result.h5")
+
+
+def run_lammps(work, ranks, steps, warmup, skin, gamma_t=0.0, halt=0.0, dump=""):
+    os.makedirs(work, exist_ok=True)
+    cmd = [sys.executable, os.path.join(ROOT, "bench", "lammps_case.py"), DATA36, "--out", work,
+           "--steps", str(steps), "--warmup", str(warmup), "--skin", str(skin),
+           "--gamma-t", str(gamma_t), "--halt", str(halt)]
+    if dump:
+        cmd += ["--dump", dump]
+    subprocess.run(cmd, check=True)
+    env = dict(os.environ, OMP_NUM_THREADS="1")
+    mpi = ["mpirun", "--allow-run-as-root", "--oversubscribe", "-np", str(ranks)] if ranks > 1 \
+        else []
+    _, _, rss = timed(mpi + ["lmp", "-in", "in.relax", "-log", "log.lammps", "-screen", "none"],
+                      cwd=work, env=env)
+    log = open(os.path.join(work, "log.lammps")).read()
+    loops = re.findall(r"Loop time of ([\d.eE+-]+) on \d+ procs for (\d+) steps", log)
+    seconds, nsteps = float(loops[-1][0]), int(loops[-1][1])
+    shares = dict(re.findall(r"^(Pair|Neigh|Comm|Output|Modify|Other)\s*\|.*\|\s*([\d.]+)\s*$",
+                             log, re.M))
+    return seconds, nsteps, rss * ranks, shares, log
+
+
+def spread(v):
+    return "%.3f [%.3f..%.3f]" % (statistics.median(v), min(v), max(v))
+
+
+def section_check(tmp, skin):
+    print("\n== check: positions after 100 steps from the same start (gamma_t = 0)")
+    dump = os.path.join(tmp, "lmp-check", "final.txt")
+    run_lammps(os.path.join(tmp, "lmp-check"), 1, 100, 0, skin, dump=dump)
+    _, _, _, h5 = run_demd(os.path.join(tmp, "demd-check"),
+                           demd_spec(DATA36, 100, 1, skin), 0)
+    import h5py
+    import numpy as np
+    with h5py.File(h5) as f:
+        x = f["/particles/final/position"][:]
+        x0 = f["/particles/initial/position"][:]
+    lam = np.loadtxt(dump, skiprows=9)
+    lam = lam[np.argsort(lam[:, 0])]
+    d = np.linalg.norm(x - lam[:, 1:4], axis=1)
+    moved = np.linalg.norm(x - x0, axis=1)
+    print("largest |x_demd - x_lammps| = %.3e d (mean %.3e d); largest displacement in the "
+          "100 steps %.3f d" % (d.max(), d.mean(), moved.max()))
+    return d.max()
+
+
+def section_throughput(tmp, steps, warmup, reps, skins):
+    print("\n== throughput: 36k paper relaxation, %d steps after %d warm-up, %d reps, "
+          "A B A B" % (steps, warmup, reps))
+    mobile = None
+    rows = {}
+    for skin in skins:
+        for rep in range(reps):
+            for threads in (1, 2):
+                t, nsteps, rss, shares, _ = run_lammps(
+                    os.path.join(tmp, "lmp-%g-%d" % (skin, threads)), threads, steps, warmup, skin)
+                rows.setdefault(("lammps", threads, skin), []).append((t, rss, shares))
+                s, summary, rss2, _ = run_demd(os.path.join(tmp, "demd-%g-%d" % (skin, threads)),
+                                              demd_spec(DATA36, warmup + steps, threads, skin,
+                                                        sample_every=warmup), warmup)
+                mobile = summary["mobile"]
+                rows.setdefault(("demd", threads, skin), []).append((s, rss2, {}))
+                print("  skin %g rep %d: LAMMPS %d rank(s) %.2f s, demd %d thread(s) %.2f s"
+                      % (skin, rep + 1, threads, t, threads, s), flush=True)
+    print("\n| code | ranks/threads | skin | wall s (median) | steps/s | mobile particle-steps/s"
+          " | peak memory MiB |")
+    print("|---|---|---|---|---|---|---|")
+    for (code, th, skin), v in sorted(rows.items()):
+        w = [x[0] for x in v]
+        med = statistics.median(w)
+        print("| %s | %d | %g | %s | %.0f | %.2f M | %.0f |" % (
+            code, th, skin, spread(w), steps / med, steps * mobile / med / 1e6,
+            max(x[1] for x in v) / 1024))
+    print("\n| pairing | skin | demd / LAMMPS speed (median [min..max] over reps) |")
+    print("|---|---|---|")
+    for skin in skins:
+        for th in (1, 2):
+            lam = [x[0] for x in rows[("lammps", th, skin)]]
+            dem = [x[0] for x in rows[("demd", th, skin)]]
+            ratios = [a / b for a, b in zip(lam, dem)]
+            print("| %d thread(s) vs %d rank(s) | %g | %s |" % (th, th, skin, spread(ratios)))
+    for skin in skins:
+        sh = rows[("lammps", 1, skin)][0][2]
+        print("LAMMPS 1 rank, skin %g, time shares %%: %s" % (skin, sh))
+    return rows
+
+
+def replicate_periodic(tmp, copies):
+    """A cube cut from the 36k interior, spheres near its + faces dropped so that copies do not
+    overlap, replicated copies x copies x (copies) times; periodic in x and y, bottom wall."""
+    import numpy as np
+    pts = np.loadtxt(DATA36)[:, :3]
+    side = 16.0
+    lo = np.array([-8.0, -8.0, 6.0])
+    inside = np.all((pts >= lo) & (pts < lo + side - 0.55), axis=1)
+    cube = pts[inside] - lo
+    n_z = max(1, copies // 2)
+    out = []
+    for i in range(copies):
+        for j in range(copies):
+            for k in range(n_z):
+                out.append(cube + side * np.array([i, j, k]) + np.array([0, 0, 0.5]))
+    allp = np.concatenate(out)
+    path = os.path.join(tmp, "periodic-%d.txt" % len(allp))
+    np.savetxt(path, allp, fmt="%.6f")
+    box = {"type": "box", "lo": [0, 0, 0], "hi": [side * copies, side * copies,
+                                                  side * n_z + 20],
+           "periodic": [True, True, False], "walls": True}
+    return path, len(allp), box
+
+
+def section_scaling(tmp, steps, warmup):
+    print("\n== scaling: demd, %d steps after %d warm-up" % (steps, warmup))
+    cases = [("2k cylinder", DATA2, 2500, {"type": "cylinder", "axis": "z", "center": [0, 0],
+                                          "radius": 6.0, "bottom": 0.0, "walls": False}, 4.0),
+             ("36k cylinder", DATA36, 36461, None, 4.0)]
+    for copies in (4, 6):
+        path, n, box = replicate_periodic(tmp, copies)
+        cases.append(("periodic x%d" % (copies * copies * max(1, copies // 2)), path, n, box, 2.0))
+    print("| case | spheres | mobile | threads | s | ns per particle-step | ns per mobile "
+          "particle-step | memory per sphere (B) | 2-thread efficiency |")
+    print("|---|---|---|---|---|---|---|---|---|")
+    for name, path, n, box, shell in cases:
+        times = {}
+        for threads in (1, 2):
+            s, summary, rss, _ = run_demd(os.path.join(tmp, "scale-%d-%d" % (n, threads)),
+                                          demd_spec(path, warmup + steps, threads, 0.1,
+                                                    container=box, fixed=shell,
+                                                    sample_every=warmup), warmup)
+            times[threads] = s
+            eff = "" if threads == 1 else "%.0f %%" % (100 * times[1] / (2 * s))
+            print("| %s | %d | %d | %d | %.2f | %.1f | %.1f | %.0f | %s |" % (
+                name, n, summary["mobile"], threads, s, 1e9 * s / (steps * n),
+                1e9 * s / (steps * summary["mobile"]), rss * 1024 / n, eff), flush=True)
+
+
+def section_rest(tmp, skin, threads):
+    print("\n== time to rest: 36k, tangential damping 25 xi^1/2 v_t (demd 'hertzian' gamma_t 50 "
+          "= LAMMPS gt 100), stop at (KE + Erot) per mobile sphere < 1e-8, checked every 100 steps")
+    t, nsteps, _, _, log = run_lammps(os.path.join(tmp, "lmp-rest"), threads, 400000, 0, skin,
+                                      gamma_t=50, halt=1e-8,
+                                      dump=os.path.join(tmp, "lmp-rest", "final.txt"))
+    stop = {"kinetic_energy_per_sphere": 1e-8, "check_every": 100, "consecutive": 1}
+    s, summary, _, h5 = run_demd(os.path.join(tmp, "demd-rest"),
+                                 demd_spec(DATA36, 400000, threads, skin, gamma_t=50,
+                                           damping="hertzian", stop=stop), 0)
+    import numpy as np
+    lam = np.loadtxt(os.path.join(tmp, "lmp-rest", "final.txt"), skiprows=9)
+    lam = lam[np.argsort(lam[:, 0])]
+    pts = np.loadtxt(DATA36)[:, :3]
+    mobile = ~((np.hypot(pts[:, 0], pts[:, 1]) > 11.2) | (pts[:, 2] < 4.0))
+    h_l = lam[mobile, 3].mean() / pts[mobile, 2].mean()
+    z_l = contact_number(lam[:, 1:4], mobile)
+    print("| code | %d ranks/threads | steps | wall s | contact number (mobile) | mean height |"
+          % threads)
+    print("|---|---|---|---|---|---|")
+    print("| LAMMPS | %d | %d | %.1f | %.3f | %+.3f %% |" % (threads, nsteps, t, z_l,
+                                                           100 * (h_l - 1)))
+    print("| demd | %d | %d | %.1f | %.3f | %+.3f %% |" % (
+        threads, summary["steps"], s, summary["contact_number_mobile"],
+        100 * (summary["final_mean_height_normalised"] - 1)))
+    print("demd / LAMMPS wall time: %.3f" % (s / t))
+
+
+def contact_number(x, mobile):
+    """Contacts (centre distance < 1) per mobile sphere, by a cell search."""
+    import numpy as np
+    from collections import defaultdict
+    cells = defaultdict(list)
+    key = np.floor(x).astype(int)
+    for i, k in enumerate(map(tuple, key)):
+        cells[k].append(i)
+    count = np.zeros(len(x), int)
+    for i in np.nonzero(mobile)[0]:
+        kx, ky, kz = key[i]
+        for dx in (-1, 0, 1):
+            for dy in (-1, 0, 1):
+                for dz in (-1, 0, 1):
+                    for j in cells.get((kx + dx, ky + dy, kz + dz), ()):
+                        if j != i and np.sum((x[i] - x[j]) ** 2) < 1.0:
+                            count[i] += 1
+    return count[mobile].mean()
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
+    ap.add_argument("--only", nargs="*", default=["check", "throughput", "scaling", "rest"])
+    ap.add_argument("--steps", type=int, default=5000)
+    ap.add_argument("--warmup", type=int, default=500)
+    ap.add_argument("--reps", type=int, default=3)
+    ap.add_argument("--skins", type=float, nargs="*", default=[0.1, 0.3])
+    ap.add_argument("--scaling-steps", type=int, default=500)
+    ap.add_argument("--rest-threads", type=int, default=2)
+    ap.add_argument("--keep", action="store_true", help="keep the work folder")
+    a = ap.parse_args()
+    print("machine: %s, %d cores; %s" % (os.uname().machine, os.cpu_count(),
+          subprocess.run(["lmp", "-h"], capture_output=True, text=True).stdout.splitlines()[1]
+          if shutil.which("lmp") else "no LAMMPS"))
+    tmp = tempfile.mkdtemp(prefix="dem-bench-")
+    try:
+        if "check" in a.only:
+            section_check(tmp, 0.1)
+        if "throughput" in a.only:
+            section_throughput(tmp, a.steps, a.warmup, a.reps, a.skins)
+        if "scaling" in a.only:
+            section_scaling(tmp, a.scaling_steps, 100)
+        if "rest" in a.only:
+            section_rest(tmp, 0.1, a.rest_threads)
+    finally:
+        if a.keep:
+            print("work folder:", tmp)
+        else:
+            shutil.rmtree(tmp, ignore_errors=True)
+
+
+if __name__ == "__main__":
+    main()
