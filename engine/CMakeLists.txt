@@ -10,5 +10,6 @@ add_library(dem_engine
 add_library(dem::engine ALIAS dem_engine)
 target_include_directories(dem_engine PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(dem_engine PUBLIC OpenMP::OpenMP_CXX)
-target_compile_options(dem_engine PRIVATE $<$<CONFIG:Release>:-O3>)
+# -fno-math-errno lets sqrt vectorise (the engine never reads errno).
+target_compile_options(dem_engine PRIVATE -fno-math-errno $<$<CONFIG:Release>:-O3>)
 add_subdirectory(analysis)

@@ -52,7 +52,9 @@ inline double hertz_normal_force(const ContactParams& p, double xi, double v_n) 
     return std::max(0.0, sqrt_xi * (p.k_n * xi - p.gamma_n * v_n));
 }
 
-// Full contact force; updates the tangential history xi_t in place.
+// Full contact force; updates the tangential history xi_t in place. Written without branches
+// (selects only) so that the pair loop vectorises; the Coulomb rescaling is exact: a contact
+// that does not slide keeps its trial force and spring bit for bit.
 inline ContactForce contact_force(const ContactParams& p, const Vec3& n, double xi, const Vec3& v,
                                   double m_eff, double dt, Vec3& xi_t) noexcept {
     const double sqrt_xi = std::sqrt(xi);
@@ -61,25 +63,24 @@ inline ContactForce contact_force(const ContactParams& p, const Vec3& n, double 
     const Vec3 v_t = v - v_n * n;
 
     // Spring history: integrate, then keep it in the current tangent plane.
-    xi_t += dt * v_t;
-    xi_t -= dot(xi_t, n) * n;
+    Vec3 spring = xi_t + dt * v_t;
+    spring -= dot(spring, n) * n;
 
     const double k_t_eff = p.k_t * sqrt_xi;
     const double damp = p.tangential_damping == TangentialDamping::viscous
                             ? p.gamma_t
                             : p.gamma_t * m_eff * sqrt_xi;
     const Vec3 d = damp * v_t;
-    Vec3 f_t = -(k_t_eff * xi_t + d);
+    Vec3 f_t = -(k_t_eff * spring + d);
     const double ft2 = norm2(f_t);
     const double f_max = p.mu * f_n;
-    if (ft2 > f_max * f_max) {
-        const double scale = f_max / std::sqrt(ft2);
-        f_t *= scale;
-        if (k_t_eff > 0)
-            xi_t = -(1.0 / k_t_eff) * (f_t + d);
-        else
-            xi_t = Vec3{};
-    }
+    const bool slides = ft2 > f_max * f_max;
+    f_t *= slides ? f_max / std::sqrt(ft2) : 1.0;
+    const double inv_k = k_t_eff > 0 ? 1.0 / k_t_eff : 0.0;
+    const Vec3 slid = -inv_k * (f_t + d);
+    xi_t.x = slides ? slid.x : spring.x;
+    xi_t.y = slides ? slid.y : spring.y;
+    xi_t.z = slides ? slid.z : spring.z;
     return {f_n * n + f_t, cross(n, f_t), f_n};
 }
 

@@ -350,22 +350,22 @@ void rebuild_neighbours(Particles& p, const Domain& domain, const std::vector<Wa
 #pragma omp parallel for schedule(static) if (np > parallel_threshold)
     for (std::ptrdiff_t k = 0; k < np; ++k)
         nl.shear[k] = pair_history.find(p.id[nl.first[k]], p.id[nl.second[k]]);
-    // Force slots: each owned sphere's pairs, in pair order.
+    // Incidence rows: each owned sphere's pairs, in pair order.
     nl.row.assign(n_owned + 1, 0);
     for (std::size_t k = 0; k < n_pairs; ++k) {
         ++nl.row[nl.first[k] + 1];
         ++nl.row[p.owner_of(nl.second[k]) + 1];
     }
     std::partial_sum(nl.row.begin(), nl.row.end(), nl.row.begin());
-    nl.slot_first.resize(n_pairs);
-    nl.slot_second.resize(n_pairs);
+    nl.entry.resize(2 * n_pairs);
     std::vector<std::uint32_t> fill(nl.row.begin(), nl.row.end() - 1);
     for (std::size_t k = 0; k < n_pairs; ++k) {
-        nl.slot_first[k] = fill[nl.first[k]]++;
-        nl.slot_second[k] = fill[p.owner_of(nl.second[k])]++;
+        const auto code = static_cast<std::uint32_t>(k << 1);
+        nl.entry[fill[nl.first[k]]++] = code;
+        nl.entry[fill[p.owner_of(nl.second[k])]++] = code | 1u;
     }
-    nl.slot_force.assign(2 * n_pairs, Vec3{});
-    nl.slot_torque.assign(2 * n_pairs, Vec3{});
+    for (auto* v : {&nl.force_x, &nl.force_y, &nl.force_z, &nl.nft_x, &nl.nft_y, &nl.nft_z})
+        v->assign(n_pairs, 0.0);
 
     // Sphere-wall pairs of mobile spheres.
     nl.wall_sphere.clear();

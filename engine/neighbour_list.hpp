@@ -28,13 +28,16 @@ struct NeighbourList {
     std::vector<std::uint32_t> first, second; // local indices
     std::vector<Vec3> shear;                  // tangential history xi_t, in first's frame
 
-    // Force slots: owned sphere i owns slots [row[i], row[i + 1]), one per pair it (or a ghost of
-    // it) takes part in, in pair order. Pair k writes the force and torque on its first sphere
-    // into slot_first[k] and on its second into slot_second[k]; a sphere's total is the sum of
-    // its slots in order.
-    std::vector<std::uint32_t> row;
-    std::vector<std::uint32_t> slot_first, slot_second;
-    std::vector<Vec3> slot_force, slot_torque; // written by the force loop every step
+    // This step's result of each pair (structure of arrays, written by the vectorised force
+    // loop): the force on first, and n x F_t (the torque on a sphere of radius R is -R times it).
+    std::vector<double> force_x, force_y, force_z, nft_x, nft_y, nft_z;
+
+    // Incidence rows over owned spheres: entries [row[i], row[i + 1]) are (pair << 1) | role,
+    // role 0 when i is the pair's first, 1 when i (or a ghost of it) is its second. A sphere
+    // sums its pairs in this order: the same bits for any thread count.
+    std::vector<std::uint32_t> row, entry;
+
+    Vec3 pair_force(std::size_t k) const noexcept { return {force_x[k], force_y[k], force_z[k]}; }
 
     // Sphere-wall pairs, sorted by sphere.
     std::vector<std::uint32_t> wall_sphere; // owned local index

@@ -63,53 +63,94 @@ void Simulation::step() {
     time_ = static_cast<double>(step_) * cfg_.dt;
 }
 
+namespace {
+
+// Everything the pair loop reads and writes, as plain pointers.
+struct PairLoop {
+    const double* x; // positions, 3 per sphere
+    const double* v; // velocities
+    const double* w; // angular velocities
+    const double* rad;
+    const double* mass;
+    const std::uint8_t* fixed;
+    const std::uint32_t* first;
+    const std::uint32_t* second;
+    double* shear; // 3 per pair
+    double *fx, *fy, *fz, *tx, *ty, *tz;
+};
+
+// Pairs [k0, k1): the contact law on every pair, without branches, so that the loop vectorises;
+// pairs not in contact get zero force and their spring is reset. Returns the largest overlap.
+template <bool hertzian>
+double pair_block(const ContactParams& cp, double dt, const PairLoop& L, std::ptrdiff_t k0,
+                  std::ptrdiff_t k1) noexcept {
+    double worst = 0;
+#pragma omp simd reduction(max : worst)
+    for (std::ptrdiff_t k = k0; k < k1; ++k) {
+        const std::size_t i = 3 * static_cast<std::size_t>(L.first[k]);
+        const std::size_t j = 3 * static_cast<std::size_t>(L.second[k]);
+        const Vec3 d{L.x[i] - L.x[j], L.x[i + 1] - L.x[j + 1], L.x[i + 2] - L.x[j + 2]};
+        const double r2 = norm2(d);
+        const double ri = L.rad[i / 3], rj = L.rad[j / 3];
+        const double sum_r = ri + rj;
+        const bool touching = r2 < sum_r * sum_r;
+        const double r = std::sqrt(r2);
+        const Vec3 n = (1.0 / r) * d;
+        const double xi = touching ? sum_r - r : 0.0;
+        worst = std::max(worst, xi);
+        // A fixed sphere is an infinite mass, as a wall is (the first sphere is never fixed).
+        double m_eff = 0;
+        if constexpr (hertzian) {
+            const double mi = L.mass[i / 3], mj = L.mass[j / 3];
+            m_eff = L.fixed[j / 3] ? mi : mi * mj / (mi + mj);
+        }
+        const Vec3 wi{L.w[i], L.w[i + 1], L.w[i + 2]}, wj{L.w[j], L.w[j + 1], L.w[j + 2]};
+        const Vec3 v_rel = Vec3{L.v[i] - L.v[j], L.v[i + 1] - L.v[j + 1], L.v[i + 2] - L.v[j + 2]} -
+                           cross(ri * wi + rj * wj, n);
+        Vec3 spring{L.shear[3 * k], L.shear[3 * k + 1], L.shear[3 * k + 2]};
+        const ContactForce c = contact_force(cp, n, xi, v_rel, m_eff, dt, spring);
+        L.shear[3 * k] = touching ? spring.x : 0.0;
+        L.shear[3 * k + 1] = touching ? spring.y : 0.0;
+        L.shear[3 * k + 2] = touching ? spring.z : 0.0;
+        L.fx[k] = touching ? c.force.x : 0.0;
+        L.fy[k] = touching ? c.force.y : 0.0;
+        L.fz[k] = touching ? c.force.z : 0.0;
+        L.tx[k] = touching ? c.n_x_ft.x : 0.0;
+        L.ty[k] = touching ? c.n_x_ft.y : 0.0;
+        L.tz[k] = touching ? c.n_x_ft.z : 0.0;
+    }
+    return worst;
+}
+
+} // namespace
+
 void Simulation::compute_forces() {
     const ContactParams cp = cfg_.contact;
     const double dt = cfg_.dt;
+    static_assert(sizeof(Vec3) == 3 * sizeof(double));
+    const PairLoop L{&p_.position.data()->x, &p_.velocity.data()->x, &p_.angular_velocity.data()->x,
+                     p_.radius.data(),       p_.mass.data(),         p_.fixed.data(),
+                     nl_.first.data(),       nl_.second.data(),      &nl_.shear.data()->x,
+                     nl_.force_x.data(),     nl_.force_y.data(),     nl_.force_z.data(),
+                     nl_.nft_x.data(),       nl_.nft_y.data(),       nl_.nft_z.data()};
     const Vec3* x = p_.position.data();
     const Vec3* v = p_.velocity.data();
     const Vec3* w = p_.angular_velocity.data();
     const double* rad = p_.radius.data();
     const double* mass = p_.mass.data();
-    const std::uint8_t* fixed = p_.fixed.data();
-    const std::uint32_t* first = nl_.first.data();
-    const std::uint32_t* second = nl_.second.data();
-    Vec3* shear = nl_.shear.data();
-    const std::uint32_t* slot_i = nl_.slot_first.data();
-    const std::uint32_t* slot_j = nl_.slot_second.data();
-    Vec3* sf = nl_.slot_force.data();
-    Vec3* st = nl_.slot_torque.data();
-    const bool need_m_eff = cp.tangential_damping == TangentialDamping::hertzian;
+    const bool hertzian = cp.tangential_damping == TangentialDamping::hertzian;
 
-    // 1. Each pair once: force and torque on both spheres, into the spheres' slots.
+    // 1. Each pair once, in blocks of pairs spread over the threads.
+    constexpr std::ptrdiff_t block = 512;
     double worst = 0;
     const std::ptrdiff_t n_pairs = static_cast<std::ptrdiff_t>(nl_.first.size());
+    const std::ptrdiff_t n_blocks = (n_pairs + block - 1) / block;
 #pragma omp parallel for schedule(static) reduction(max : worst) if (n_pairs > parallel_threshold)
-    for (std::ptrdiff_t k = 0; k < n_pairs; ++k) {
-        const std::uint32_t i = first[k], j = second[k];
-        const Vec3 d = x[i] - x[j];
-        const double r2 = norm2(d);
-        const double sum_r = rad[i] + rad[j];
-        const std::uint32_t a = slot_i[k], b = slot_j[k];
-        if (!(r2 < sum_r * sum_r)) {
-            shear[k] = Vec3{};
-            sf[a] = sf[b] = st[a] = st[b] = Vec3{};
-            continue;
-        }
-        const double r = std::sqrt(r2);
-        const double inv_r = 1.0 / r;
-        const Vec3 n = inv_r * d;
-        const double xi = sum_r - r;
-        worst = std::max(worst, xi);
-        // A fixed sphere is an infinite mass, as a wall is. (The first sphere is never fixed.)
-        const double m_eff =
-            need_m_eff ? (fixed[j] ? mass[i] : mass[i] * mass[j] / (mass[i] + mass[j])) : 0.0;
-        const Vec3 v_rel = v[i] - v[j] - cross(rad[i] * w[i] + rad[j] * w[j], n);
-        const ContactForce c = contact_force(cp, n, xi, v_rel, m_eff, dt, shear[k]);
-        sf[a] = c.force;
-        sf[b] = -c.force;
-        st[a] = -rad[i] * c.n_x_ft;
-        st[b] = -rad[j] * c.n_x_ft;
+    for (std::ptrdiff_t b = 0; b < n_blocks; ++b) {
+        const std::ptrdiff_t k0 = b * block, k1 = std::min(n_pairs, k0 + block);
+        const double wb =
+            hertzian ? pair_block<true>(cp, dt, L, k0, k1) : pair_block<false>(cp, dt, L, k0, k1);
+        worst = std::max(worst, wb);
     }
     // Overlaps are compared with the smallest sum of radii (a bound; exact for monodisperse).
     worst /= 2 * min_radius_;
@@ -117,6 +158,7 @@ void Simulation::compute_forces() {
     // 2. Every owned sphere sums its pairs in a fixed order: the same bits for any thread count.
     const Vec3 g = cfg_.gravity;
     const std::uint32_t* row = nl_.row.data();
+    const std::uint32_t* entry = nl_.entry.data();
     Vec3* f = p_.force.data();
     Vec3* t = p_.torque.data();
     const std::ptrdiff_t n = static_cast<std::ptrdiff_t>(p_.n_owned);
@@ -125,8 +167,14 @@ void Simulation::compute_forces() {
         Vec3 fi = mass[i] * g;
         Vec3 ti{};
         for (std::uint32_t s = row[i]; s < row[i + 1]; ++s) {
-            fi += sf[s];
-            ti += st[s];
+            const std::uint32_t e = entry[s];
+            const std::uint32_t k = e >> 1;
+            const Vec3 fk{L.fx[k], L.fy[k], L.fz[k]};
+            if (e & 1u)
+                fi -= fk;
+            else
+                fi += fk;
+            ti -= rad[i] * Vec3{L.tx[k], L.ty[k], L.tz[k]};
         }
         f[i] = fi;
         t[i] = ti;
@@ -245,8 +293,7 @@ void Simulation::save_state(std::ostream& out) const {
     put_vec(out, nl_.second);
     put_vec(out, nl_.shear);
     put_vec(out, nl_.row);
-    put_vec(out, nl_.slot_first);
-    put_vec(out, nl_.slot_second);
+    put_vec(out, nl_.entry);
     put_vec(out, nl_.wall_sphere);
     put_vec(out, nl_.wall_index);
     put_vec(out, nl_.wall_shear);
@@ -285,8 +332,7 @@ void Simulation::restore_state(std::istream& in) {
     get_vec(in, nl_.second);
     get_vec(in, nl_.shear);
     get_vec(in, nl_.row);
-    get_vec(in, nl_.slot_first);
-    get_vec(in, nl_.slot_second);
+    get_vec(in, nl_.entry);
     get_vec(in, nl_.wall_sphere);
     get_vec(in, nl_.wall_index);
     get_vec(in, nl_.wall_shear);
@@ -306,19 +352,19 @@ void Simulation::restore_state(std::istream& in) {
     for (std::size_t k = 0; k < nl_.first.size(); ++k)
         if (nl_.first[k] >= p_.n_owned || nl_.second[k] >= n)
             throw std::runtime_error("simulation state inconsistent: pair index");
-    for (std::size_t k = 0; k < nl_.first.size(); ++k)
-        if (nl_.slot_first.size() != nl_.first.size() ||
-            nl_.slot_second.size() != nl_.first.size() ||
-            nl_.slot_first[k] >= 2 * nl_.first.size() || nl_.slot_second[k] >= 2 * nl_.first.size())
-            throw std::runtime_error("simulation state inconsistent: force slots");
+    if (nl_.entry.size() != 2 * nl_.first.size())
+        throw std::runtime_error("simulation state inconsistent: incidence");
+    for (std::uint32_t e : nl_.entry)
+        if ((e >> 1) >= nl_.first.size())
+            throw std::runtime_error("simulation state inconsistent: incidence");
     for (std::size_t k = 0; k < nl_.wall_sphere.size(); ++k)
         if (nl_.wall_sphere[k] >= p_.n_owned || nl_.wall_index[k] >= cfg_.walls.size())
             throw std::runtime_error("simulation state inconsistent: wall pair");
     for (std::uint32_t o : p_.ghost_owner)
         if (o >= p_.n_owned)
             throw std::runtime_error("simulation state inconsistent: ghost owner");
-    nl_.slot_force.assign(2 * nl_.first.size(), Vec3{});
-    nl_.slot_torque.assign(2 * nl_.first.size(), Vec3{});
+    for (auto* v : {&nl_.force_x, &nl_.force_y, &nl_.force_z, &nl_.nft_x, &nl_.nft_y, &nl_.nft_z})
+        v->assign(nl_.first.size(), 0.0);
     blow_up_.clear();
 }
 

@@ -30,7 +30,7 @@ EngineForces engine_forces(const engine::Simulation& sim) {
     const auto& nl = sim.neighbours();
     for (std::size_t k = 0; k < nl.first.size(); ++k) {
         const std::int64_t a = p.id[nl.first[k]], b = p.id[nl.second[k]];
-        const Vec3 f_first = nl.slot_force[nl.slot_first[k]];
+        const Vec3 f_first = nl.pair_force(k);
         if (f_first.x == 0 && f_first.y == 0 && f_first.z == 0)
             continue;
         out.pair[a < b ? key(a, b) : key(b, a)] = a < b ? f_first : -f_first;

@@ -97,7 +97,7 @@ TEST(NeighbourList, MatchesBruteForceWithPeriodicImages) {
     }
 }
 
-TEST(NeighbourList, EveryPairHasOneSlotInEachSpheresRow) {
+TEST(NeighbourList, IncidenceRowsListEveryPairTwice) {
     Particles p = random_spheres(2000, 12, 3, 0.2);
     Domain d;
     d.lo = {0, 0, 0};
@@ -105,19 +105,16 @@ TEST(NeighbourList, EveryPairHasOneSlotInEachSpheresRow) {
     d.periodic = {true, true, false};
     NeighbourList nl;
     rebuild_neighbours(p, d, {}, NeighbourSettings{}, nl);
-    std::vector<int> used(2 * nl.first.size(), 0);
-    auto in_row = [&](std::uint32_t slot, std::size_t sphere) {
-        return nl.row[sphere] <= slot && slot < nl.row[sphere + 1];
-    };
-    for (std::size_t k = 0; k < nl.first.size(); ++k) {
-        EXPECT_TRUE(in_row(nl.slot_first[k], nl.first[k]));
-        EXPECT_TRUE(in_row(nl.slot_second[k], p.owner_of(nl.second[k])));
-        ++used[nl.slot_first[k]];
-        ++used[nl.slot_second[k]];
-    }
-    for (int u : used)
-        EXPECT_EQ(u, 1);
-    EXPECT_EQ(nl.row.back(), 2 * nl.first.size());
+    std::vector<int> seen(nl.first.size(), 0);
+    for (std::size_t i = 0; i < p.n_owned; ++i)
+        for (std::uint32_t s = nl.row[i]; s < nl.row[i + 1]; ++s) {
+            const std::uint32_t k = nl.entry[s] >> 1;
+            const bool second = nl.entry[s] & 1u;
+            EXPECT_EQ(second ? p.owner_of(nl.second[k]) : nl.first[k], i);
+            seen[k] += second ? 10 : 1;
+        }
+    for (int v : seen)
+        EXPECT_EQ(v, 11);
 }
 
 TEST(NeighbourList, SpringsFollowTheirPairsThroughReordering) {
