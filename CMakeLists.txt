@@ -13,14 +13,14 @@ option(DEM_SANITIZE "Build with -fsanitize=address,undefined" OFF)
 option(DEM_BUILD_TESTS "Build the tests" ON)
 option(DEM_BUILD_BENCH "Build the benchmarks" ON)
 # The engine's pair loop vectorises with AVX2/AVX-512; the binaries then run only on CPUs like the
-# build machine's. Turn off for portable packages. Results do not depend on it beyond rounding
-# (no FMA contraction in ISO C++ mode).
+# build machine's. Turn off for portable packages. -ffp-contract=off keeps the results the same
+# bits as without it (no fused multiply-adds).
 option(DEM_NATIVE "Optimise for the build machine's CPU (-march=native)" ON)
 
 # Warnings are errors everywhere in the project (not in system headers).
 add_compile_options(-Wall -Wextra -Wpedantic -Wshadow -Wconversion -Wno-sign-conversion -Werror)
 if(DEM_NATIVE)
-  add_compile_options(-march=native)
+  add_compile_options(-march=native -ffp-contract=off)
 endif()
 if(DEM_SANITIZE)
   add_compile_options(-fsanitize=address,undefined -fno-omit-frame-pointer -fno-sanitize-recover=all)
@@ -35,6 +35,7 @@ find_package(Threads REQUIRED)
 add_subdirectory(engine)
 add_subdirectory(proto)
 add_subdirectory(server)
+add_subdirectory(client)
 
 if(DEM_BUILD_TESTS)
   enable_testing()
