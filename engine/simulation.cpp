@@ -81,44 +81,66 @@ struct PairLoop {
 
 // Pairs [k0, k1): the contact law on every pair, without branches, so that the loop vectorises;
 // pairs not in contact get zero force and their spring is reset. Returns the largest overlap.
+constexpr std::ptrdiff_t pair_block_size = 512;
+
 template <bool hertzian>
-double pair_block(const ContactParams& cp, double dt, const PairLoop& L, std::ptrdiff_t k0,
+double pair_block(const ContactParams& params, double dt, const PairLoop& L, std::ptrdiff_t k0,
                   std::ptrdiff_t k1) noexcept {
-    double worst = 0;
-#pragma omp simd reduction(max : worst)
+    // Local copies: the loop must not reload them through L (its stores could alias L).
+    const ContactParams cp = params;
+    const double* __restrict x = L.x;
+    const double* __restrict v = L.v;
+    const double* __restrict w = L.w;
+    const double* __restrict rad = L.rad;
+    const double* __restrict mass = L.mass;
+    const std::uint8_t* __restrict fixed = L.fixed;
+    const std::uint32_t* __restrict first = L.first;
+    const std::uint32_t* __restrict second = L.second;
+    double* __restrict shear = L.shear;
+    double* __restrict fx = L.fx;
+    double* __restrict fy = L.fy;
+    double* __restrict fz = L.fz;
+    double* __restrict tx = L.tx;
+    double* __restrict ty = L.ty;
+    double* __restrict tz = L.tz;
+    // Overlaps of the block, for the largest one (kept out of the vector loop).
+    double overlap[pair_block_size];
+    double* __restrict ov = overlap - k0;
+#pragma GCC ivdep
     for (std::ptrdiff_t k = k0; k < k1; ++k) {
-        const std::size_t i = 3 * static_cast<std::size_t>(L.first[k]);
-        const std::size_t j = 3 * static_cast<std::size_t>(L.second[k]);
-        const Vec3 d{L.x[i] - L.x[j], L.x[i + 1] - L.x[j + 1], L.x[i + 2] - L.x[j + 2]};
+        const int a = static_cast<int>(first[k]), b = static_cast<int>(second[k]);
+        const int i = 3 * a, j = 3 * b;
+        const Vec3 d{x[i] - x[j], x[i + 1] - x[j + 1], x[i + 2] - x[j + 2]};
         const double r2 = norm2(d);
-        const double ri = L.rad[i / 3], rj = L.rad[j / 3];
+        const double ri = rad[a], rj = rad[b];
         const double sum_r = ri + rj;
         const bool touching = r2 < sum_r * sum_r;
         const double r = std::sqrt(r2);
         const Vec3 n = (1.0 / r) * d;
         const double xi = touching ? sum_r - r : 0.0;
-        worst = std::max(worst, xi);
+        ov[k] = xi;
         // A fixed sphere is an infinite mass, as a wall is (the first sphere is never fixed).
         double m_eff = 0;
-        if constexpr (hertzian) {
-            const double mi = L.mass[i / 3], mj = L.mass[j / 3];
-            m_eff = L.fixed[j / 3] ? mi : mi * mj / (mi + mj);
-        }
-        const Vec3 wi{L.w[i], L.w[i + 1], L.w[i + 2]}, wj{L.w[j], L.w[j + 1], L.w[j + 2]};
-        const Vec3 v_rel = Vec3{L.v[i] - L.v[j], L.v[i + 1] - L.v[j + 1], L.v[i + 2] - L.v[j + 2]} -
+        if constexpr (hertzian)
+            m_eff = fixed[b] ? mass[a] : mass[a] * mass[b] / (mass[a] + mass[b]);
+        const Vec3 wi{w[i], w[i + 1], w[i + 2]}, wj{w[j], w[j + 1], w[j + 2]};
+        const Vec3 v_rel = Vec3{v[i] - v[j], v[i + 1] - v[j + 1], v[i + 2] - v[j + 2]} -
                            cross(ri * wi + rj * wj, n);
-        Vec3 spring{L.shear[3 * k], L.shear[3 * k + 1], L.shear[3 * k + 2]};
+        Vec3 spring{shear[3 * k], shear[3 * k + 1], shear[3 * k + 2]};
         const ContactForce c = contact_force(cp, n, xi, v_rel, m_eff, dt, spring);
-        L.shear[3 * k] = touching ? spring.x : 0.0;
-        L.shear[3 * k + 1] = touching ? spring.y : 0.0;
-        L.shear[3 * k + 2] = touching ? spring.z : 0.0;
-        L.fx[k] = touching ? c.force.x : 0.0;
-        L.fy[k] = touching ? c.force.y : 0.0;
-        L.fz[k] = touching ? c.force.z : 0.0;
-        L.tx[k] = touching ? c.n_x_ft.x : 0.0;
-        L.ty[k] = touching ? c.n_x_ft.y : 0.0;
-        L.tz[k] = touching ? c.n_x_ft.z : 0.0;
+        shear[3 * k] = touching ? spring.x : 0.0;
+        shear[3 * k + 1] = touching ? spring.y : 0.0;
+        shear[3 * k + 2] = touching ? spring.z : 0.0;
+        fx[k] = touching ? c.force.x : 0.0;
+        fy[k] = touching ? c.force.y : 0.0;
+        fz[k] = touching ? c.force.z : 0.0;
+        tx[k] = touching ? c.n_x_ft.x : 0.0;
+        ty[k] = touching ? c.n_x_ft.y : 0.0;
+        tz[k] = touching ? c.n_x_ft.z : 0.0;
     }
+    double worst = 0;
+    for (std::ptrdiff_t k = 0; k < k1 - k0; ++k)
+        worst = std::max(worst, overlap[k]);
     return worst;
 }
 
@@ -141,7 +163,7 @@ void Simulation::compute_forces() {
     const bool hertzian = cp.tangential_damping == TangentialDamping::hertzian;
 
     // 1. Each pair once, in blocks of pairs spread over the threads.
-    constexpr std::ptrdiff_t block = 512;
+    constexpr std::ptrdiff_t block = pair_block_size;
     double worst = 0;
     const std::ptrdiff_t n_pairs = static_cast<std::ptrdiff_t>(nl_.first.size());
     const std::ptrdiff_t n_blocks = (n_pairs + block - 1) / block;
