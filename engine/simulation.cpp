@@ -177,30 +177,11 @@ void Simulation::compute_forces() {
     // Overlaps are compared with the smallest sum of radii (a bound; exact for monodisperse).
     worst /= 2 * min_radius_;
 
-    // 2. Every owned sphere sums its pairs in a fixed order: the same bits for any thread count.
-    const Vec3 g = cfg_.gravity;
-    const std::uint32_t* row = nl_.row.data();
-    const std::uint32_t* entry = nl_.entry.data();
+    // 2. Every mobile sphere sums its pairs in a fixed order: the same bits for any thread count.
+    // (Fixed spheres need their forces only for the results: sum_fixed_forces.)
+    gather_pair_forces(false);
     Vec3* f = p_.force.data();
     Vec3* t = p_.torque.data();
-    const std::ptrdiff_t n = static_cast<std::ptrdiff_t>(p_.n_owned);
-#pragma omp parallel for schedule(static) if (n > parallel_threshold)
-    for (std::ptrdiff_t i = 0; i < n; ++i) {
-        Vec3 fi = mass[i] * g;
-        Vec3 ti{};
-        for (std::uint32_t s = row[i]; s < row[i + 1]; ++s) {
-            const std::uint32_t e = entry[s];
-            const std::uint32_t k = e >> 1;
-            const Vec3 fk{L.fx[k], L.fy[k], L.fz[k]};
-            if (e & 1u)
-                fi -= fk;
-            else
-                fi += fk;
-            ti -= rad[i] * Vec3{L.tx[k], L.ty[k], L.tz[k]};
-        }
-        f[i] = fi;
-        t[i] = ti;
-    }
 
     // 3. Walls (few contacts, near the boundary): in list order.
     for (std::size_t k = 0; k < nl_.wall_sphere.size(); ++k) {
@@ -228,6 +209,43 @@ void Simulation::compute_forces() {
           << cfg_.max_overlap_fraction << "); dt too large for the stiffness?";
         blow_up_ = s.str();
     }
+}
+
+void Simulation::gather_pair_forces(bool fixed_spheres) {
+    const Vec3 g = cfg_.gravity;
+    const double* rad = p_.radius.data();
+    const double* mass = p_.mass.data();
+    const std::uint8_t* fixed = p_.fixed.data();
+    const std::uint32_t* row = nl_.row.data();
+    const std::uint32_t* entry = nl_.entry.data();
+    const double *fx = nl_.force_x.data(), *fy = nl_.force_y.data(), *fz = nl_.force_z.data();
+    const double *tx = nl_.nft_x.data(), *ty = nl_.nft_y.data(), *tz = nl_.nft_z.data();
+    Vec3* f = p_.force.data();
+    Vec3* t = p_.torque.data();
+    const std::ptrdiff_t n = static_cast<std::ptrdiff_t>(p_.n_owned);
+#pragma omp parallel for schedule(static) if (n > parallel_threshold)
+    for (std::ptrdiff_t i = 0; i < n; ++i) {
+        if ((fixed[i] != 0) != fixed_spheres)
+            continue;
+        Vec3 fi = mass[i] * g;
+        Vec3 ti{};
+        for (std::uint32_t s = row[i]; s < row[i + 1]; ++s) {
+            const std::uint32_t e = entry[s];
+            const std::uint32_t k = e >> 1;
+            const Vec3 fk{fx[k], fy[k], fz[k]};
+            if (e & 1u)
+                fi -= fk;
+            else
+                fi += fk;
+            ti -= rad[i] * Vec3{tx[k], ty[k], tz[k]};
+        }
+        f[i] = fi;
+        t[i] = ti;
+    }
+}
+
+void Simulation::sum_fixed_forces() {
+    gather_pair_forces(true);
 }
 
 void Simulation::check_finite() {

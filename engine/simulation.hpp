@@ -51,6 +51,10 @@ public:
     double max_overlap_fraction() const noexcept { return max_overlap_; }
     // Empty while the run is sane; else why it blew up (NaN, runaway overlap).
     const std::string& blow_up() const noexcept { return blow_up_; }
+    // The step leaves the forces on fixed spheres alone (nothing integrates them); this sums
+    // them from the last force computation (gravity plus their pairs; walls do not touch them).
+    void sum_fixed_forces();
+
     // Energy stored in the normal springs, sum of 2/5 k_n xi^{5/2} over sphere and wall contacts.
     double normal_elastic_energy() const;
     // Contacts with overlap > 0 per owned sphere (with spheres, fixed ones included, and walls).
@@ -67,6 +71,7 @@ public:
 
 private:
     void kick(double half_dt);
+    void gather_pair_forces(bool fixed_spheres);
     void drift();
 
     Particles p_;

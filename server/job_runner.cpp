@@ -312,6 +312,7 @@ JobOutcome run_job(const proto::JobSpec& spec, PreparedJob job, const std::strin
                                                                 : exit_cap_reached;
 
     // Final state by global id (the engine reorders spheres).
+    sim.sum_fixed_forces();
     const auto& p = sim.particles();
     std::vector<Vec3> x(n), v(n), w(n), f(n);
     std::vector<std::int32_t> contacts(n);
