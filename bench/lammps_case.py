@@ -64,7 +64,7 @@ def main():
     gt = a.gamma_t / math.sqrt(r_eff)
     zmax = max(p[2] for p in pts)
     lo = [-a.radius - 2, -a.radius - 2, -2.0]
-    hi = [a.radius + 2, a.radius + 2, zmax + 60.0]
+    hi = [a.radius + 2, a.radius + 2, zmax + 10.0]
     with open(f"{a.out}/data.relax", "w") as f:
         f.write("paper relaxation of %s\n\n%d atoms\n2 atom types\n\n" % (a.packing, len(pts)))
         for k, name in enumerate("xyz"):
@@ -92,6 +92,8 @@ def main():
 units lj
 atom_style sphere
 boundary f f f
+# split the cylinder across ranks in x and y, never along z (the packing fills the bottom only)
+processors * * 1
 comm_modify vel yes
 read_data data.relax
 group mobile type 1
