@@ -35,6 +35,7 @@ find_package(Threads REQUIRED)
 add_subdirectory(engine)
 add_subdirectory(proto)
 add_subdirectory(server)
+add_subdirectory(client)
 
 if(DEM_BUILD_TESTS)
   enable_testing()

@@ -1,28 +1,53 @@
 #!/usr/bin/env bash
-# The main job: set-up, build, relax the shipped 2k example the paper's way with dem-worker,
-# then summarise the result files. (Until the daemon exists the worker runs it directly.)
+# The main job: set-up, build, then relax the shipped 2k example the paper's way through the
+# service: demd on 127.0.0.1 (free ports, read from DIR/demd.json), dem-client submit (which
+# uploads the packing file), watch, fetch, and a summary of the result files.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 bash deploy/setup.sh
 bash deploy/build.sh
 out=${1:-out/cylinder-2k}
-rm -rf "$out"
-echo "== dem-worker: examples/cylinder-2k/spec.json -> $out"
-set +e
-./build/server/dem-worker --spec examples/cylinder-2k/spec.json --out "$out" |
-  python3 -c '
+data=out/demd-data
+rm -rf "$out" "$data"
+mkdir -p "$out"
+
+echo "== demd: data $data"
+./build/server/daemon/demd --data-dir "$data" --rpc-listen 127.0.0.1:0 \
+  --http-listen 127.0.0.1:0 --workers 1 >"$out/demd.out" 2>"$out/demd.log" &
+demd_pid=$!
+trap 'kill -TERM "$demd_pid" 2>/dev/null || true; wait "$demd_pid" 2>/dev/null || true' EXIT
+for _ in $(seq 1 200); do
+  [ -s "$data/demd.json" ] && break
+  kill -0 "$demd_pid" 2>/dev/null || { cat "$out/demd.log"; exit 1; }
+  sleep 0.05
+done
+read -r rpc_port http_port < <(python3 -c '
 import json, sys
-for line in sys.stdin:
-    e = json.loads(line)
-    if e["event"] == "progress" and e["step"] % 10000 < 100:
-        print("step %7d  t %7.1f  E/N %.3e  h/h0 %.5f  eta %5.0f s" % (
-            e["step"], e["time"], e["kinetic_energy"], e["mean_height_normalised"], e["eta_seconds"]))
-    elif e["event"] == "error":
-        print("error:", e["message"])
-'
-code=${PIPESTATUS[0]}
+j = json.load(open(sys.argv[1]))
+print(j["rpc"]["port"], j["http"]["port"])' "$data/demd.json")
+export DEM_SERVER=127.0.0.1:$rpc_port
+echo "== demd pid $demd_pid: JSON-RPC $DEM_SERVER, HTTP http://127.0.0.1:$http_port"
+client=./build/client/dem-client
+
+id=$("$client" submit examples/cylinder-2k/spec.json)
+echo "== job $id submitted (examples/cylinder-2k/spec.json); watching"
+set +e
+"$client" watch "$id"
+code=$?
 set -e
-echo "== dem-worker exit code $code"
+echo "== job $id ended: dem-client exit code $code"
+"$client" status "$id" | sed -n '3p;7,10p'
+"$client" fetch "$id" result.h5 summary.json -o "$out"
+
+echo "== demd: SIGTERM"
+kill -TERM "$demd_pid"
+set +e
+wait "$demd_pid"
+demd_code=$?
+set -e
+trap - EXIT
+echo "== demd exit code $demd_code (log: $out/demd.log)"
+
 python3 - "$out/summary.json" <<'PY'
 import json, sys
 s = json.load(open(sys.argv[1]))

@@ -6,7 +6,7 @@ cd "$(dirname "$0")/.."
 bash deploy/setup.sh
 bash deploy/build.sh
 jobs=$(nproc 2>/dev/null || echo 2)
-echo "== tests (release): unit, physics"
+echo "== tests (release): unit, physics, service"
 ctest --test-dir build --output-on-failure -j"$jobs"
 echo "== unit tests under -fsanitize=address,undefined"
 cmake -S . -B build-asan -DCMAKE_BUILD_TYPE=Debug -DDEM_SANITIZE=ON -DDEM_BUILD_BENCH=OFF >/dev/null

@@ -13,3 +13,4 @@ target_compile_definitions(dem_worker_lib PRIVATE DEM_VERSION="${PROJECT_VERSION
 
 add_executable(dem-worker worker_main.cpp)
 target_link_libraries(dem-worker PRIVATE dem::worker_lib)
+add_subdirectory(daemon)

@@ -1,0 +1,637 @@
+// dem-client: the command-line client of demd (JSON-RPC over TCP). See docs/service.md.
+#include "client/client_util.hpp"
+#include "client/rpc_client.hpp"
+#include "proto/job_spec.hpp"
+
+#include <nlohmann/json.hpp>
+
+#include <unistd.h>
+
+#include <chrono>
+#include <cmath>
+#include <cstdio>
+#include <cstdlib>
+#include <filesystem>
+#include <fstream>
+#include <iostream>
+#include <sstream>
+#include <string>
+#include <vector>
+
+#ifndef DEM_VERSION
+#define DEM_VERSION "0.0.0"
+#endif
+
+namespace fs = std::filesystem;
+using nlohmann::json;
+using namespace dem::client;
+
+namespace {
+
+// Exit codes (docs/service.md, "dem-client exit codes").
+enum Exit : int {
+    exit_ok = 0,
+    exit_error = 1,         // any other error (internal server error, I/O, ...)
+    exit_bad_spec = 2,      // the spec or packing is invalid (bad_spec, bad_packing)
+    exit_job_failed = 3,    // the job ended failed
+    exit_job_cancelled = 4, // the job ended cancelled
+    exit_not_found = 5,     // no such job, input or file
+    exit_connection = 6,    // cannot reach demd, or the connection broke
+    exit_unauthorized = 7,  // missing or wrong token
+    exit_refused = 8,       // a limit, a conflict, or demd is shutting down
+    exit_checksum = 9,      // a fetched file does not match its sha256
+    exit_usage = 64,        // bad command line
+};
+
+const char* usage =
+    R"(usage: dem-client [--server HOST:PORT] [--json] COMMAND [ARGS]
+
+  submit SPEC [--packing FILE] [--priority N] [--idempotency-key K] [--wait]
+                          submit a job spec (JSON); a packing {"path": F} (relative to the
+                          spec) or --packing FILE is uploaded first; prints the job id
+  status ID               the job's state and progress
+  list [--state S] [--limit N]
+  watch ID                follow the job's progress until it ends
+  wait ID                 wait until the job ends (quietly)
+  cancel ID               cancel a queued or running job
+  files ID                the job's result files (name, size, sha256)
+  fetch ID [FILE...] [-o DIR]   download files (default: all) and check their sha256
+  ping | version
+
+Options: --server HOST:PORT (default $DEM_SERVER, else 127.0.0.1:8740), --json (machine-
+readable output on stdout, one JSON document per line), --token-file F (default: $DEM_TOKEN).
+Exit status: 0 ok (for watch, wait, submit --wait: the job succeeded), 1 error, 2 bad spec,
+3 job failed, 4 job cancelled, 5 not found, 6 connection error, 7 unauthorized, 8 refused
+(limit, conflict, shutting down), 9 checksum mismatch, 64 usage.
+)";
+
+struct UsageError : std::runtime_error {
+    using std::runtime_error::runtime_error;
+};
+
+struct Options {
+    std::string server;
+    bool json_output = false;
+    std::optional<std::string> token;
+    std::string command;
+    std::vector<std::string> args;
+};
+
+int exit_for(const RemoteError& e) {
+    if (e.code == "bad_spec" || e.code == "bad_packing")
+        return exit_bad_spec;
+    if (e.code == "not_found" || e.code == "bad_file")
+        return exit_not_found;
+    if (e.code == "unauthorized")
+        return exit_unauthorized;
+    if (e.code == "limit_exceeded" || e.code == "conflict" || e.code == "unavailable")
+        return e.details.contains("limit") &&
+                       (e.details["limit"] == "max_spheres" || e.details["limit"] == "max_steps")
+                   ? exit_bad_spec
+                   : exit_refused;
+    return exit_error;
+}
+
+int exit_for_state(const std::string& state) {
+    if (state == "succeeded")
+        return exit_ok;
+    if (state == "cancelled")
+        return exit_job_cancelled;
+    return exit_job_failed;
+}
+
+std::string read_file(const std::string& path) {
+    std::ifstream f(path, std::ios::binary);
+    if (!f)
+        throw std::runtime_error("cannot read '" + path + "'");
+    std::ostringstream s;
+    s << f.rdbuf();
+    return s.str();
+}
+
+std::string str(const json& j, const char* key) {
+    const auto it = j.find(key);
+    if (it == j.end() || it->is_null())
+        return "-";
+    return it->is_string() ? it->get<std::string>() : it->dump();
+}
+
+std::string human_duration(double s) {
+    if (!std::isfinite(s) || s < 0)
+        return "?";
+    const auto t = static_cast<long long>(std::llround(s));
+    char buf[32];
+    if (t >= 3600)
+        std::snprintf(buf, sizeof buf, "%lldh%02lldm", t / 3600, t / 60 % 60);
+    else if (t >= 60)
+        std::snprintf(buf, sizeof buf, "%lldm%02llds", t / 60, t % 60);
+    else
+        std::snprintf(buf, sizeof buf, "%llds", t);
+    return buf;
+}
+
+std::string human_bytes(double b) {
+    char buf[32];
+    if (b >= 1 << 30)
+        std::snprintf(buf, sizeof buf, "%.1f GiB", b / (1 << 30));
+    else if (b >= 1 << 20)
+        std::snprintf(buf, sizeof buf, "%.1f MiB", b / (1 << 20));
+    else if (b >= 1 << 10)
+        std::snprintf(buf, sizeof buf, "%.1f KiB", b / (1 << 10));
+    else
+        std::snprintf(buf, sizeof buf, "%.0f B", b);
+    return buf;
+}
+
+double num(const json& j, const char* key, double def = NAN) {
+    const auto it = j.find(key);
+    return it != j.end() && it->is_number() ? it->get<double>() : def;
+}
+
+// "[##########..........]  50.0%  step 12000  E/N 1.2e-07  h/h0 0.99912  ETA 1m23s"
+std::string progress_line(const json& job, bool with_id = true) {
+    const json p = job.value("progress", json(nullptr));
+    std::string s = with_id ? str(job, "id") + " " + str(job, "state") : str(job, "state");
+    if (!p.is_object())
+        return s;
+    const double f = std::clamp(num(p, "fraction", 0), 0.0, 1.0);
+    const int width = 24, filled = static_cast<int>(std::lround(f * width));
+    char buf[256];
+    std::snprintf(buf, sizeof buf, " [%s%s] %5.1f%%  step %lld  E/N %.3e  h/h0 %.5f  ETA %s",
+                  std::string(static_cast<std::size_t>(filled), '#').c_str(),
+                  std::string(static_cast<std::size_t>(width - filled), '.').c_str(), 100 * f,
+                  static_cast<long long>(num(p, "step", 0)), num(p, "kinetic_energy"),
+                  num(p, "mean_height_normalised"), human_duration(num(p, "eta_seconds")).c_str());
+    return s + buf;
+}
+
+void print_job(const json& job) {
+    std::cout << "id            " << str(job, "id") << "\n"
+              << "name          " << str(job, "name") << "\n"
+              << "state         " << str(job, "state") << "\n"
+              << "priority      " << str(job, "priority") << "\n"
+              << "submitted     " << str(job, "submitted_at") << "\n"
+              << "started       " << str(job, "started_at") << "\n"
+              << "finished      " << str(job, "finished_at") << "\n";
+    if (job.contains("progress") && job["progress"].is_object())
+        std::cout << "progress      " << progress_line(job, false) << "\n";
+    std::cout << "stop reason   " << str(job, "stop_reason") << "\n";
+    if (job.contains("error") && job["error"].is_object())
+        std::cout << "error         " << str(job["error"], "code") << ": "
+                  << str(job["error"], "message") << "\n";
+    if (job.contains("summary") && job["summary"].is_object()) {
+        const json& s = job["summary"];
+        std::cout << "summary       steps " << str(s, "steps") << ", h/h0 "
+                  << str(s, "final_mean_height_normalised") << ", contacts/mobile "
+                  << str(s, "contact_number_mobile") << ", wall " << str(s, "wall_seconds")
+                  << " s\n";
+    }
+}
+
+class Client {
+public:
+    explicit Client(const Options& o) : o_(o), rpc_(parse_server(o.server), o.token) {}
+
+    int run() {
+        const std::string& c = o_.command;
+        if (c == "ping")
+            return simple("ping", json::object());
+        if (c == "version")
+            return simple("version", json::object());
+        if (c == "submit")
+            return submit();
+        if (c == "status")
+            return status();
+        if (c == "list")
+            return list();
+        if (c == "watch")
+            return watch(one_id(), true);
+        if (c == "wait")
+            return watch(one_id(), false);
+        if (c == "cancel")
+            return cancel();
+        if (c == "files")
+            return files();
+        if (c == "fetch")
+            return fetch();
+        throw UsageError("unknown command '" + c + "'");
+    }
+
+private:
+    std::string one_id() {
+        if (o_.args.size() != 1)
+            throw UsageError(o_.command + " takes one job id");
+        return o_.args[0];
+    }
+
+    void out(const json& j) { std::cout << j.dump() << std::endl; }
+
+    int simple(const std::string& method, const json& params) {
+        const json r = rpc_.call(method, params);
+        if (o_.json_output)
+            out(r);
+        else
+            std::cout << (r.is_string() ? r.get<std::string>() : r.dump(2)) << "\n";
+        return exit_ok;
+    }
+
+    int submit() {
+        std::string spec_path, packing_file, key;
+        std::int64_t priority = 0;
+        bool wait = false;
+        for (std::size_t k = 0; k < o_.args.size(); ++k) {
+            const std::string& a = o_.args[k];
+            auto value = [&] {
+                if (k + 1 >= o_.args.size())
+                    throw UsageError(a + " needs a value");
+                return o_.args[++k];
+            };
+            if (a == "--packing")
+                packing_file = value();
+            else if (a == "--priority")
+                priority = std::stoll(value());
+            else if (a == "--idempotency-key")
+                key = value();
+            else if (a == "--wait")
+                wait = true;
+            else if (!a.empty() && a[0] == '-' && a != "-")
+                throw UsageError("submit: unknown option '" + a + "'");
+            else if (spec_path.empty())
+                spec_path = a;
+            else
+                throw UsageError("submit takes one spec file");
+        }
+        if (spec_path.empty())
+            throw UsageError("submit needs a spec file (JSON; '-' for stdin)");
+        json spec;
+        try {
+            std::string text;
+            if (spec_path == "-") {
+                std::ostringstream s;
+                s << std::cin.rdbuf();
+                text = s.str();
+            } else {
+                text = read_file(spec_path);
+            }
+            spec = dem::proto::parse_json_strict(text);
+        } catch (const dem::proto::SpecError& e) {
+            std::cerr << "dem-client: " << spec_path << ": " << e.what() << "\n";
+            return exit_bad_spec;
+        }
+        if (!spec.is_object()) {
+            std::cerr << "dem-client: " << spec_path << ": the spec must be a JSON object\n";
+            return exit_bad_spec;
+        }
+        // The packing file, named by --packing (relative to here) or by packing.path
+        // (relative to the spec), is uploaded; the spec then names the upload.
+        std::string upload;
+        if (!packing_file.empty())
+            upload = packing_file;
+        else if (spec.contains("packing") && spec["packing"].is_object() &&
+                 spec["packing"].contains("path") && spec["packing"]["path"].is_string()) {
+            const fs::path p = spec["packing"]["path"].get<std::string>();
+            const fs::path base =
+                spec_path == "-" ? fs::path(".") : fs::path(spec_path).parent_path();
+            upload = (p.is_absolute() ? p : base / p).string();
+        }
+        if (!upload.empty()) {
+            std::string text;
+            try {
+                text = read_file(upload);
+            } catch (const std::exception& e) {
+                std::cerr << "dem-client: packing: " << e.what() << "\n";
+                return exit_bad_spec;
+            }
+            const json in = rpc_.call("input.upload", {{"text", text}});
+            if (!o_.json_output)
+                std::cerr << "uploaded " << upload << ": " << str(in, "spheres") << " spheres, "
+                          << human_bytes(num(in, "size", 0)) << " -> " << str(in, "id") << "\n";
+            spec["packing"] = {{"input", in.at("id")}};
+        }
+        // Check locally first: the same reader as the server's, so errors come early.
+        try {
+            dem::proto::parse_job_spec(spec);
+        } catch (const dem::proto::SpecError& e) {
+            std::cerr << "dem-client: " << spec_path << ": " << e.what() << "\n";
+            return exit_bad_spec;
+        } catch (const dem::proto::PackingError& e) {
+            std::cerr << "dem-client: " << spec_path << ": packing: " << e.what() << "\n";
+            return exit_bad_spec;
+        }
+        if (key.empty())
+            key = random_key(); // so that a retry after a lost connection is harmless
+        const json params = {{"spec", spec}, {"priority", priority}, {"idempotency_key", key}};
+        json job;
+        try {
+            job = rpc_.call("job.submit", params);
+        } catch (const ConnectionError&) {
+            rpc_.connect(); // once more, with the same key: the same job comes back
+            job = rpc_.call("job.submit", params);
+        }
+        if (o_.json_output)
+            out(job);
+        else
+            std::cout << str(job, "id") << std::endl;
+        if (wait)
+            return watch(job.at("id").get<std::string>(), true);
+        return exit_ok;
+    }
+
+    int status() {
+        const json job = rpc_.call("job.status", {{"id", one_id()}});
+        if (o_.json_output)
+            out(job);
+        else
+            print_job(job);
+        return exit_ok;
+    }
+
+    int list() {
+        json params = json::object();
+        for (std::size_t k = 0; k < o_.args.size(); ++k) {
+            const std::string& a = o_.args[k];
+            if (k + 1 >= o_.args.size())
+                throw UsageError("list: " + a + " needs a value");
+            if (a == "--state")
+                params["state"] = o_.args[++k];
+            else if (a == "--limit")
+                params["limit"] = std::stoll(o_.args[++k]);
+            else
+                throw UsageError("list: unknown option '" + a + "'");
+        }
+        const json r = rpc_.call("job.list", params);
+        if (o_.json_output) {
+            out(r);
+            return exit_ok;
+        }
+        std::printf("%-16s  %-24s  %-9s  %4s  %-24s  %s\n", "ID", "NAME", "STATE", "PRIO",
+                    "SUBMITTED", "PROGRESS");
+        for (const json& j : r.at("jobs")) {
+            std::string prog = "-";
+            if (j.contains("progress") && j["progress"].is_object())
+                prog = std::to_string(
+                           static_cast<int>(std::lround(100 * num(j["progress"], "fraction", 0)))) +
+                       "% step " + str(j["progress"], "step");
+            std::printf("%-16s  %-24s  %-9s  %4s  %-24s  %s\n", str(j, "id").c_str(),
+                        str(j, "name").substr(0, 24).c_str(), str(j, "state").c_str(),
+                        str(j, "priority").c_str(), str(j, "submitted_at").c_str(), prog.c_str());
+        }
+        return exit_ok;
+    }
+
+    int watch(const std::string& id, bool show) {
+        const bool tty = ::isatty(2) != 0;
+        auto last_print = std::chrono::steady_clock::now() - std::chrono::hours(1);
+        bool drew = false;
+        auto show_job = [&](const json& job, bool final) {
+            if (!show)
+                return;
+            if (o_.json_output) {
+                out(job);
+                return;
+            }
+            const auto now = std::chrono::steady_clock::now();
+            if (tty) {
+                std::cerr << "\r" << progress_line(job) << "\x1b[K" << (final ? "\n" : "")
+                          << std::flush;
+                drew = !final;
+            } else if (final || now - last_print > std::chrono::seconds(2)) {
+                std::cerr << progress_line(job) << "\n";
+                last_print = now;
+            }
+        };
+        json job;
+        for (int attempt = 0;; ++attempt) {
+            try {
+                job = rpc_.call("job.watch", {{"id", id}}, [&](const json& n) {
+                    if (n.contains("params") && n["params"].contains("job"))
+                        show_job(n["params"]["job"], false);
+                });
+                break;
+            } catch (const ConnectionError&) {
+                // demd restarted (it keeps the job): reconnect a few times.
+                if (attempt >= 5)
+                    throw;
+                if (drew)
+                    std::cerr << "\n";
+                std::cerr << "dem-client: connection lost, reconnecting...\n";
+                ::sleep(static_cast<unsigned>(1 + attempt));
+                try {
+                    rpc_.connect();
+                } catch (const ConnectionError&) {
+                }
+            }
+        }
+        const std::string state = str(job, "state");
+        if (show) {
+            show_job(job, true);
+        } else if (o_.json_output) {
+            out(job);
+        }
+        if (!o_.json_output) {
+            if (job.contains("error") && job["error"].is_object())
+                std::cerr << "job " << id << " " << state << ": " << str(job["error"], "code")
+                          << ": " << str(job["error"], "message") << "\n";
+            else if (!show)
+                std::cout << id << " " << state << "\n";
+        }
+        return exit_for_state(state);
+    }
+
+    int cancel() {
+        const json job = rpc_.call("job.cancel", {{"id", one_id()}});
+        if (o_.json_output)
+            out(job);
+        else
+            std::cout << str(job, "id") << " " << str(job, "state") << "\n";
+        return exit_ok;
+    }
+
+    int files() {
+        const json r = rpc_.call("job.files", {{"id", one_id()}});
+        if (o_.json_output) {
+            out(r);
+            return exit_ok;
+        }
+        for (const json& f : r.at("files"))
+            std::printf("%-14s %12s  %s  %s\n", str(f, "name").c_str(),
+                        std::to_string(f.value("size", 0LL)).c_str(), str(f, "sha256").c_str(),
+                        str(f, "modified_at").c_str());
+        return exit_ok;
+    }
+
+    int fetch() {
+        std::string id, dir = ".";
+        std::vector<std::string> names;
+        for (std::size_t k = 0; k < o_.args.size(); ++k) {
+            const std::string& a = o_.args[k];
+            if (a == "-o" || a == "--output") {
+                if (k + 1 >= o_.args.size())
+                    throw UsageError("fetch: -o needs a folder");
+                dir = o_.args[++k];
+            } else if (id.empty()) {
+                id = a;
+            } else {
+                names.push_back(a);
+            }
+        }
+        if (id.empty())
+            throw UsageError("fetch needs a job id");
+        if (names.empty())
+            for (const json& f : rpc_.call("job.files", {{"id", id}}).at("files"))
+                names.push_back(f.at("name").get<std::string>());
+        fs::create_directories(dir);
+        json report = json::array();
+        for (const std::string& name : names) {
+            const auto r = fetch_one(id, name, dir);
+            if (!r)
+                return exit_checksum;
+            report.push_back(*r);
+        }
+        if (o_.json_output)
+            out({{"id", id}, {"files", report}});
+        return exit_ok;
+    }
+
+    std::optional<json> fetch_one(const std::string& id, const std::string& name,
+                                  const std::string& dir) {
+        const fs::path target = fs::path(dir) / name;
+        const fs::path part = target.string() + ".part";
+        for (int attempt = 0; attempt < 2; ++attempt) {
+            std::ofstream f(part, std::ios::binary | std::ios::trunc);
+            if (!f)
+                throw std::runtime_error("cannot write '" + part.string() + "'");
+            Sha256 h;
+            std::uint64_t offset = 0, size = 0;
+            std::string sha;
+            bool changed = false;
+            for (;;) {
+                const json r = rpc_.call(
+                    "job.fetch",
+                    {{"id", id}, {"file", name}, {"offset", offset}, {"length", 4 << 20}});
+                const std::string s = r.at("sha256").get<std::string>();
+                if (sha.empty()) {
+                    sha = s;
+                    size = r.at("size").get<std::uint64_t>();
+                } else if (s != sha) {
+                    changed = true; // the file changed on the server: start again
+                    break;
+                }
+                const auto data = base64_decode(r.at("data").get<std::string>());
+                if (!data)
+                    throw std::runtime_error("demd sent bad base64 for " + name);
+                f.write(data->data(), static_cast<std::streamsize>(data->size()));
+                h.update(*data);
+                offset += data->size();
+                if (r.at("eof").get<bool>() || data->empty())
+                    break;
+            }
+            f.close();
+            if (changed)
+                continue;
+            const std::string got = h.hex();
+            if (got != sha || offset != size) {
+                fs::remove(part);
+                std::cerr << "dem-client: " << name << ": checksum mismatch (got " << got
+                          << ", demd says " << sha << ")\n";
+                return std::nullopt;
+            }
+            fs::rename(part, target);
+            if (!o_.json_output)
+                std::cout << target.string() << "  " << size << " bytes  sha256 " << sha
+                          << "  ok\n";
+            return json{{"name", name}, {"path", target.string()}, {"size", size}, {"sha256", sha}};
+        }
+        fs::remove(part);
+        std::cerr << "dem-client: " << name << " kept changing while it was downloaded\n";
+        return std::nullopt;
+    }
+
+    const Options& o_;
+    RpcClient rpc_;
+};
+
+Options parse_options(int argc, char** argv) {
+    Options o;
+    const char* env_server = std::getenv("DEM_SERVER");
+    o.server = env_server && *env_server ? env_server : "127.0.0.1:8740";
+    if (const char* t = std::getenv("DEM_TOKEN"); t && *t)
+        o.token = t;
+    for (int k = 1; k < argc; ++k) {
+        const std::string a = argv[k];
+        if (a == "--server" || a == "--token-file") {
+            if (k + 1 >= argc)
+                throw UsageError(a + " needs a value");
+            const std::string v = argv[++k];
+            if (a == "--server") {
+                o.server = v;
+            } else {
+                std::string t = read_file(v);
+                while (!t.empty() && (t.back() == '\n' || t.back() == '\r' || t.back() == ' '))
+                    t.pop_back();
+                o.token = t.substr(0, t.find('\n'));
+            }
+        } else if (a == "--json") {
+            o.json_output = true;
+        } else if (a == "--help" || a == "-h") {
+            o.command = "help";
+        } else if (a == "--version") {
+            o.command = "client-version";
+        } else if (o.command.empty()) {
+            o.command = a;
+        } else {
+            o.args.push_back(a);
+        }
+    }
+    return o;
+}
+
+} // namespace
+
+int main(int argc, char** argv) {
+    Options o;
+    try {
+        o = parse_options(argc, argv);
+    } catch (const std::exception& e) {
+        std::cerr << "dem-client: " << e.what() << "\n" << usage;
+        return exit_usage;
+    }
+    if (o.command == "help") {
+        std::cout << usage;
+        return exit_ok;
+    }
+    if (o.command == "client-version") {
+        std::cout << "dem-client " << DEM_VERSION << "\n";
+        return exit_ok;
+    }
+    if (o.command.empty()) {
+        std::cerr << usage;
+        return exit_usage;
+    }
+    auto fail = [&](int code, const std::string& kind, const std::string& message,
+                    const json& details = json::object()) {
+        if (o.json_output)
+            std::cout << json{{"error",
+                               {{"code", kind}, {"message", message}, {"details", details}}}}
+                             .dump()
+                      << std::endl;
+        std::cerr << "dem-client: " << message << "\n";
+        return code;
+    };
+    try {
+        Client c(o);
+        return c.run();
+    } catch (const UsageError& e) {
+        std::cerr << "dem-client: " << e.what() << "\n" << usage;
+        return exit_usage;
+    } catch (const RemoteError& e) {
+        return fail(exit_for(e), e.code, e.message, e.details);
+    } catch (const ConnectionError& e) {
+        return fail(exit_connection, "connection", e.what());
+    } catch (const std::invalid_argument& e) {
+        std::cerr << "dem-client: " << e.what() << "\n";
+        return exit_usage;
+    } catch (const std::exception& e) {
+        return fail(exit_error, "error", e.what());
+    }
+}

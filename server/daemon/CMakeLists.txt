@@ -1,0 +1,26 @@
+# demd: the job daemon (DESIGN §3). Depends on proto (spec validation) only; the DEM work runs
+# in dem-worker processes.
+find_package(Boost 1.74 REQUIRED)
+find_package(SQLite3 REQUIRED)
+find_package(OpenSSL REQUIRED COMPONENTS Crypto)
+
+add_library(dem_daemon_lib
+  api.cpp config.cpp errors.cpp files.cpp http_range.cpp http_routes.cpp http_server.cpp
+  job_store.cpp jsonrpc.cpp log.cpp metrics.cpp rpc_server.cpp service.cpp sqlite.cpp util.cpp
+  worker_process.cpp)
+add_library(dem::daemon_lib ALIAS dem_daemon_lib)
+target_include_directories(dem_daemon_lib PUBLIC ${PROJECT_SOURCE_DIR})
+target_link_libraries(dem_daemon_lib PUBLIC dem::proto Boost::headers SQLite::SQLite3
+  OpenSSL::Crypto Threads::Threads)
+target_compile_definitions(dem_daemon_lib PUBLIC DEM_VERSION="${PROJECT_VERSION}"
+  BOOST_ASIO_NO_DEPRECATED BOOST_BEAST_USE_STD_STRING_VIEW)
+
+add_executable(demd main.cpp)
+target_link_libraries(demd PRIVATE dem::daemon_lib)
+# demd finds dem-worker beside it (or one folder up) when --worker-binary is not given.
+if(TARGET dem-worker)
+  get_target_property(_dem_worker_imported dem-worker IMPORTED)
+  if(NOT _dem_worker_imported)
+    add_dependencies(demd dem-worker)
+  endif()
+endif()

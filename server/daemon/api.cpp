@@ -1,0 +1,528 @@
+#include "server/daemon/api.hpp"
+
+#include "proto/job_spec.hpp"
+#include "proto/packing_text.hpp"
+#include "server/daemon/metrics.hpp"
+#include "server/daemon/util.hpp"
+
+#include <boost/asio/post.hpp>
+
+#include <filesystem>
+
+#ifndef DEM_VERSION
+#define DEM_VERSION "0.0.0"
+#endif
+
+namespace dem::server::daemon {
+
+namespace fs = std::filesystem;
+using nlohmann::json;
+
+namespace {
+
+constexpr std::uint64_t default_chunk = 1u << 20;
+constexpr std::uint64_t max_chunk = 8u << 20;
+
+// Named parameters of one call: unknown names are errors, like unknown spec fields.
+class Params {
+public:
+    Params(const json& p, std::initializer_list<const char*> allowed) : p_(p) {
+        for (const auto& [key, value] : p.items()) {
+            bool ok = false;
+            for (const char* a : allowed)
+                ok = ok || key == a;
+            if (!ok) {
+                std::string names;
+                for (const char* a : allowed)
+                    names += std::string(names.empty() ? "" : ", ") + a;
+                throw ApiError(ErrorCode::invalid_params,
+                               "unknown parameter '" + key + "'" +
+                                   (names.empty() ? " (this method takes none)"
+                                                  : " (expected: " + names + ")"),
+                               {{"field", key}});
+            }
+        }
+    }
+
+    const json* get(const char* key) const {
+        const auto it = p_.find(key);
+        return it == p_.end() ? nullptr : &*it;
+    }
+
+    std::string string(const char* key, std::size_t max_size) const {
+        const json* v = get(key);
+        if (v == nullptr)
+            throw ApiError(ErrorCode::invalid_params, std::string(key) + ": missing",
+                           {{"field", key}});
+        return string_value(key, *v, max_size);
+    }
+
+    std::optional<std::string> opt_string(const char* key, std::size_t max_size) const {
+        const json* v = get(key);
+        if (v == nullptr || v->is_null())
+            return std::nullopt;
+        return string_value(key, *v, max_size);
+    }
+
+    std::int64_t integer(const char* key, std::int64_t def, std::int64_t lo,
+                         std::int64_t hi) const {
+        const json* v = get(key);
+        if (v == nullptr || v->is_null())
+            return def;
+        std::int64_t x = 0;
+        if (v->is_number_integer()) {
+            x = v->get<std::int64_t>();
+        } else if (v->is_number_unsigned()) {
+            x = v->get<std::uint64_t>() > static_cast<std::uint64_t>(hi)
+                    ? hi + 1
+                    : static_cast<std::int64_t>(v->get<std::uint64_t>());
+        } else {
+            throw ApiError(ErrorCode::invalid_params,
+                           std::string(key) + ": expected an integer, got " + v->type_name(),
+                           {{"field", key}});
+        }
+        if (x < lo || x > hi)
+            throw ApiError(ErrorCode::invalid_params,
+                           std::string(key) + ": " + std::to_string(x) + " is out of range [" +
+                               std::to_string(lo) + ", " + std::to_string(hi) + "]",
+                           {{"field", key}});
+        return x;
+    }
+
+    // A job id: a string; an id demd cannot have made names no job.
+    std::string job_id() const {
+        const std::string id = string("id", 256);
+        if (!is_valid_id(id))
+            throw ApiError(ErrorCode::not_found, "no job " + json(id).dump(), {{"id", id}});
+        return id;
+    }
+
+private:
+    static std::string string_value(const char* key, const json& v, std::size_t max_size) {
+        if (!v.is_string())
+            throw ApiError(ErrorCode::invalid_params,
+                           std::string(key) + ": expected a string, got " + v.type_name(),
+                           {{"field", key}});
+        std::string s = v.get<std::string>();
+        if (s.size() > max_size)
+            throw ApiError(ErrorCode::invalid_params,
+                           std::string(key) + ": longer than " + std::to_string(max_size) +
+                               " bytes",
+                           {{"field", key}});
+        return s;
+    }
+
+    const json& p_;
+};
+
+std::size_t leading_number(std::string_view s) {
+    std::size_t v = 0;
+    for (const char c : s) {
+        if (c < '0' || c > '9')
+            break;
+        v = v * 10 + static_cast<std::size_t>(c - '0');
+    }
+    return v;
+}
+
+ApiError packing_error(const proto::PackingError& e, const char* field) {
+    const std::string what = e.what();
+    json details = {{"field", field}};
+    if (e.line != 0)
+        details["line"] = e.line;
+    if (e.other_line != 0)
+        details["other_line"] = e.other_line;
+    if (what.find("(limit max_spheres)") != std::string::npos) {
+        details["limit"] = "max_spheres";
+        return ApiError(ErrorCode::limit_exceeded, std::string(field) + ": " + what, details, 422);
+    }
+    return ApiError(ErrorCode::bad_packing, std::string(field) + ": " + what, details);
+}
+
+template <class F>
+void guarded(const Reply& reply, F&& f) {
+    try {
+        f();
+    } catch (const ApiError& e) {
+        reply(Outcome::fail(e));
+    } catch (const std::exception& e) {
+        reply(Outcome::fail(ApiError(ErrorCode::internal, e.what())));
+    }
+}
+
+} // namespace
+
+bool is_valid_id(std::string_view id) {
+    if (id.empty() || id.size() > 64)
+        return false;
+    for (const char c : id)
+        if (!((c >= 'a' && c <= 'z') || (c >= 'A' && c <= 'Z') || (c >= '0' && c <= '9') ||
+              c == '-' || c == '_'))
+            return false;
+    return true;
+}
+
+ApiError spec_error(const std::string& field, const std::string& message) {
+    const std::string full = field + ": " + message;
+    if (const auto at = message.find("(limit "); at != std::string::npos) {
+        const auto close = message.find(')', at);
+        const std::string limit = message.substr(at + 7, close - at - 7);
+        return ApiError(ErrorCode::limit_exceeded, full, {{"field", field}, {"limit", limit}}, 422);
+    }
+    if (field == "packing.text" || field == "packing") {
+        // "line 12: ..." or "lines 3 and 8: ..."
+        if (message.rfind("line ", 0) == 0)
+            return ApiError(ErrorCode::bad_packing, full,
+                            {{"field", field}, {"line", leading_number(message.substr(5))}});
+        if (message.rfind("lines ", 0) == 0) {
+            const std::size_t first = leading_number(message.substr(6));
+            const auto and_at = message.find(" and ");
+            json d = {{"field", field}, {"line", first}};
+            if (and_at != std::string::npos)
+                d["other_line"] = leading_number(message.substr(and_at + 5));
+            return ApiError(ErrorCode::bad_packing, full, d);
+        }
+    }
+    return ApiError(ErrorCode::bad_spec, full, {{"field", field}});
+}
+
+Api::Api(Service& service, FileService& files, Metrics& metrics, const Config& config)
+    : service_(service), files_(files), metrics_(metrics), config_(config) {}
+
+bool Api::authorized(const std::optional<std::string>& token) const {
+    if (config_.token.empty())
+        return true;
+    return token && constant_time_equal(*token, config_.token);
+}
+
+const std::vector<std::string>& Api::methods() {
+    static const std::vector<std::string> m = {
+        "ping",       "version",   "job.submit", "job.status", "job.list",
+        "job.cancel", "job.files", "job.fetch",  "job.watch",  "input.upload"};
+    return m;
+}
+
+void Api::on_strand(Reply reply, std::function<Outcome()> f) {
+    boost::asio::post(service_.strand(), [reply = std::move(reply), f = std::move(f)] {
+        guarded(reply, [&] { reply(f()); });
+    });
+}
+
+void Api::on_pool(Reply reply, std::function<void(Reply)> f) {
+    files_.post(
+        [reply = std::move(reply), f = std::move(f)] { guarded(reply, [&] { f(reply); }); });
+}
+
+void Api::call(const std::string& method, const json& params, Reply reply) {
+    guarded(reply, [&] {
+        if (method == "ping") {
+            Params(params, {});
+            reply(Outcome::ok("pong"));
+        } else if (method == "version") {
+            Params(params, {});
+            reply(Outcome::ok({{"version", DEM_VERSION},
+                               {"api", 1},
+                               {"methods", methods()},
+                               {"job_files", job_file_names}}));
+        } else if (method == "job.submit") {
+            submit(params, reply);
+        } else if (method == "job.status") {
+            const std::string id = Params(params, {"id"}).job_id();
+            on_strand(reply, [this, id] { return Outcome::ok(service_.status(id)); });
+        } else if (method == "job.list") {
+            const Params p(params, {"state", "limit"});
+            const std::string st = p.opt_string("state", 32).value_or("");
+            if (!st.empty() && !is_state(st))
+                throw ApiError(ErrorCode::invalid_params,
+                               "state: '" + st +
+                                   "' is not one of queued, running, succeeded, failed, "
+                                   "cancelled",
+                               {{"field", "state"}});
+            const std::int64_t limit = p.integer("limit", 100, 1, 10000);
+            on_strand(reply, [this, st, limit] { return Outcome::ok(service_.list(st, limit)); });
+        } else if (method == "job.cancel") {
+            const std::string id = Params(params, {"id"}).job_id();
+            boost::asio::post(service_.strand(), [this, id, reply] {
+                guarded(reply, [&] { service_.cancel(id, reply); });
+            });
+        } else if (method == "job.files") {
+            files(params, reply);
+        } else if (method == "job.fetch") {
+            fetch(params, reply);
+        } else if (method == "input.upload") {
+            upload(params, reply);
+        } else if (method == "job.watch") {
+            throw ApiError(ErrorCode::invalid_request,
+                           "job.watch streams notifications: it cannot be used here (in a "
+                           "batch)");
+        } else {
+            throw ApiError(ErrorCode::method_not_found,
+                           "unknown method " + json(method).dump() + " (see version.methods)",
+                           {{"method", method}});
+        }
+    });
+}
+
+void Api::submit(const json& params, Reply reply) {
+    const Params p(params, {"spec", "priority", "idempotency_key"});
+    const json* spec = p.get("spec");
+    if (spec == nullptr || !spec->is_object())
+        throw ApiError(ErrorCode::invalid_params,
+                       std::string("spec: ") +
+                           (spec ? std::string("expected an object, got ") + spec->type_name()
+                                 : std::string("missing (the job spec, a JSON object)")),
+                       {{"field", "spec"}});
+    PreparedSubmit ps;
+    ps.priority = p.integer("priority", 0, -1'000'000, 1'000'000);
+    ps.idempotency_key = p.opt_string("idempotency_key", 200);
+    if (ps.idempotency_key) {
+        if (ps.idempotency_key->empty())
+            throw ApiError(ErrorCode::invalid_params, "idempotency_key: empty",
+                           {{"field", "idempotency_key"}});
+        for (const char c : *ps.idempotency_key)
+            if (static_cast<unsigned char>(c) < 0x20 || c == 0x7f)
+                throw ApiError(ErrorCode::invalid_params,
+                               "idempotency_key: control characters are not allowed",
+                               {{"field", "idempotency_key"}});
+    }
+    on_pool(reply, [this, spec_json = *spec, ps = std::move(ps)](Reply r) mutable {
+        const json* packing = spec_json.contains("packing") ? &spec_json["packing"] : nullptr;
+        if (packing && packing->is_object() && packing->contains("path") &&
+            !config_.allow_packing_paths)
+            throw ApiError(ErrorCode::bad_spec,
+                           "packing.path: this server does not read packing files named by "
+                           "clients; upload the file (input.upload, POST /v1/inputs, or "
+                           "dem-client submit, which uploads packing.path for you) and use "
+                           "{\"input\": ID}, or give the packing inline as {\"text\": ...} or "
+                           "{\"positions\": ...}",
+                           {{"field", "packing.path"}});
+        proto::SpecLimits limits;
+        limits.max_spheres = config_.max_spheres;
+        limits.max_steps = config_.max_steps;
+        limits.max_text_bytes = std::max(config_.max_line_bytes, config_.max_request_bytes);
+        proto::JobSpec parsed;
+        try {
+            parsed = proto::parse_job_spec(spec_json, limits);
+        } catch (const proto::SpecError& e) {
+            throw spec_error(e.field, e.message);
+        } catch (const proto::PackingError& e) {
+            throw packing_error(e, "packing");
+        } catch (const std::invalid_argument& e) {
+            throw ApiError(ErrorCode::bad_spec, e.what());
+        }
+        ps.spec = proto::to_json(parsed);
+        ps.name = parsed.name;
+        switch (parsed.packing.kind) {
+        case proto::PackingSource::Kind::input:
+            ps.packing = PreparedSubmit::Packing::input;
+            ps.input_id = parsed.packing.input;
+            break;
+        case proto::PackingSource::Kind::path: {
+            ps.packing = PreparedSubmit::Packing::path;
+            const fs::path abs = fs::absolute(parsed.packing.path).lexically_normal();
+            std::error_code ec;
+            if (!fs::is_regular_file(abs, ec))
+                throw ApiError(ErrorCode::bad_spec,
+                               "packing.path: no file '" + abs.string() + "' on the server",
+                               {{"field", "packing.path"}});
+            ps.packing_path = abs.string();
+            break;
+        }
+        default:
+            ps.packing = PreparedSubmit::Packing::inline_data;
+            break;
+        }
+        ps.request_hash = sha256_hex(json{{"spec", ps.spec}, {"priority", ps.priority}}.dump());
+        boost::asio::post(service_.strand(), [this, ps = std::move(ps), r] {
+            guarded(r, [&] { r(service_.submit(ps)); });
+        });
+    });
+}
+
+void Api::upload(const json& params, Reply reply) {
+    const Params p(params, {"text"});
+    const json* t = p.get("text");
+    if (t == nullptr || !t->is_string())
+        throw ApiError(ErrorCode::invalid_params,
+                       "text: expected the packing text (a string: x y z [d] per line)",
+                       {{"field", "text"}});
+    on_pool(reply, [this, text = t->get<std::string>()](Reply r) {
+        const proto::PackingLimits limits{config_.max_spheres};
+        proto::PackingData data;
+        try {
+            data = proto::parse_packing_text(text, limits);
+            const double length_unit = proto::resolve_length_unit(std::nullopt, data);
+            proto::validate_packing(data, proto::min_separation_per_length_unit * length_unit,
+                                    limits);
+        } catch (const proto::PackingError& e) {
+            throw packing_error(e, "text");
+        }
+        InputRecord rec;
+        rec.sha256 = sha256_hex(text);
+        rec.id = "in-" + rec.sha256.substr(0, 32);
+        rec.size = static_cast<std::int64_t>(text.size());
+        rec.spheres = static_cast<std::int64_t>(data.positions.size());
+        rec.created_at = now_ms();
+        const std::string path = service_.input_path(rec.id);
+        std::error_code ec;
+        if (!fs::exists(path, ec))
+            write_file_atomically(path, text);
+        boost::asio::post(service_.strand(), [this, rec, r] {
+            guarded(r, [&] { r(Outcome::ok(service_.add_input(rec), 201)); });
+        });
+    });
+}
+
+void Api::files(const json& params, Reply reply) {
+    const std::string id = Params(params, {"id"}).job_id();
+    boost::asio::post(service_.strand(), [this, id, reply] {
+        guarded(reply, [&] {
+            const auto [dir, st] = service_.job_dir_and_state(id);
+            files_.post([this, id, dir = dir, st = st, reply] {
+                guarded(reply, [&] {
+                    json list = json::array();
+                    for (const auto name : job_file_names) {
+                        if (const auto f = files_.info(dir, name))
+                            list.push_back({{"name", f->name},
+                                            {"size", f->size},
+                                            {"modified_at", format_rfc3339(f->modified_ms)},
+                                            {"sha256", f->sha256}});
+                    }
+                    reply(Outcome::ok({{"id", id}, {"state", st}, {"files", list}}));
+                });
+            });
+        });
+    });
+}
+
+void Api::fetch(const json& params, Reply reply) {
+    const Params p(params, {"id", "file", "offset", "length"});
+    const std::string file = p.string("file", 256);
+    if (!is_job_file(file)) {
+        std::string names;
+        for (const auto n : job_file_names)
+            names += std::string(names.empty() ? "" : ", ") + std::string(n);
+        throw ApiError(ErrorCode::bad_file,
+                       "file: " + json(file).dump() + " is not a job file (one of " + names + ")",
+                       {{"field", "file"}, {"file", file}});
+    }
+    const std::string id = p.job_id();
+    const auto offset = static_cast<std::uint64_t>(
+        p.integer("offset", 0, 0, std::numeric_limits<std::int64_t>::max()));
+    const auto length = static_cast<std::uint64_t>(
+        p.integer("length", default_chunk, 1, static_cast<std::int64_t>(max_chunk)));
+    boost::asio::post(service_.strand(), [this, id, file, offset, length, reply] {
+        guarded(reply, [&] {
+            const auto [dir, st] = service_.job_dir_and_state(id);
+            files_.post([this, id, file, offset, length, dir = dir, st = st, reply] {
+                guarded(reply, [&] {
+                    const auto f = files_.open(dir + "/" + file);
+                    if (!f)
+                        throw ApiError(ErrorCode::not_found,
+                                       "job " + id + " has no " + file +
+                                           (is_terminal(st) ? "" : " yet (it is " + st + ")"),
+                                       {{"id", id}, {"file", file}, {"state", st}});
+                    if (offset > f->size)
+                        throw ApiError(ErrorCode::invalid_params,
+                                       "offset: " + std::to_string(offset) +
+                                           " is beyond the end of " + file + " (" +
+                                           std::to_string(f->size) + " bytes)",
+                                       {{"field", "offset"}, {"size", f->size}});
+                    const std::string data = files_.read(*f, offset, length);
+                    reply(Outcome::ok({{"id", id},
+                                       {"file", file},
+                                       {"data", base64_encode(data)},
+                                       {"offset", offset},
+                                       {"length", data.size()},
+                                       {"size", f->size},
+                                       {"eof", offset + data.size() >= f->size},
+                                       {"sha256", files_.sha256(*f)}}));
+                });
+            });
+        });
+    });
+}
+
+void Api::watch(const json& params, Service::WatchFn on_event, Started started) {
+    std::string id;
+    try {
+        id = Params(params, {"id"}).job_id();
+    } catch (const ApiError& e) {
+        started(e, 0);
+        return;
+    }
+    boost::asio::post(service_.strand(),
+                      [this, id, on_event = std::move(on_event), started = std::move(started)] {
+                          try {
+                              const std::uint64_t token = service_.watch(id, on_event);
+                              started(std::nullopt, token);
+                          } catch (const ApiError& e) {
+                              started(e, 0);
+                          } catch (const std::exception& e) {
+                              started(ApiError(ErrorCode::internal, e.what()), 0);
+                          }
+                      });
+}
+
+void Api::unwatch(std::uint64_t token) {
+    if (token == 0)
+        return;
+    boost::asio::post(service_.strand(), [this, token] { service_.unwatch(token); });
+}
+
+void Api::open_job_file(const std::string& id, const std::string& name, Opened done) {
+    if (!is_job_file(name)) {
+        done(ApiError(ErrorCode::bad_file,
+                      json(name).dump() + " is not a job file (result.h5, result.xdmf, "
+                                          "summary.json, log.txt, spec.json)",
+                      {{"file", name}}),
+             std::nullopt);
+        return;
+    }
+    if (!is_valid_id(id)) {
+        done(ApiError(ErrorCode::not_found, "no job " + json(id).dump(), {{"id", id}}),
+             std::nullopt);
+        return;
+    }
+    boost::asio::post(service_.strand(), [this, id, name, done] {
+        try {
+            const auto [dir, st] = service_.job_dir_and_state(id);
+            files_.post([this, id, name, dir = dir, st = st, done] {
+                try {
+                    auto f = files_.open(dir + "/" + name);
+                    if (!f)
+                        done(ApiError(ErrorCode::not_found,
+                                      "job " + id + " has no " + name +
+                                          (is_terminal(st) ? "" : " yet (it is " + st + ")"),
+                                      {{"id", id}, {"file", name}, {"state", st}}),
+                             std::nullopt);
+                    else
+                        done(std::nullopt, std::move(f));
+                } catch (const std::exception& e) {
+                    done(ApiError(ErrorCode::internal, e.what()), std::nullopt);
+                }
+            });
+        } catch (const ApiError& e) {
+            done(e, std::nullopt);
+        } catch (const std::exception& e) {
+            done(ApiError(ErrorCode::internal, e.what()), std::nullopt);
+        }
+    });
+}
+
+void Api::metrics_text(std::function<void(std::string)> done) {
+    boost::asio::post(service_.strand(), [this, done] {
+        ServiceSnapshot s;
+        try {
+            s = service_.snapshot();
+        } catch (const std::exception&) {
+        }
+        done(metrics_.render(s));
+    });
+}
+
+void Api::health(Reply reply) {
+    on_strand(reply, [this] { return Outcome::ok(service_.health()); });
+}
+
+} // namespace dem::server::daemon

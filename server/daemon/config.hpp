@@ -1,0 +1,72 @@
+// demd's configuration: command-line flags and a config file with the same names
+// ("key = value" lines, '#' comments; see deploy/demd.conf.example). Flags override the file.
+#pragma once
+
+#include <cstddef>
+#include <cstdint>
+#include <optional>
+#include <stdexcept>
+#include <string>
+#include <vector>
+
+namespace dem::server::daemon {
+
+struct ConfigError : std::runtime_error {
+    using std::runtime_error::runtime_error;
+};
+
+struct Endpoint {
+    std::string host = "127.0.0.1";
+    std::uint16_t port = 0; // 0: any free port
+    bool enabled = true;    // "off" disables the listener
+    std::string to_string() const;
+};
+
+struct Config {
+    std::string data_dir;
+    Endpoint rpc{"127.0.0.1", 8740, true};
+    Endpoint http{"127.0.0.1", 8741, true};
+    int workers = 1;            // concurrent jobs (dem-worker processes)
+    int threads_per_worker = 0; // 0: hardware threads / workers (at least 1)
+    std::string token_file;
+    std::string token; // loaded from token_file
+    std::string worker_binary;
+    bool allow_packing_paths = false;
+    int io_threads = 2;
+
+    // Limits, each with its own error (docs/service.md).
+    std::size_t max_request_bytes = 64u << 20; // HTTP request body
+    std::size_t max_line_bytes = 16u << 20;    // one JSON-RPC line
+    std::size_t max_connections = 64;          // open connections, both APIs together
+    std::size_t max_spheres = 2'000'000;       // spheres per job or upload
+    std::int64_t max_steps = 1'000'000'000;    // run.max_steps per job
+    std::size_t max_batch = 100;               // requests in one JSON-RPC batch
+    std::size_t max_inflight = 32;             // unanswered requests per JSON-RPC connection
+    std::size_t max_queued_jobs = 10'000;      // queued jobs
+
+    // Deadlines and intervals (seconds unless said otherwise).
+    double request_timeout = 30;          // to receive one whole request once it has started
+    double idle_timeout = 300;            // idle connection (no request, no watch) is closed
+    double cancel_grace = 30;             // SIGTERM -> SIGKILL for a cancelled job's worker
+    double shutdown_grace = 60;           // SIGUSR1 -> SIGKILL for running workers at shutdown
+    double progress_store_interval = 1.0; // progress written to SQLite at most this often
+    double watch_interval = 0.2;          // progress notifications at most this often per job
+};
+
+// Parses argv (argv[0] excluded from options). Returns nullopt when --help or --version was
+// handled (text printed). Throws ConfigError with a message naming the flag or file line.
+std::optional<Config> parse_command_line(int argc, char** argv);
+
+// Applies one setting ("workers", "8"); `where` names its origin for errors.
+void apply_setting(Config& c, const std::string& key, const std::string& value,
+                   const std::string& where);
+// Reads a config file into c. Throws ConfigError ("FILE:LINE: ...").
+void apply_config_file(Config& c, const std::string& path);
+// Fills defaults that depend on the machine (threads, worker binary), loads the token file,
+// and checks the whole. Throws ConfigError.
+void finish_config(Config& c, const std::string& argv0);
+
+Endpoint parse_endpoint(const std::string& text, const std::string& where);
+std::string usage_text();
+
+} // namespace dem::server::daemon

@@ -1,0 +1,684 @@
+#include "server/daemon/http_server.hpp"
+
+#include "server/daemon/http_range.hpp"
+#include "server/daemon/http_routes.hpp"
+#include "server/daemon/jsonrpc.hpp"
+#include "server/daemon/log.hpp"
+#include "server/daemon/util.hpp"
+
+#include <boost/asio/write.hpp>
+#include <boost/beast/core.hpp>
+#include <boost/beast/http.hpp>
+
+#include <unistd.h>
+
+#include <array>
+#include <chrono>
+#include <deque>
+
+#ifndef DEM_VERSION
+#define DEM_VERSION "0.0.0"
+#endif
+
+namespace dem::server::daemon {
+
+namespace beast = boost::beast;
+namespace http = beast::http;
+using nlohmann::json;
+using tcp = asio::ip::tcp;
+using Clock = std::chrono::steady_clock;
+
+namespace {
+
+constexpr const char* server_name = "demd/" DEM_VERSION;
+
+std::chrono::milliseconds ms(double seconds) {
+    return std::chrono::milliseconds(static_cast<std::int64_t>(seconds * 1000.0));
+}
+
+// A body that streams [offset, offset + length) of an open file in 64 KiB pieces.
+struct FileRangeBody {
+    struct value_type {
+        std::shared_ptr<UniqueFd> fd;
+        std::uint64_t offset = 0;
+        std::uint64_t length = 0;
+    };
+
+    static std::uint64_t size(const value_type& v) { return v.length; }
+
+    class writer {
+    public:
+        using const_buffers_type = asio::const_buffer;
+
+        template <bool isRequest, class Fields>
+        writer(const http::header<isRequest, Fields>&, const value_type& body) : body_(body) {}
+
+        void init(beast::error_code& ec) { ec = {}; }
+
+        boost::optional<std::pair<const_buffers_type, bool>> get(beast::error_code& ec) {
+            if (done_ >= body_.length) {
+                ec = {};
+                return boost::none;
+            }
+            const std::size_t want = static_cast<std::size_t>(
+                std::min<std::uint64_t>(buf_.size(), body_.length - done_));
+            ssize_t n;
+            do {
+                n = ::pread(body_.fd->get(), buf_.data(), want,
+                            static_cast<off_t>(body_.offset + done_));
+            } while (n < 0 && errno == EINTR);
+            if (n <= 0) { // read error, or the file shrank under us
+                ec = beast::errc::make_error_code(beast::errc::io_error);
+                return boost::none;
+            }
+            done_ += static_cast<std::uint64_t>(n);
+            ec = {};
+            return {{asio::const_buffer(buf_.data(), static_cast<std::size_t>(n)),
+                     done_ < body_.length}};
+        }
+
+    private:
+        const value_type& body_;
+        std::uint64_t done_ = 0;
+        std::array<char, 64 * 1024> buf_{};
+    };
+};
+
+std::string http_date(std::int64_t ms_since_epoch) {
+    const std::time_t t = static_cast<std::time_t>(ms_since_epoch / 1000);
+    std::tm tm{};
+    gmtime_r(&t, &tm);
+    char buf[64];
+    std::strftime(buf, sizeof buf, "%a, %d %b %Y %H:%M:%S GMT", &tm);
+    return buf;
+}
+
+class HttpSession : public std::enable_shared_from_this<HttpSession> {
+public:
+    HttpSession(tcp::socket socket, Api& api, const Config& config, Metrics& metrics,
+                ConnectionSlot slot, SessionTable& table)
+        : stream_(std::move(socket)), sse_timer_(stream_.get_executor()), api_(api),
+          config_(config), metrics_(metrics), slot_(std::move(slot)), table_(table) {}
+
+    void start() {
+        auto self = shared_from_this();
+        table_id_ = table_.add([weak = std::weak_ptr<HttpSession>(self)] {
+            if (auto s = weak.lock())
+                asio::post(s->stream_.get_executor(), [s] { s->close(); });
+        });
+        metrics_.connection_opened("http");
+        asio::post(stream_.get_executor(), [self] { self->read(); });
+    }
+
+private:
+    void read() {
+        if (closed_)
+            return;
+        parser_.emplace();
+        parser_->body_limit(config_.max_request_bytes);
+        parser_->header_limit(64 * 1024);
+        stream_.expires_after(ms(config_.request_timeout));
+        http::async_read_header(
+            stream_, buffer_, *parser_,
+            [self = shared_from_this()](beast::error_code ec, std::size_t) {
+                if (ec) {
+                    self->on_read(ec);
+                    return;
+                }
+                // A client that waits for "100 Continue" before sending a large body (curl
+                // does) gets it at once instead of after its own timeout.
+                const auto& h = self->parser_->get();
+                const auto expect = h.find(http::field::expect);
+                if (expect != h.end() && beast::iequals(expect->value(), "100-continue") &&
+                    !self->parser_->is_done()) {
+                    auto cont = std::make_shared<std::string>("HTTP/1.1 100 Continue\r\n\r\n");
+                    asio::async_write(self->stream_, asio::buffer(*cont),
+                                      [self, cont](beast::error_code e, std::size_t) {
+                                          if (e) {
+                                              self->close();
+                                              return;
+                                          }
+                                          self->read_body();
+                                      });
+                    return;
+                }
+                self->read_body();
+            });
+    }
+
+    void read_body() {
+        if (parser_->is_done()) {
+            on_read({});
+            return;
+        }
+        http::async_read(
+            stream_, buffer_, *parser_,
+            [self = shared_from_this()](beast::error_code ec, std::size_t) { self->on_read(ec); });
+    }
+
+    void on_read(beast::error_code ec) {
+        if (closed_)
+            return;
+        if (ec == http::error::end_of_stream || ec == beast::error::timeout ||
+            ec == asio::error::operation_aborted || ec == asio::error::connection_reset) {
+            close();
+            return;
+        }
+        t0_ = Clock::now();
+        if (ec == http::error::body_limit) {
+            pattern_ = "unknown";
+            respond_error(
+                ApiError(ErrorCode::limit_exceeded,
+                         "request body larger than the limit of " +
+                             std::to_string(config_.max_request_bytes) +
+                             " bytes (limit max_request_bytes)",
+                         {{"limit", "max_request_bytes"}, {"value", config_.max_request_bytes}},
+                         413),
+                false);
+            return;
+        }
+        if (ec == http::error::header_limit) {
+            pattern_ = "unknown";
+            respond_error(ApiError(ErrorCode::limit_exceeded, "request header too large",
+                                   {{"limit", "header_bytes"}}, 431),
+                          false);
+            return;
+        }
+        if (ec) {
+            if (ec.category() == beast::http::make_error_code(http::error::bad_target).category()) {
+                pattern_ = "unknown";
+                respond_error(
+                    ApiError(ErrorCode::invalid_request, "malformed HTTP request: " + ec.message()),
+                    false);
+            } else {
+                close();
+            }
+            return;
+        }
+        req_ = parser_->release();
+        handle();
+    }
+
+    std::optional<std::string> bearer_token() const {
+        const auto it = req_.find(http::field::authorization);
+        if (it == req_.end())
+            return std::nullopt;
+        std::string_view v(it->value().data(), it->value().size());
+        if (v.size() < 7)
+            return std::nullopt;
+        std::string scheme(v.substr(0, 7));
+        for (char& c : scheme)
+            c = static_cast<char>(std::tolower(static_cast<unsigned char>(c)));
+        if (scheme != "bearer ")
+            return std::nullopt;
+        v.remove_prefix(7);
+        while (!v.empty() && v.front() == ' ')
+            v.remove_prefix(1);
+        while (!v.empty() && v.back() == ' ')
+            v.remove_suffix(1);
+        return std::string(v);
+    }
+
+    void handle() {
+        const std::string verb(req_.method_string());
+        const std::string target(req_.target());
+        HttpRoute route = route_request(verb, target);
+        pattern_ = route.pattern;
+        keep_alive_ = req_.keep_alive();
+        if (route.kind == HttpRoute::Kind::error) {
+            respond_error(*route.error, keep_alive_);
+            return;
+        }
+        if (route.kind != HttpRoute::Kind::health && api_.token_required() &&
+            !api_.authorized(bearer_token())) {
+            respond_error(ApiError(ErrorCode::unauthorized,
+                                   "missing or wrong token: send 'Authorization: Bearer TOKEN'"),
+                          keep_alive_);
+            return;
+        }
+        auto self = shared_from_this();
+        const auto ex = stream_.get_executor();
+        switch (route.kind) {
+        case HttpRoute::Kind::health:
+            api_.health([self, ex](Outcome o) {
+                asio::post(ex, [self, o = std::move(o)] { self->respond(o); });
+            });
+            return;
+        case HttpRoute::Kind::metrics:
+            api_.metrics_text([self, ex](std::string text) {
+                asio::post(ex, [self, text = std::move(text)] {
+                    self->respond_text(200, "text/plain; version=0.0.4; charset=utf-8", text);
+                });
+            });
+            return;
+        case HttpRoute::Kind::file:
+            api_.open_job_file(route.id, route.file,
+                               [self, ex, head = route.head, name = route.file](
+                                   std::optional<ApiError> e, std::optional<OpenFile> f) {
+                                   asio::post(ex, [self, e, f, head, name] {
+                                       if (e)
+                                           self->respond_error(*e, self->keep_alive_);
+                                       else
+                                           self->send_file(*f, name, head);
+                                   });
+                               });
+            return;
+        case HttpRoute::Kind::events:
+            start_events(route.id);
+            return;
+        case HttpRoute::Kind::api:
+            break;
+        case HttpRoute::Kind::error:
+            return;
+        }
+        json params = route.params;
+        if (route.body == HttpRoute::Body::json_params) {
+            try {
+                params = parse_request_json(req_.body());
+            } catch (const ApiError& e) {
+                respond_error(e, keep_alive_);
+                return;
+            }
+            if (!params.is_object()) {
+                respond_error(ApiError(ErrorCode::invalid_request,
+                                       "the body must be a JSON object {\"spec\": {...}, "
+                                       "\"priority\": 0, \"idempotency_key\": \"...\"}"),
+                              keep_alive_);
+                return;
+            }
+            const auto key = req_.find("Idempotency-Key");
+            if (key != req_.end() && !params.contains("idempotency_key"))
+                params["idempotency_key"] = std::string(key->value());
+        } else if (route.body == HttpRoute::Body::packing_text) {
+            params = {{"text", std::move(req_.body())}};
+        }
+        api_.call(route.method, params, [self, ex](Outcome o) {
+            asio::post(ex, [self, o = std::move(o)] { self->respond(o); });
+        });
+    }
+
+    void respond(const Outcome& o) {
+        if (o.error) {
+            respond_error(*o.error, keep_alive_);
+            return;
+        }
+        respond_json(o.http_status, o.result, keep_alive_);
+    }
+
+    void respond_error(const ApiError& e, bool keep_alive) {
+        http::response<http::string_body> res{static_cast<http::status>(e.status()),
+                                              req_.version() ? req_.version() : 11};
+        if (e.code == ErrorCode::unauthorized)
+            res.set(http::field::www_authenticate, "Bearer realm=\"demd\"");
+        if (e.code == ErrorCode::method_not_allowed && e.details.contains("allow"))
+            res.set(http::field::allow, e.details["allow"].get<std::string>());
+        send_string(std::move(res), to_line(http_error_body(e)), "application/json", keep_alive,
+                    error_name(e.code));
+    }
+
+    void respond_json(int status, const json& body, bool keep_alive) {
+        http::response<http::string_body> res{static_cast<http::status>(status), req_.version()};
+        send_string(std::move(res), to_line(body), "application/json", keep_alive,
+                    std::to_string(status));
+    }
+
+    void respond_text(int status, const std::string& type, std::string body) {
+        http::response<http::string_body> res{static_cast<http::status>(status), req_.version()};
+        send_string(std::move(res), std::move(body), type, keep_alive_, std::to_string(status));
+    }
+
+    void count(int status) {
+        metrics_.count_request("http", pattern_, std::to_string(status),
+                               std::chrono::duration<double>(Clock::now() - t0_).count());
+    }
+
+    void send_string(http::response<http::string_body> res, std::string body,
+                     const std::string& type, bool keep_alive, const std::string&) {
+        res.set(http::field::server, server_name);
+        res.set(http::field::content_type, type);
+        res.set(http::field::cache_control, "no-store");
+        res.keep_alive(keep_alive);
+        res.body() = std::move(body);
+        res.prepare_payload();
+        count(res.result_int());
+        auto sp = std::make_shared<http::response<http::string_body>>(std::move(res));
+        stream_.expires_after(ms(config_.request_timeout));
+        http::async_write(stream_, *sp,
+                          [self = shared_from_this(), sp](beast::error_code ec, std::size_t) {
+                              self->after_write(ec, sp->keep_alive());
+                          });
+    }
+
+    void after_write(beast::error_code ec, bool keep_alive) {
+        if (ec) {
+            close();
+            return;
+        }
+        if (!keep_alive) {
+            linger_close();
+            return;
+        }
+        read();
+    }
+
+    // Closing while the client is still sending (a body over the limit) would reset the
+    // connection before it reads our answer: stop sending, read and drop what still comes for
+    // up to 2 s, then close.
+    void linger_close() {
+        beast::error_code ignored;
+        stream_.socket().shutdown(tcp::socket::shutdown_send, ignored);
+        stream_.expires_after(std::chrono::seconds(2));
+        drain();
+    }
+
+    void drain() {
+        stream_.async_read_some(asio::buffer(sse_in_),
+                                [self = shared_from_this()](beast::error_code ec, std::size_t) {
+                                    if (ec) {
+                                        self->close();
+                                        return;
+                                    }
+                                    self->drain();
+                                });
+    }
+
+    void send_file(const OpenFile& f, const std::string& name, bool head) {
+        const auto range_it = req_.find(http::field::range);
+        RangeRequest range;
+        if (range_it != req_.end())
+            range = parse_range(
+                std::string_view(range_it->value().data(), range_it->value().size()), f.size);
+        if (range.kind == RangeRequest::Kind::unsatisfiable) {
+            http::response<http::string_body> res{http::status::range_not_satisfiable,
+                                                  req_.version()};
+            res.set(http::field::content_range, "bytes */" + std::to_string(f.size));
+            const ApiError e(ErrorCode::range_not_satisfiable,
+                             "range not satisfiable: " + name + " has " + std::to_string(f.size) +
+                                 " bytes",
+                             {{"size", f.size}});
+            send_string(std::move(res), to_line(http_error_body(e)), "application/json",
+                        keep_alive_, "416");
+            return;
+        }
+        const bool partial = range.kind == RangeRequest::Kind::partial;
+        auto res = std::make_shared<http::response<FileRangeBody>>(
+            partial ? http::status::partial_content : http::status::ok, req_.version());
+        res->set(http::field::server, server_name);
+        res->set(http::field::content_type, content_type_of(name));
+        res->set(http::field::accept_ranges, "bytes");
+        res->set(http::field::etag, f.etag);
+        res->set(http::field::last_modified, http_date(f.modified_ms));
+        res->set(http::field::content_disposition, "attachment; filename=\"" + name + "\"");
+        if (partial)
+            res->set(http::field::content_range, "bytes " + std::to_string(range.first) + "-" +
+                                                     std::to_string(range.last) + "/" +
+                                                     std::to_string(f.size));
+        res->body().fd = f.fd;
+        res->body().offset = partial ? range.first : 0;
+        res->body().length = partial ? range.length() : f.size;
+        res->keep_alive(keep_alive_);
+        res->content_length(res->body().length);
+        count(partial ? 206 : 200);
+        if (head) {
+            auto sr = std::make_shared<http::response_serializer<FileRangeBody>>(*res);
+            stream_.expires_after(ms(config_.request_timeout));
+            http::async_write_header(
+                stream_, *sr,
+                [self = shared_from_this(), res, sr](beast::error_code ec, std::size_t) {
+                    self->after_write(ec, res->keep_alive());
+                });
+            return;
+        }
+        auto sr = std::make_shared<http::response_serializer<FileRangeBody>>(*res);
+        write_file_part(res, sr);
+    }
+
+    void write_file_part(const std::shared_ptr<http::response<FileRangeBody>>& res,
+                         const std::shared_ptr<http::response_serializer<FileRangeBody>>& sr) {
+        // A deadline per piece, so a large download is not cut by request_timeout.
+        stream_.expires_after(ms(config_.request_timeout));
+        http::async_write_some(
+            stream_, *sr, [self = shared_from_this(), res, sr](beast::error_code ec, std::size_t) {
+                if (ec) {
+                    self->close();
+                    return;
+                }
+                if (!sr->is_done()) {
+                    self->write_file_part(res, sr);
+                    return;
+                }
+                self->after_write(ec, res->keep_alive());
+            });
+    }
+
+    // ---- Server-Sent Events ----
+
+    void start_events(const std::string& id) {
+        auto self = shared_from_this();
+        const auto ex = stream_.get_executor();
+        api_.watch(
+            {{"id", id}},
+            [self, ex](const std::string& kind, const json& job) {
+                asio::post(ex, [self, kind, job] { self->sse_event(kind, job); });
+            },
+            [self, ex](std::optional<ApiError> e, std::uint64_t token) {
+                asio::post(ex, [self, e, token] {
+                    if (e) {
+                        if (!self->sse_started_)
+                            self->respond_error(*e, self->keep_alive_);
+                        return;
+                    }
+                    if (self->closed_ || self->sse_ended_) {
+                        self->api_.unwatch(token);
+                        return;
+                    }
+                    self->sse_token_ = token;
+                });
+            });
+    }
+
+    void sse_begin() {
+        sse_started_ = true;
+        count(200);
+        stream_.expires_never();
+        std::string head = "HTTP/1.1 200 OK\r\nServer: " + std::string(server_name) +
+                           "\r\nContent-Type: text/event-stream\r\nCache-Control: no-cache\r\n"
+                           "X-Accel-Buffering: no\r\nConnection: close\r\n\r\n";
+        sse_queue(std::move(head));
+        sse_watch_close();
+        sse_tick();
+    }
+
+    void sse_event(const std::string& kind, const json& job) {
+        if (closed_ || sse_ended_)
+            return;
+        if (!sse_started_)
+            sse_begin();
+        if (kind == "progress" && sse_out_.size() > 64)
+            return; // a slow reader: skip intermediate progress
+        std::string e = "id: " + std::to_string(++sse_seq_) + "\nevent: " + kind +
+                        "\ndata: " + job.dump(-1, ' ', false, json::error_handler_t::replace) +
+                        "\n\n";
+        sse_queue(std::move(e));
+        if (kind == "end") {
+            sse_ended_ = true;
+            sse_close_after_write_ = true;
+        }
+    }
+
+    void sse_queue(std::string s) {
+        sse_out_.push_back(std::move(s));
+        if (!sse_writing_)
+            sse_write();
+    }
+
+    void sse_write() {
+        if (sse_out_.empty() || closed_) {
+            if (sse_close_after_write_ && sse_out_.empty())
+                close();
+            return;
+        }
+        sse_writing_ = true;
+        sse_write_started_ = Clock::now();
+        asio::async_write(stream_.socket(), asio::buffer(sse_out_.front()),
+                          [self = shared_from_this()](beast::error_code ec, std::size_t) {
+                              self->sse_writing_ = false;
+                              if (ec) {
+                                  self->close();
+                                  return;
+                              }
+                              self->sse_out_.pop_front();
+                              self->sse_write();
+                          });
+    }
+
+    void sse_watch_close() {
+        // Anything from the client, or its close, ends the stream.
+        stream_.socket().async_read_some(
+            asio::buffer(sse_in_), [self = shared_from_this()](beast::error_code ec, std::size_t) {
+                if (ec) {
+                    self->close();
+                    return;
+                }
+                self->sse_watch_close();
+            });
+    }
+
+    void sse_tick() {
+        sse_timer_.expires_after(std::chrono::seconds(1));
+        sse_timer_.async_wait([self = shared_from_this()](beast::error_code ec) {
+            if (ec || self->closed_)
+                return;
+            const auto now = Clock::now();
+            if (self->sse_writing_ &&
+                now - self->sse_write_started_ > ms(self->config_.request_timeout)) {
+                self->close();
+                return;
+            }
+            if (++self->sse_idle_ticks_ >= 15) {
+                self->sse_idle_ticks_ = 0;
+                self->sse_queue(": keep-alive\n\n");
+            }
+            self->sse_tick();
+        });
+    }
+
+    void close() {
+        if (closed_)
+            return;
+        closed_ = true;
+        beast::error_code ignored;
+        stream_.socket().shutdown(tcp::socket::shutdown_both, ignored);
+        stream_.close();
+        sse_timer_.cancel();
+        if (sse_token_ != 0)
+            api_.unwatch(sse_token_);
+        sse_token_ = 0;
+        sse_ended_ = true;
+        slot_.reset();
+        metrics_.connection_closed("http");
+        table_.remove(table_id_);
+    }
+
+    beast::tcp_stream stream_;
+    asio::steady_timer sse_timer_;
+    Api& api_;
+    const Config& config_;
+    Metrics& metrics_;
+    ConnectionSlot slot_;
+    SessionTable& table_;
+    std::uint64_t table_id_ = 0;
+
+    beast::flat_buffer buffer_;
+    std::optional<http::request_parser<http::string_body>> parser_;
+    http::request<http::string_body> req_;
+    std::string pattern_ = "unknown";
+    bool keep_alive_ = true;
+    bool closed_ = false;
+    Clock::time_point t0_{};
+
+    bool sse_started_ = false;
+    bool sse_ended_ = false;
+    bool sse_writing_ = false;
+    bool sse_close_after_write_ = false;
+    std::uint64_t sse_token_ = 0;
+    std::uint64_t sse_seq_ = 0;
+    int sse_idle_ticks_ = 0;
+    std::deque<std::string> sse_out_;
+    std::array<char, 512> sse_in_{};
+    Clock::time_point sse_write_started_{};
+};
+
+} // namespace
+
+HttpServer::HttpServer(asio::io_context& io, Api& api, const Config& config, Metrics& metrics,
+                       ConnectionLimiter& limiter)
+    : io_(io), api_(api), config_(config), metrics_(metrics), limiter_(limiter),
+      strand_(asio::make_strand(io)), acceptor_(strand_), backoff_(strand_) {}
+
+void HttpServer::listen(const Endpoint& at) {
+    const tcp::endpoint ep(asio::ip::make_address(at.host), at.port);
+    acceptor_.open(ep.protocol());
+    acceptor_.set_option(tcp::acceptor::reuse_address(true));
+    acceptor_.bind(ep);
+    acceptor_.listen(asio::socket_base::max_listen_connections);
+    port_ = acceptor_.local_endpoint().port();
+    asio::post(strand_, [this] { accept(); });
+}
+
+void HttpServer::stop_accepting() {
+    asio::post(strand_, [this] {
+        stopped_ = true;
+        boost::system::error_code ignored;
+        acceptor_.close(ignored);
+        backoff_.cancel();
+    });
+}
+
+void HttpServer::accept() {
+    if (stopped_)
+        return;
+    acceptor_.async_accept(
+        asio::make_strand(io_), [this](const boost::system::error_code& ec, tcp::socket socket) {
+            if (ec == asio::error::operation_aborted || stopped_)
+                return;
+            if (ec) {
+                log_warning("http accept: " + ec.message());
+                backoff_.expires_after(std::chrono::milliseconds(100));
+                backoff_.async_wait([this](const boost::system::error_code& e) {
+                    if (!e)
+                        accept();
+                });
+                return;
+            }
+            boost::system::error_code ignored;
+            socket.set_option(tcp::no_delay(true), ignored);
+            if (!limiter_.try_acquire()) {
+                metrics_.connection_rejected("http");
+                const ApiError e(ErrorCode::limit_exceeded,
+                                 "too many connections (limit max_connections = " +
+                                     std::to_string(limiter_.max()) + ")",
+                                 {{"limit", "max_connections"}, {"value", limiter_.max()}}, 503);
+                const std::string body = to_line(http_error_body(e));
+                auto text = std::make_shared<std::string>(
+                    "HTTP/1.1 503 Service Unavailable\r\nServer: " + std::string(server_name) +
+                    "\r\nContent-Type: application/json\r\nRetry-After: 1\r\nConnection: "
+                    "close\r\nContent-Length: " +
+                    std::to_string(body.size()) + "\r\n\r\n" + body);
+                auto s = std::make_shared<tcp::socket>(std::move(socket));
+                asio::async_write(*s, asio::buffer(*text),
+                                  [s, text](const boost::system::error_code&, std::size_t) {
+                                      boost::system::error_code e2;
+                                      s->shutdown(tcp::socket::shutdown_both, e2);
+                                      s->close(e2);
+                                  });
+            } else {
+                std::make_shared<HttpSession>(std::move(socket), api_, config_, metrics_,
+                                              ConnectionSlot(&limiter_), sessions_)
+                    ->start();
+            }
+            accept();
+        });
+}
+
+} // namespace dem::server::daemon

@@ -1,0 +1,166 @@
+// The core of demd: the job store, the queue and the worker pool. Everything here runs on one
+// strand (strand()): the SQLite connection, the table of running workers and the watchers are
+// only touched from it. Worker processes report through their stdout pipes (read on the
+// strand) and SIGCHLD; progress is pushed to watchers from here, and the transports post the
+// answers back to their own connection strands.
+#pragma once
+
+#include "server/daemon/config.hpp"
+#include "server/daemon/errors.hpp"
+#include "server/daemon/job_store.hpp"
+#include "server/daemon/metrics.hpp"
+
+#include <boost/asio/io_context.hpp>
+#include <boost/asio/posix/stream_descriptor.hpp>
+#include <boost/asio/signal_set.hpp>
+#include <boost/asio/steady_timer.hpp>
+#include <boost/asio/strand.hpp>
+#include <boost/asio/streambuf.hpp>
+#include <nlohmann/json.hpp>
+
+#include <chrono>
+#include <functional>
+#include <map>
+#include <memory>
+#include <optional>
+#include <string>
+#include <vector>
+
+namespace dem::server::daemon {
+
+namespace asio = boost::asio;
+
+// The answer to one API call: a result (with the HTTP status to use) or an error.
+struct Outcome {
+    std::optional<ApiError> error;
+    nlohmann::json result;
+    int http_status = 200;
+
+    static Outcome ok(nlohmann::json r, int status = 200) {
+        return Outcome{std::nullopt, std::move(r), status};
+    }
+    static Outcome fail(ApiError e) { return Outcome{std::move(e), nullptr, 0}; }
+};
+// Called exactly once, on any thread.
+using Reply = std::function<void(Outcome)>;
+
+// A submission validated off the strand (api.cpp), ready to be stored.
+struct PreparedSubmit {
+    nlohmann::json spec; // the validated spec, every default filled in; packing as given
+    std::string name;
+    enum class Packing { inline_data, input, path } packing = Packing::inline_data;
+    std::string input_id;     // Packing::input
+    std::string packing_path; // Packing::path: absolute
+    std::int64_t priority = 0;
+    std::optional<std::string> idempotency_key;
+    std::string request_hash; // SHA-256 of {"spec", "priority"}
+};
+
+// How a worker process ended, and what the daemon makes of it (docs/service.md, "Job states").
+struct WorkerExit {
+    bool exited = true; // false: killed by a signal
+    int code = 0;       // exit code, or the signal number when !exited
+    bool core_dumped = false;
+    bool cancel_requested = false;
+    bool suspend_requested = false;            // demd is stopping and asked for a checkpoint
+    std::optional<nlohmann::json> summary;     // summary.json (or the "end" event's)
+    std::optional<nlohmann::json> error_event; // the worker's {"event": "error"} line
+    std::string stderr_tail;
+};
+
+struct ExitDecision {
+    bool requeue = false; // back to queued, to be resumed from its checkpoint
+    JobOutcome outcome;   // when !requeue
+    std::string label;    // metrics: succeeded, cap_reached, cancelled, ...
+};
+
+ExitDecision classify_worker_exit(const WorkerExit& w);
+
+// The job object of both APIs (DESIGN §3). live_progress overrides the stored progress.
+nlohmann::json job_to_json(const JobRecord& r, const nlohmann::json* live_progress = nullptr);
+
+class Service {
+public:
+    using Strand = asio::strand<asio::io_context::executor_type>;
+    // kind: "state" (first event, and on every state change), "progress", "end" (final job).
+    using WatchFn = std::function<void(const std::string& kind, const nlohmann::json& job)>;
+
+    Service(asio::io_context& io, const Config& config, Metrics& metrics);
+    ~Service();
+    Service(const Service&) = delete;
+    Service& operator=(const Service&) = delete;
+
+    Strand& strand() { return strand_; }
+    const Config& config() const { return config_; }
+
+    // Before the I/O threads run: opens the store, recovers jobs left running by an earlier
+    // demd (orphaned workers are stopped; the jobs go back to the queue), starts the queue.
+    void start();
+
+    // ---- everything below: on strand() only ----
+    Outcome submit(const PreparedSubmit& p);
+    nlohmann::json status(const std::string& id);
+    nlohmann::json list(const std::string& state, std::int64_t limit);
+    void cancel(const std::string& id, Reply done);
+    nlohmann::json add_input(const InputRecord& rec);
+    std::optional<InputRecord> input(const std::string& id);
+    // The job's folder and state; throws ApiError not_found.
+    std::pair<std::string, std::string> job_dir_and_state(const std::string& id);
+    // Calls fn("state", job) at once (or fn("end", job) for a finished job, returning 0).
+    std::uint64_t watch(const std::string& id, WatchFn fn);
+    void unwatch(std::uint64_t token);
+    nlohmann::json health();
+    ServiceSnapshot snapshot();
+    // Stops starting jobs, asks running workers to checkpoint and exit (SIGUSR1), then calls
+    // done once none is left (SIGKILL after shutdown_grace).
+    void shutdown(std::function<void()> done);
+    void kill_all(); // a second stop signal: SIGKILL the workers now (jobs stay queued)
+    bool shutting_down() const { return shutting_down_; }
+
+    std::string job_dir(const std::string& id) const;
+    std::string input_path(const std::string& id) const;
+
+private:
+    struct RunningJob;
+
+    void schedule();
+    void signal_worker(const RunningJob& j, int sig);
+    void start_job(const JobRecord& r);
+    void read_worker(const std::shared_ptr<RunningJob>& j);
+    void on_worker_line(RunningJob& j, const std::string& line);
+    void wait_sigchld();
+    void sweep();
+    void reap();
+    void maybe_finalize(const std::shared_ptr<RunningJob>& j);
+    void finalize(const std::shared_ptr<RunningJob>& j);
+    void notify(const std::string& id, const std::string& kind);
+    void notify_progress(const std::shared_ptr<RunningJob>& j);
+    nlohmann::json job_json(const JobRecord& r);
+    void recover();
+    void check_shutdown_done();
+
+    asio::io_context& io_;
+    Config config_;
+    Metrics& metrics_;
+    Strand strand_;
+    std::unique_ptr<JobStore> store_;
+    asio::signal_set sigchld_;
+    asio::steady_timer sweep_timer_;
+    asio::steady_timer shutdown_timer_;
+    bool worker_can_resume_ = false;
+    bool shutting_down_ = false;
+    bool stopped_ = false; // shutdown complete: no timers re-armed
+    std::function<void()> shutdown_done_;
+    std::map<std::string, std::shared_ptr<RunningJob>> running_;
+
+    struct Watcher {
+        std::uint64_t token;
+        WatchFn fn;
+    };
+    std::map<std::string, std::vector<Watcher>> watchers_;
+    std::map<std::uint64_t, std::string> watch_jobs_;
+    std::uint64_t next_token_ = 1;
+    std::chrono::steady_clock::time_point started_;
+};
+
+} // namespace dem::server::daemon

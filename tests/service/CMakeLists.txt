@@ -1,0 +1,20 @@
+# Service tests. Unit tests of the daemon's pure pieces (label unit), and the daemon end to end
+# (label service): a real demd on 127.0.0.1 port 0, real dem-worker processes, the real
+# dem-client.
+find_package(Boost 1.74 REQUIRED)
+find_package(OpenSSL REQUIRED COMPONENTS Crypto)
+
+dem_test(test_daemon_units unit SOURCES test_daemon_units.cpp LIBS dem::daemon_lib)
+
+dem_test(test_service service SOURCES test_service.cpp
+  LIBS dem::h5 Boost::headers OpenSSL::Crypto Threads::Threads)
+target_compile_definitions(test_service PRIVATE
+  DEMD_BIN="$<TARGET_FILE:demd>"
+  DEM_CLIENT_BIN="$<TARGET_FILE:dem-client>"
+  DEM_WORKER_BIN="$<TARGET_FILE:dem-worker>")
+add_dependencies(test_service demd dem-client dem-worker)
+
+# rpc-latency: the JSON-RPC load tool behind the latency numbers in docs/service.md (not a test).
+add_executable(rpc-latency rpc_latency.cpp)
+target_link_libraries(rpc-latency PRIVATE nlohmann_json::nlohmann_json Boost::headers
+  Threads::Threads)

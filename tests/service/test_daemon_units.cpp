@@ -1,0 +1,656 @@
+// The pure pieces of demd (server/daemon/): base64, SHA-256, RFC 3339, JSON-RPC envelopes,
+// HTTP Range and routes, the mapping of worker exits and spec errors, the config reader, and
+// the SQLite job store on :memory: (migrations, state transitions, idempotency).
+#include "server/daemon/api.hpp"
+#include "server/daemon/config.hpp"
+#include "server/daemon/http_range.hpp"
+#include "server/daemon/http_routes.hpp"
+#include "server/daemon/job_store.hpp"
+#include "server/daemon/jsonrpc.hpp"
+#include "server/daemon/service.hpp"
+#include "server/daemon/util.hpp"
+
+#include <gtest/gtest.h>
+
+#include <unistd.h>
+
+#include <csignal>
+#include <cstdio>
+#include <filesystem>
+#include <fstream>
+#include <random>
+
+namespace dem::server::daemon {
+namespace {
+
+using nlohmann::json;
+
+// ---- base64 ----
+
+TEST(Base64, Rfc4648Vectors) {
+    const std::pair<const char*, const char*> v[] = {{"", ""},
+                                                     {"f", "Zg=="},
+                                                     {"fo", "Zm8="},
+                                                     {"foo", "Zm9v"},
+                                                     {"foob", "Zm9vYg=="},
+                                                     {"fooba", "Zm9vYmE="},
+                                                     {"foobar", "Zm9vYmFy"}};
+    for (const auto& [plain, coded] : v) {
+        EXPECT_EQ(base64_encode(plain), coded);
+        EXPECT_EQ(base64_decode(coded), std::optional<std::string>(plain));
+    }
+}
+
+TEST(Base64, RoundTripsEveryByte) {
+    std::mt19937 rng(7);
+    for (std::size_t n = 0; n < 300; ++n) {
+        std::string s(n, '\0');
+        for (char& c : s)
+            c = static_cast<char>(rng() & 0xff);
+        EXPECT_EQ(base64_decode(base64_encode(s)), std::optional<std::string>(s)) << n;
+    }
+}
+
+TEST(Base64, RejectsWhatIsNotCanonical) {
+    for (const char* bad :
+         {"Zg=", "Z===", "Zh==", "Zm9=", "Zm9v!", "=Zm9", "Zg==Zg==", "Zm 9v", "Zm9v\n", "Zg=a"})
+        EXPECT_FALSE(base64_decode(bad).has_value()) << bad;
+}
+
+// ---- SHA-256 ----
+
+TEST(Sha256, KnownDigests) {
+    EXPECT_EQ(sha256_hex(""), "e3b0c44298fc1c149afbf4c8996fb92427ae41e4649b934ca495991b7852b855");
+    EXPECT_EQ(sha256_hex("abc"),
+              "ba7816bf8f01cfea414140de5dae2223b00361a396177a9cb410ff61f20015ad");
+    EXPECT_EQ(sha256_hex("abcdbcdecdefdefgefghfghighijhijkijkljklmklmnlmnomnopnopq"),
+              "248d6a61d20638b8e5c026930c3e6039a33ce45964ff2167f6ecedd419db06c1");
+}
+
+TEST(Sha256, IncrementalEqualsOneShotAndFile) {
+    std::string data;
+    for (int i = 0; i < 200000; ++i)
+        data += static_cast<char>(i * 31 % 251);
+    Sha256 h;
+    for (std::size_t i = 0; i < data.size(); i += 777)
+        h.update(std::string_view(data).substr(i, 777));
+    const std::string expect = sha256_hex(data);
+    EXPECT_EQ(h.hex(), expect);
+    const std::string path = testing::TempDir() + "/sha_" + std::to_string(::getpid());
+    std::ofstream(path, std::ios::binary) << data;
+    EXPECT_EQ(sha256_file(path), expect);
+    std::remove(path.c_str());
+    EXPECT_THROW(sha256_file(path), std::runtime_error);
+}
+
+TEST(ConstantTimeEqual, ComparesContents) {
+    EXPECT_TRUE(constant_time_equal("secret-token-123", "secret-token-123"));
+    EXPECT_FALSE(constant_time_equal("secret-token-123", "secret-token-124"));
+    EXPECT_FALSE(constant_time_equal("secret-token-123", "secret"));
+    EXPECT_FALSE(constant_time_equal("", "x"));
+}
+
+TEST(RandomHex, LengthAndAlphabet) {
+    const std::string a = random_hex(8), b = random_hex(8);
+    EXPECT_EQ(a.size(), 16u);
+    EXPECT_NE(a, b);
+    EXPECT_EQ(a.find_first_not_of("0123456789abcdef"), std::string::npos);
+}
+
+// ---- RFC 3339 ----
+
+TEST(Rfc3339, Formats) {
+    EXPECT_EQ(format_rfc3339(0), "1970-01-01T00:00:00.000Z");
+    EXPECT_EQ(format_rfc3339(951782400123), "2000-02-29T00:00:00.123Z");
+    EXPECT_EQ(format_rfc3339(1700000000000), "2023-11-14T22:13:20.000Z");
+    EXPECT_EQ(format_rfc3339(-1), "1969-12-31T23:59:59.999Z");
+}
+
+TEST(Rfc3339, ParsesAndRoundTrips) {
+    EXPECT_EQ(parse_rfc3339("1970-01-01T00:00:00Z"), 0);
+    EXPECT_EQ(parse_rfc3339("2000-02-29T00:00:00.123Z"), 951782400123);
+    EXPECT_EQ(parse_rfc3339("2000-02-29T02:00:00.123+02:00"), 951782400123);
+    EXPECT_EQ(parse_rfc3339("2000-02-28T19:30:00-04:30"), 951782400000);
+    EXPECT_EQ(parse_rfc3339("2023-11-14t22:13:20.5z"), 1700000000500);
+    for (std::int64_t t : {0LL, 1LL, 86399999LL, 1700000000123LL, 4102444800000LL})
+        EXPECT_EQ(parse_rfc3339(format_rfc3339(t)), t);
+}
+
+TEST(Rfc3339, RejectsInvalid) {
+    for (const char* bad :
+         {"", "2024-02-30T00:00:00Z", "2023-02-29T00:00:00Z", "2024-13-01T00:00:00Z",
+          "2024-01-01 00:00:00Z", "2024-01-01T00:00:00", "2024-01-01T24:00:00Z",
+          "2024-01-01T00:00:00.Z", "2024-01-01T00:00:00+0200", "2024-1-01T00:00:00Z",
+          "2024-01-01T00:00:00Zjunk"})
+        EXPECT_FALSE(parse_rfc3339(bad).has_value()) << bad;
+}
+
+// ---- JSON-RPC envelopes ----
+
+const RpcRequest& request_of(const RpcLine& l, std::size_t i = 0) {
+    return std::get<RpcRequest>(l.items.at(i));
+}
+const RpcFailure& failure_of(const RpcLine& l, std::size_t i = 0) {
+    return std::get<RpcFailure>(l.items.at(i));
+}
+
+TEST(JsonRpc, ParsesRequestsAndNotifications) {
+    const RpcLine a = parse_rpc_line(
+        R"({"jsonrpc":"2.0","id":7,"method":"job.status","params":{"id":"ab"},"token":"t"})", 10);
+    ASSERT_FALSE(a.batch);
+    const RpcRequest& r = request_of(a);
+    EXPECT_EQ(r.id, 7);
+    EXPECT_FALSE(r.notification);
+    EXPECT_EQ(r.method, "job.status");
+    EXPECT_EQ(r.params, (json{{"id", "ab"}}));
+    EXPECT_EQ(r.token, std::optional<std::string>("t"));
+
+    const RpcLine nl = parse_rpc_line(R"({"jsonrpc":"2.0","method":"ping"})", 10);
+    const RpcRequest& n = request_of(nl);
+    EXPECT_TRUE(n.notification);
+    EXPECT_TRUE(n.params.is_object());
+    EXPECT_FALSE(n.token.has_value());
+
+    const RpcLine sl = parse_rpc_line(R"({"jsonrpc":"2.0","id":"x-1","method":"ping"})", 10);
+    const RpcRequest& s = request_of(sl);
+    EXPECT_EQ(s.id, "x-1");
+    const RpcLine zl = parse_rpc_line(R"({"jsonrpc":"2.0","id":null,"method":"ping"})", 10);
+    const RpcRequest& z = request_of(zl);
+    EXPECT_FALSE(z.notification);
+    EXPECT_TRUE(z.id.is_null());
+}
+
+TEST(JsonRpc, InvalidEnvelopes) {
+    struct Case {
+        const char* line;
+        ErrorCode code;
+        json id;
+    };
+    const Case cases[] = {
+        {"{bad", ErrorCode::parse_error, nullptr},
+        {"", ErrorCode::parse_error, nullptr},
+        {"[]", ErrorCode::invalid_request, nullptr},
+        {"42", ErrorCode::invalid_request, nullptr},
+        {R"({"jsonrpc":"1.0","id":1,"method":"ping"})", ErrorCode::invalid_request, 1},
+        {R"({"id":1,"method":"ping"})", ErrorCode::invalid_request, 1},
+        {R"({"jsonrpc":"2.0","id":1})", ErrorCode::invalid_request, 1},
+        {R"({"jsonrpc":"2.0","id":1,"method":5})", ErrorCode::invalid_request, 1},
+        {R"({"jsonrpc":"2.0","id":{"a":1},"method":"ping"})", ErrorCode::invalid_request, nullptr},
+        {R"({"jsonrpc":"2.0","id":1,"method":"ping","extra":1})", ErrorCode::invalid_request, 1},
+        {R"({"jsonrpc":"2.0","id":1,"method":"ping","params":[1]})", ErrorCode::invalid_params, 1},
+        {R"({"jsonrpc":"2.0","id":1,"method":"ping","params":3})", ErrorCode::invalid_request, 1},
+        {R"({"jsonrpc":"2.0","id":1,"method":"ping","token":3})", ErrorCode::invalid_request, 1},
+        {R"({"jsonrpc":"2.0","id":1,"method":"ping","method":"x"})", ErrorCode::invalid_request,
+         nullptr},
+    };
+    for (const Case& c : cases) {
+        const RpcLine l = parse_rpc_line(c.line, 10);
+        ASSERT_EQ(l.items.size(), 1u) << c.line;
+        ASSERT_TRUE(std::holds_alternative<RpcFailure>(l.items[0])) << c.line;
+        EXPECT_EQ(failure_of(l).error.code, c.code) << c.line;
+        EXPECT_EQ(failure_of(l).id, c.id) << c.line;
+    }
+    EXPECT_EQ(rpc_code(ErrorCode::parse_error), -32700);
+    EXPECT_EQ(rpc_code(ErrorCode::invalid_request), -32600);
+    EXPECT_EQ(rpc_code(ErrorCode::method_not_found), -32601);
+    EXPECT_EQ(rpc_code(ErrorCode::invalid_params), -32602);
+    EXPECT_EQ(rpc_code(ErrorCode::internal), -32603);
+}
+
+TEST(JsonRpc, DuplicateKeyInsideTheSpecIsABadSpec) {
+    const RpcLine l = parse_rpc_line(
+        R"({"jsonrpc":"2.0","id":1,"method":"job.submit","params":{"spec":{"model":{"kn":1,"kn":2}}}})",
+        10);
+    const ApiError& e = failure_of(l).error;
+    EXPECT_EQ(e.code, ErrorCode::bad_spec);
+    EXPECT_EQ(e.details["field"], "model.kn");
+    EXPECT_NE(e.message.find("duplicate key"), std::string::npos);
+}
+
+TEST(JsonRpc, DeepNestingIsRefusedBeforeParsing) {
+    EXPECT_EQ(json_depth(R"({"a":[1,{"b":[]}]})", 100), 4u);
+    EXPECT_EQ(json_depth(R"({"a":"[[[[{{{{\"[["})", 100), 1u); // brackets in strings do not count
+    const std::string deep = std::string(100000, '[') + std::string(100000, ']');
+    EXPECT_EQ(json_depth(deep, 64), 65u); // stops early
+    const RpcLine l = parse_rpc_line(
+        R"({"jsonrpc":"2.0","id":1,"method":"ping","params":{"a":)" + deep + "}}", 10);
+    EXPECT_EQ(failure_of(l).error.code, ErrorCode::limit_exceeded);
+    EXPECT_EQ(failure_of(l).error.details["limit"], "max_json_depth");
+}
+
+TEST(JsonRpc, Batches) {
+    const RpcLine l = parse_rpc_line(
+        R"([{"jsonrpc":"2.0","id":1,"method":"ping"},5,{"jsonrpc":"2.0","method":"ping"}])", 10);
+    ASSERT_TRUE(l.batch);
+    ASSERT_EQ(l.items.size(), 3u);
+    EXPECT_EQ(request_of(l, 0).id, 1);
+    EXPECT_EQ(failure_of(l, 1).error.code, ErrorCode::invalid_request);
+    EXPECT_TRUE(request_of(l, 2).notification);
+    const RpcLine big = parse_rpc_line(
+        R"([{"jsonrpc":"2.0","id":1,"method":"ping"},{"jsonrpc":"2.0","id":2,"method":"ping"}])",
+        1);
+    EXPECT_EQ(failure_of(big).error.code, ErrorCode::limit_exceeded);
+    EXPECT_EQ(failure_of(big).error.details["limit"], "max_batch");
+}
+
+TEST(JsonRpc, ResponseShapes) {
+    EXPECT_EQ(rpc_result(3, "pong"), (json{{"jsonrpc", "2.0"}, {"id", 3}, {"result", "pong"}}));
+    const json e = rpc_error("a", ApiError(ErrorCode::not_found, "no job 'x'", {{"id", "x"}}));
+    EXPECT_EQ(e["id"], "a");
+    EXPECT_EQ(e["error"]["code"], -32002);
+    EXPECT_EQ(e["error"]["message"], "no job 'x'");
+    EXPECT_EQ(e["error"]["data"]["code"], "not_found");
+    EXPECT_EQ(e["error"]["data"]["details"]["id"], "x");
+    const json h = http_error_body(ApiError(ErrorCode::bad_file, "nope"));
+    EXPECT_EQ(h,
+              (json{{"error",
+                     {{"code", "bad_file"}, {"message", "nope"}, {"details", json::object()}}}}));
+    EXPECT_EQ(to_line(json{{"a", 1}}), "{\"a\":1}\n");
+    EXPECT_EQ(to_line(json(std::string("\xff"))), "\"\xef\xbf\xbd\"\n"); // invalid UTF-8 replaced
+}
+
+// ---- HTTP Range ----
+
+TEST(HttpRange, SingleRanges) {
+    using K = RangeRequest::Kind;
+    auto check = [](const char* h, std::uint64_t size, K kind, std::uint64_t a = 0,
+                    std::uint64_t b = 0) {
+        const RangeRequest r = parse_range(h, size);
+        EXPECT_EQ(r.kind, kind) << h;
+        if (kind == K::partial && r.kind == K::partial) {
+            EXPECT_EQ(r.first, a) << h;
+            EXPECT_EQ(r.last, b) << h;
+        }
+    };
+    check("bytes=0-9", 100, K::partial, 0, 9);
+    check("bytes=90-", 100, K::partial, 90, 99);
+    check("bytes=-10", 100, K::partial, 90, 99);
+    check("bytes=-200", 100, K::partial, 0, 99);
+    check("bytes=0-1000", 100, K::partial, 0, 99);
+    check(" Bytes=5-5 ", 100, K::partial, 5, 5);
+    check("bytes=100-", 100, K::unsatisfiable);
+    check("bytes=100-200", 100, K::unsatisfiable);
+    check("bytes=-0", 100, K::unsatisfiable);
+    check("bytes=0-", 0, K::unsatisfiable);
+    check("bytes=5-2", 100, K::none);
+    check("bytes=0-9,20-29", 100, K::none);
+    check("items=0-1", 100, K::none);
+    check("bytes=a-b", 100, K::none);
+    check("bytes=", 100, K::none);
+    check("", 100, K::none);
+    check("bytes=99999999999999999999-", 100, K::none);
+    EXPECT_EQ(parse_range("bytes=10-19", 100).length(), 10u);
+}
+
+// ---- HTTP routes ----
+
+TEST(HttpRoutes, MapsToMethods) {
+    HttpRoute r = route_request("POST", "/v1/jobs");
+    EXPECT_EQ(r.kind, HttpRoute::Kind::api);
+    EXPECT_EQ(r.method, "job.submit");
+    EXPECT_EQ(r.body, HttpRoute::Body::json_params);
+    r = route_request("GET", "/v1/jobs?state=running&limit=5");
+    EXPECT_EQ(r.method, "job.list");
+    EXPECT_EQ(r.params, (json{{"state", "running"}, {"limit", 5}}));
+    r = route_request("GET", "/v1/jobs/ab12/");
+    EXPECT_EQ(r.method, "job.status");
+    EXPECT_EQ(r.params["id"], "ab12");
+    EXPECT_EQ(r.pattern, "/v1/jobs/{id}");
+    EXPECT_EQ(route_request("POST", "/v1/jobs/ab12/cancel").method, "job.cancel");
+    EXPECT_EQ(route_request("GET", "/v1/jobs/ab12/files").method, "job.files");
+    r = route_request("GET", "/v1/jobs/ab12/files/result.h5");
+    EXPECT_EQ(r.kind, HttpRoute::Kind::file);
+    EXPECT_EQ(r.id, "ab12");
+    EXPECT_EQ(r.file, "result.h5");
+    EXPECT_TRUE(route_request("HEAD", "/v1/jobs/ab12/files/log.txt").head);
+    EXPECT_EQ(route_request("GET", "/v1/jobs/ab12/events").kind, HttpRoute::Kind::events);
+    EXPECT_EQ(route_request("POST", "/v1/inputs").body, HttpRoute::Body::packing_text);
+    EXPECT_EQ(route_request("GET", "/v1/health").kind, HttpRoute::Kind::health);
+    EXPECT_EQ(route_request("GET", "/metrics").kind, HttpRoute::Kind::metrics);
+}
+
+TEST(HttpRoutes, PathsOutsideTheListAreNamedAsFiles) {
+    // ".." is not resolved: the whole rest is the (refused) file name.
+    EXPECT_EQ(route_request("GET", "/v1/jobs/ab/files/../x").file, "../x");
+    EXPECT_EQ(route_request("GET", "/v1/jobs/ab/files/..%2Fx").file, "../x");
+    EXPECT_EQ(route_request("GET", "/v1/jobs/..%2F..%2Fetc/files/log.txt").id, "../../etc");
+    EXPECT_FALSE(is_valid_id("../../etc"));
+    EXPECT_TRUE(is_valid_id("0123abcdef"));
+}
+
+TEST(HttpRoutes, Errors) {
+    HttpRoute r = route_request("DELETE", "/v1/jobs");
+    EXPECT_EQ(r.kind, HttpRoute::Kind::error);
+    EXPECT_EQ(r.error->code, ErrorCode::method_not_allowed);
+    EXPECT_EQ(r.error->status(), 405);
+    EXPECT_EQ(r.error->details["allow"], "GET, POST");
+    EXPECT_EQ(route_request("GET", "/v2/jobs").error->code, ErrorCode::method_not_found);
+    EXPECT_EQ(route_request("GET", "/v1/jobs?limit=abc").error->code, ErrorCode::invalid_params);
+    EXPECT_EQ(route_request("GET", "/v1/jobs?color=red").error->code, ErrorCode::invalid_params);
+    EXPECT_EQ(route_request("GET", "/v1/jobs/a%zz").error->code, ErrorCode::invalid_request);
+    EXPECT_EQ(route_request("GET", "/v1/jobs/a%00b").error->code, ErrorCode::invalid_request);
+    EXPECT_EQ(percent_decode("a%20b+c", true), std::optional<std::string>("a b c"));
+    EXPECT_EQ(percent_decode("a%2", false), std::nullopt);
+}
+
+// ---- outcomes ----
+
+TEST(WorkerExit, MapsExitCodesToStates) {
+    WorkerExit w;
+    w.summary = json{{"stop_reason", "converged"}, {"stop_message", "E below 1e-8"}};
+    auto d = classify_worker_exit(w);
+    EXPECT_FALSE(d.requeue);
+    EXPECT_EQ(d.outcome.state, "succeeded");
+    EXPECT_EQ(d.outcome.stop_reason, std::optional<std::string>("converged"));
+    EXPECT_FALSE(d.outcome.error_code.has_value());
+
+    w.code = 3;
+    w.summary = json{{"stop_reason", "max_steps"}, {"stop_message", "step cap 100 reached"}};
+    d = classify_worker_exit(w);
+    EXPECT_EQ(d.outcome.state, "failed");
+    EXPECT_EQ(d.outcome.error_code, std::optional<std::string>("cap_reached"));
+    EXPECT_EQ(d.outcome.error_message, std::optional<std::string>("step cap 100 reached"));
+    EXPECT_EQ(d.outcome.stop_reason, std::optional<std::string>("max_steps"));
+
+    w.code = 4;
+    EXPECT_EQ(classify_worker_exit(w).outcome.state, "cancelled");
+    w.suspend_requested = true; // SIGTERM from outside while demd stops: run it again
+    EXPECT_TRUE(classify_worker_exit(w).requeue);
+    w.suspend_requested = false;
+    w.code = 5;
+    w.summary = json{{"error", "NaN at step 12"}};
+    d = classify_worker_exit(w);
+    EXPECT_EQ(d.outcome.error_code, std::optional<std::string>("blow_up"));
+    EXPECT_EQ(d.outcome.error_message, std::optional<std::string>("NaN at step 12"));
+    w.code = 2;
+    w.summary.reset();
+    w.error_event = json{{"event", "error"}, {"message", "packing: line 3: bad"}};
+    d = classify_worker_exit(w);
+    EXPECT_EQ(d.outcome.error_code, std::optional<std::string>("bad_input"));
+    EXPECT_EQ(d.outcome.error_message, std::optional<std::string>("packing: line 3: bad"));
+    w.code = 1;
+    EXPECT_EQ(classify_worker_exit(w).outcome.error_code, std::optional<std::string>("internal"));
+    w.code = 6;
+    EXPECT_TRUE(classify_worker_exit(w).requeue);
+    w.cancel_requested = true;
+    EXPECT_EQ(classify_worker_exit(w).outcome.state, "cancelled");
+    w.cancel_requested = false;
+    w.code = 77;
+    EXPECT_EQ(classify_worker_exit(w).outcome.error_code,
+              std::optional<std::string>("worker_crashed"));
+
+    WorkerExit k;
+    k.exited = false;
+    k.code = SIGKILL;
+    d = classify_worker_exit(k);
+    EXPECT_EQ(d.outcome.state, "failed");
+    EXPECT_EQ(d.outcome.error_code, std::optional<std::string>("worker_crashed"));
+    EXPECT_NE(d.outcome.error_message->find("SIGKILL"), std::string::npos);
+    k.suspend_requested = true;
+    EXPECT_TRUE(classify_worker_exit(k).requeue);
+    k.suspend_requested = false;
+    k.cancel_requested = true;
+    EXPECT_EQ(classify_worker_exit(k).outcome.state, "cancelled");
+}
+
+TEST(SpecErrors, MapToCodes) {
+    ApiError e = spec_error("model.kn", "must be > 0, got -1");
+    EXPECT_EQ(e.code, ErrorCode::bad_spec);
+    EXPECT_EQ(e.message, "model.kn: must be > 0, got -1");
+    EXPECT_EQ(e.details["field"], "model.kn");
+    e = spec_error("run.max_steps", "5 exceeds the limit of 4 (limit max_steps)");
+    EXPECT_EQ(e.code, ErrorCode::limit_exceeded);
+    EXPECT_EQ(e.details["limit"], "max_steps");
+    EXPECT_EQ(e.status(), 422);
+    e = spec_error("packing.text", "line 12: column 3 'abc' is not a number");
+    EXPECT_EQ(e.code, ErrorCode::bad_packing);
+    EXPECT_EQ(e.details["line"], 12);
+    e = spec_error("packing.text", "lines 3 and 8: centres 1e-07 apart");
+    EXPECT_EQ(e.details["line"], 3);
+    EXPECT_EQ(e.details["other_line"], 8);
+}
+
+TEST(JobObject, HasTheContractFields) {
+    JobRecord r;
+    r.id = "abc";
+    r.name = "n";
+    r.submitted_at = 0;
+    r.error_code = "blow_up";
+    r.error_message = "NaN";
+    r.summary = R"({"steps": 5})";
+    const json j = job_to_json(r);
+    for (const char* k : {"id", "name", "state", "priority", "submitted_at", "started_at",
+                          "finished_at", "progress", "stop_reason", "error", "summary"})
+        EXPECT_TRUE(j.contains(k)) << k;
+    EXPECT_EQ(j["submitted_at"], "1970-01-01T00:00:00.000Z");
+    EXPECT_TRUE(j["started_at"].is_null());
+    EXPECT_EQ(j["error"], (json{{"code", "blow_up"}, {"message", "NaN"}}));
+    EXPECT_EQ(j["summary"]["steps"], 5);
+    const json live = {{"step", 10}};
+    EXPECT_EQ(job_to_json(r, &live)["progress"]["step"], 10);
+}
+
+// ---- config ----
+
+TEST(Config, EndpointsAndFileAndFlags) {
+    EXPECT_EQ(parse_endpoint("127.0.0.1:0", "x").port, 0);
+    EXPECT_EQ(parse_endpoint("[::1]:8740", "x").host, "::1");
+    EXPECT_FALSE(parse_endpoint("off", "x").enabled);
+    EXPECT_THROW(parse_endpoint("localhost", "x"), ConfigError);
+    EXPECT_THROW(parse_endpoint("h:70000", "x"), ConfigError);
+
+    const std::string path = testing::TempDir() + "/demd_" + std::to_string(::getpid()) + ".conf";
+    std::ofstream(path) << "# comment\nworkers = 3\nmax-line-bytes = 2M  # trailing\n"
+                           "rpc-listen = 0.0.0.0:9000\n";
+    std::string arg0 = "demd", a1 = "--config", a2 = path, a3 = "--workers", a4 = "5",
+                a5 = "--allow-packing-paths";
+    char* argv[] = {arg0.data(), a1.data(), a2.data(), a3.data(), a4.data(), a5.data()};
+    const auto c = parse_command_line(6, argv);
+    ASSERT_TRUE(c.has_value());
+    EXPECT_EQ(c->workers, 5); // the flag wins over the file
+    EXPECT_EQ(c->max_line_bytes, 2u << 20);
+    EXPECT_EQ(c->rpc.host, "0.0.0.0");
+    EXPECT_TRUE(c->allow_packing_paths);
+
+    std::ofstream(path) << "workers = 2\nwokers = 3\n";
+    Config d;
+    try {
+        apply_config_file(d, path);
+        ADD_FAILURE() << "no error for an unknown key";
+    } catch (const ConfigError& e) {
+        EXPECT_NE(std::string(e.what()).find(path + ":2"), std::string::npos) << e.what();
+        EXPECT_NE(std::string(e.what()).find("wokers"), std::string::npos) << e.what();
+    }
+    std::remove(path.c_str());
+}
+
+// ---- the job store ----
+
+JobRecord job(const std::string& id, std::int64_t priority = 0,
+              std::optional<std::string> key = std::nullopt) {
+    JobRecord r;
+    r.id = id;
+    r.name = "job-" + id;
+    r.priority = priority;
+    r.spec = R"({"packing":{"input":"x"}})";
+    r.idempotency_key = std::move(key);
+    r.request_hash = "h-" + id;
+    r.submitted_at = 1000;
+    return r;
+}
+
+TEST(JobStore, MigratesToTheLatestVersion) {
+    JobStore s(":memory:");
+    EXPECT_EQ(s.schema_version(), 2);
+    Statement st(s.database(), "SELECT count(*) FROM schema_version");
+    ASSERT_TRUE(st.step());
+    EXPECT_EQ(st.int64(0), 1);
+}
+
+TEST(JobStore, ReopeningAppliesNothingAndANewerDatabaseIsRefused) {
+    const std::string path = testing::TempDir() + "/store_" + std::to_string(::getpid()) + ".db";
+    std::filesystem::remove(path);
+    {
+        JobStore s(path);
+        s.insert(job("a"));
+    }
+    {
+        JobStore s(path); // migrations 1 and 2 must not run again (they would fail)
+        EXPECT_EQ(s.schema_version(), 2);
+        EXPECT_TRUE(s.get("a").has_value());
+        s.database().exec("UPDATE schema_version SET version = 99");
+    }
+    EXPECT_THROW(JobStore{path}, std::runtime_error);
+    for (const char* suffix : {"", "-wal", "-shm"})
+        std::filesystem::remove(path + suffix);
+}
+
+TEST(JobStore, AFailedMigrationRollsBackWithItsVersion) {
+    const std::string path =
+        testing::TempDir() + "/store_fail_" + std::to_string(::getpid()) + ".db";
+    std::filesystem::remove(path);
+    auto migrations = JobStore::default_migrations();
+    migrations.push_back({3, "CREATE TABLE extra (x INTEGER); INSERT INTO nowhere VALUES (1);"});
+    EXPECT_THROW(JobStore(path, migrations), SqliteError);
+    {
+        JobStore s(path); // the first two applied, the third rolled back
+        EXPECT_EQ(s.schema_version(), 2);
+        EXPECT_THROW(Statement(s.database(), "SELECT * FROM extra"), SqliteError);
+    }
+    migrations.back().sql = "CREATE TABLE extra (x INTEGER);";
+    {
+        JobStore s(path, migrations);
+        EXPECT_EQ(s.schema_version(), 3);
+        Statement(s.database(), "SELECT * FROM extra").step();
+    }
+    for (const char* suffix : {"", "-wal", "-shm"})
+        std::filesystem::remove(path + suffix);
+}
+
+TEST(JobStore, StateTransitions) {
+    JobStore s(":memory:");
+    s.insert(job("a"));
+    auto r = s.get("a");
+    ASSERT_TRUE(r);
+    EXPECT_EQ(r->state, "queued");
+    EXPECT_EQ(r->attempts, 0);
+    EXPECT_FALSE(r->started_at);
+
+    EXPECT_THROW(s.finish("a", {"succeeded", {}, {}, {}, {}, 0}, 5), StateError); // not running
+    EXPECT_THROW(s.requeue("a"), StateError);
+    s.mark_running("a", 2000);
+    EXPECT_THROW(s.mark_running("a", 2001), StateError);
+    s.set_worker_pid("a", 1234);
+    s.set_progress("a", R"({"step":5})");
+    r = s.get("a");
+    EXPECT_EQ(r->state, "running");
+    EXPECT_EQ(r->started_at, 2000);
+    EXPECT_EQ(r->attempts, 1);
+    EXPECT_EQ(r->worker_pid, 1234);
+    EXPECT_EQ(r->progress, std::optional<std::string>(R"({"step":5})"));
+
+    s.requeue("a"); // suspended: back in the queue, started_at kept
+    r = s.get("a");
+    EXPECT_EQ(r->state, "queued");
+    EXPECT_FALSE(r->worker_pid);
+    s.mark_running("a", 3000);
+    r = s.get("a");
+    EXPECT_EQ(r->started_at, 2000);
+    EXPECT_EQ(r->attempts, 2);
+
+    s.request_cancel("a");
+    EXPECT_TRUE(s.get("a")->cancel_requested);
+    JobOutcome o{"failed", "max_steps", "cap_reached", "cap", R"({"steps":9})", 3};
+    s.finish("a", o, 4000);
+    r = s.get("a");
+    EXPECT_EQ(r->state, "failed");
+    EXPECT_EQ(r->finished_at, 4000);
+    EXPECT_EQ(r->error_code, std::optional<std::string>("cap_reached"));
+    EXPECT_EQ(r->summary, std::optional<std::string>(R"({"steps":9})"));
+    EXPECT_EQ(r->exit_code, 3);
+    EXPECT_THROW(s.finish("a", o, 5000), StateError); // final states are final
+    EXPECT_THROW(s.cancel_queued("a", 5000), StateError);
+    EXPECT_THROW(s.mark_running("zzz", 1), StateError);
+    EXPECT_THROW(s.finish("a", {"running", {}, {}, {}, {}, {}}, 1), StateError);
+
+    s.insert(job("b"));
+    s.cancel_queued("b", 6000);
+    EXPECT_EQ(s.get("b")->state, "cancelled");
+    EXPECT_EQ(s.get("b")->stop_reason, std::optional<std::string>("cancelled"));
+
+    const auto counts = s.count_by_state();
+    EXPECT_EQ(counts.at("failed"), 1);
+    EXPECT_EQ(counts.at("cancelled"), 1);
+    EXPECT_EQ(counts.at("queued"), 0);
+}
+
+TEST(JobStore, QueueOrderIsPriorityThenFifo) {
+    JobStore s(":memory:");
+    s.insert(job("low1", -1));
+    s.insert(job("mid1", 0));
+    s.insert(job("high", 5));
+    s.insert(job("mid2", 0));
+    std::vector<std::string> order;
+    while (const auto next = s.next_queued()) {
+        order.push_back(next->id);
+        s.mark_running(next->id, 1);
+    }
+    EXPECT_EQ(order, (std::vector<std::string>{"high", "mid1", "mid2", "low1"}));
+    const auto all = s.list("", 10);
+    ASSERT_EQ(all.size(), 4u);
+    EXPECT_EQ(all.front().id, "mid2"); // newest first
+    EXPECT_EQ(s.list("running", 2).size(), 2u);
+    EXPECT_TRUE(s.list("queued", 10).empty());
+}
+
+TEST(JobStore, IdempotencyKeysAreUnique) {
+    JobStore s(":memory:");
+    s.insert(job("a", 0, "key-1"));
+    try {
+        s.insert(job("b", 0, "key-1"));
+        ADD_FAILURE() << "a second job with the same key was stored";
+    } catch (const SqliteError& e) {
+        EXPECT_EQ(e.primary(), SQLITE_CONSTRAINT);
+    }
+    EXPECT_THROW(s.insert(job("a")), SqliteError); // duplicate id
+    s.insert(job("c"));                            // no key: any number of them
+    s.insert(job("d"));
+    const auto found = s.find_by_idempotency_key("key-1");
+    ASSERT_TRUE(found);
+    EXPECT_EQ(found->id, "a");
+    EXPECT_EQ(found->request_hash, std::optional<std::string>("h-a"));
+    EXPECT_FALSE(s.find_by_idempotency_key("key-2"));
+    EXPECT_EQ(s.list("", 100).size(), 3u);
+}
+
+TEST(JobStore, Inputs) {
+    JobStore s(":memory:");
+    s.insert_input({"in-1", 100, 4, "abc", 5});
+    s.insert_input({"in-1", 999, 9, "zzz", 6}); // content-addressed: the first one stays
+    const auto in = s.get_input("in-1");
+    ASSERT_TRUE(in);
+    EXPECT_EQ(in->size, 100);
+    EXPECT_EQ(in->spheres, 4);
+    EXPECT_FALSE(s.get_input("in-2"));
+}
+
+TEST(JobStore, WritesSurviveReopen) {
+    const std::string path =
+        testing::TempDir() + "/store_wal_" + std::to_string(::getpid()) + ".db";
+    std::filesystem::remove(path);
+    {
+        JobStore s(path);
+        Statement mode(s.database(), "PRAGMA journal_mode");
+        ASSERT_TRUE(mode.step());
+        EXPECT_EQ(mode.text(0), "wal");
+        s.insert(job("a"));
+        s.mark_running("a", 1);
+    }
+    JobStore s(path);
+    EXPECT_EQ(s.get("a")->state, "running");
+    for (const char* suffix : {"", "-wal", "-shm"})
+        std::filesystem::remove(path + suffix);
+}
+
+} // namespace
+} // namespace dem::server::daemon
