@@ -6,5 +6,5 @@
 #include <cstddef>
 
 namespace dem::engine {
-inline constexpr std::ptrdiff_t parallel_threshold = 2048;
+inline constexpr std::ptrdiff_t parallel_threshold = 16384;
 }

@@ -336,7 +336,7 @@ line) and an HTTP/JSON API. Both listen on 127.0.0.1 by default. See docs/servic
   --token-file F             require the bearer token in F (first line) on every request
   --worker-binary PATH       dem-worker to run (default: next to demd, else on PATH)
   --allow-packing-paths      accept {"packing": {"path": ...}} specs (files on this server)
-  --io-threads N             network threads, 1 or 2 (default 2)
+  --io-threads N             network threads, 1 or 2 (default 1)
   --max-request-bytes B      HTTP request body limit (default 64M; suffixes k, M, G)
   --max-line-bytes B         JSON-RPC request line limit (default 16M)
   --max-connections N        open connections, both APIs (default 64)

@@ -32,7 +32,7 @@ struct Config {
     std::string token; // loaded from token_file
     std::string worker_binary;
     bool allow_packing_paths = false;
-    int io_threads = 2;
+    int io_threads = 1;
 
     // Limits, each with its own error (docs/service.md).
     std::size_t max_request_bytes = 64u << 20; // HTTP request body

@@ -23,8 +23,10 @@ namespace {
 
 const std::string example_dir = std::string(DEM_SOURCE_DIR) + "/examples/cylinder-2k";
 
-proto::JobSpec example_spec() {
-    std::ifstream f(example_dir + "/spec.json");
+const std::string paper_dir = std::string(DEM_SOURCE_DIR) + "/examples/paper-36k";
+
+proto::JobSpec example_spec(const std::string& dir = example_dir) {
+    std::ifstream f(dir + "/spec.json");
     std::ostringstream s;
     s << f.rdbuf();
     return proto::parse_job_spec_text(s.str());
@@ -38,11 +40,11 @@ std::string temp_dir(const std::string& name) {
 }
 
 // Final positions by id after `steps` steps on `threads` threads.
-std::vector<engine::Vec3> run_steps(std::int64_t steps, int threads) {
-    proto::JobSpec spec = example_spec();
+std::vector<engine::Vec3> run_steps(const std::string& dir, std::int64_t steps, int threads) {
+    proto::JobSpec spec = example_spec(dir);
     spec.run.max_steps = steps;
     spec.run.stop.reset();
-    server::PreparedJob job = server::prepare_job(spec, example_dir, {}, threads);
+    server::PreparedJob job = server::prepare_job(spec, dir, {}, threads);
     engine::Simulation sim(std::move(job.particles), job.config);
     for (std::int64_t s = 0; s < steps; ++s)
         sim.step();
@@ -63,9 +65,11 @@ TEST(Relax2k, ExampleSetupMatchesThePaperProtocol) {
 }
 
 TEST(Relax2k, BitIdenticalRunsAndThreadCounts) {
-    const auto a = run_steps(3000, 1);
-    const auto b = run_steps(3000, 1);
-    const auto c = run_steps(3000, 2);
+    // The 36k packing: large enough that every engine loop runs in parallel (the 2k one stays
+    // below engine::parallel_threshold); 400 steps cross dozens of rebuilds and reorderings.
+    const auto a = run_steps(paper_dir, 400, 1);
+    const auto b = run_steps(paper_dir, 400, 1);
+    const auto c = run_steps(paper_dir, 400, 2);
     ASSERT_EQ(a.size(), c.size());
     for (std::size_t i = 0; i < a.size(); ++i) {
         for (int k = 0; k < 3; ++k) {
