@@ -64,7 +64,7 @@ def main():
     gt = a.gamma_t / math.sqrt(r_eff)
     zmax = max(p[2] for p in pts)
     lo = [-a.radius - 2, -a.radius - 2, -2.0]
-    hi = [a.radius + 2, a.radius + 2, zmax + 10.0]
+    hi = [a.radius + 2, a.radius + 2, zmax + 40.0]  # room for spheres thrown off the top
     with open(f"{a.out}/data.relax", "w") as f:
         f.write("paper relaxation of %s\n\n%d atoms\n2 atom types\n\n" % (a.packing, len(pts)))
         for k, name in enumerate("xyz"):
