@@ -107,7 +107,10 @@ fix integrate mobile nve/sphere
 fix gravity mobile gravity 1.0 vector 0 0 -1
 timestep {a.dt}
 thermo 1000
-{halt}{warm}run {a.steps}
+{halt}# A sphere thrown over the fixed shell's rim falls off the packing (no walls): drop it.
+# (After thermo_style, which resets thermo_modify.)
+thermo_modify lost ignore
+{warm}run {a.steps}
 {dump}""")
 
 

@@ -219,15 +219,21 @@ def section_rest(tmp, skin, threads):
                                       gamma_t=50, halt=1e-8,
                                       dump=os.path.join(tmp, "lmp-rest", "final.txt"))
     stop = {"kinetic_energy_per_sphere": 1e-8, "check_every": 100, "consecutive": 1}
+    # demd keeps the cylinder's wall so that a sphere thrown over the rim cannot fall forever
+    # (LAMMPS drops such a sphere instead); the wall touches no sphere of the packing itself.
+    walled = {"type": "cylinder", "axis": "z", "center": [0, 0], "radius": 15.2, "bottom": 0.0,
+              "walls": True}
     s, summary, _, h5 = run_demd(os.path.join(tmp, "demd-rest"),
                                  demd_spec(DATA36, 400000, threads, skin, gamma_t=50,
-                                           damping="hertzian", stop=stop), 0)
+                                           damping="hertzian", stop=stop, container=walled), 0)
     import numpy as np
     lam = np.loadtxt(os.path.join(tmp, "lmp-rest", "final.txt"), skiprows=9)
     lam = lam[np.argsort(lam[:, 0])]
     pts = np.loadtxt(DATA36)[:, :3]
-    mobile = ~((np.hypot(pts[:, 0], pts[:, 1]) > 11.2) | (pts[:, 2] < 4.0))
-    h_l = lam[mobile, 3].mean() / pts[mobile, 2].mean()
+    mobile_all = ~((np.hypot(pts[:, 0], pts[:, 1]) > 11.2) | (pts[:, 2] < 4.0))
+    kept = (lam[:, 0] - 1).astype(int)  # ids of the spheres LAMMPS still has
+    mobile = mobile_all[kept]
+    h_l = lam[mobile, 3].mean() / pts[kept][mobile, 2].mean()
     z_l = contact_number(lam[:, 1:4], mobile)
     print("| code | %d ranks/threads | steps | wall s | contact number (mobile) | mean height |"
           % threads)
