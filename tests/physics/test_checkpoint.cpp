@@ -3,6 +3,7 @@
 #include "proto/job_spec.hpp"
 #include "server/h5_file.hpp"
 #include "server/job_setup.hpp"
+#include "shipped_examples.hpp"
 
 #include <gtest/gtest.h>
 #include <nlohmann/json.hpp>
@@ -23,14 +24,8 @@ namespace fs = std::filesystem;
 
 namespace {
 
-const std::string example_dir = std::string(DEM_SOURCE_DIR) + "/examples/cylinder-2k";
-
-proto::JobSpec example_spec() {
-    std::ifstream f(example_dir + "/spec.json");
-    std::ostringstream s;
-    s << f.rdbuf();
-    return proto::parse_job_spec_text(s.str());
-}
+using test::example_dir;
+using test::example_spec;
 
 std::vector<double> positions_by_id(const engine::Simulation& sim) {
     const auto& p = sim.particles();

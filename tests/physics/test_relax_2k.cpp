@@ -10,6 +10,7 @@
 #include "server/h5_file.hpp"
 #include "server/job_runner.hpp"
 #include "server/job_setup.hpp"
+#include "shipped_examples.hpp"
 
 #include <gtest/gtest.h>
 
@@ -21,16 +22,9 @@ using namespace dem;
 
 namespace {
 
-const std::string example_dir = std::string(DEM_SOURCE_DIR) + "/examples/cylinder-2k";
-
-const std::string paper_dir = std::string(DEM_SOURCE_DIR) + "/examples/paper-36k";
-
-proto::JobSpec example_spec(const std::string& dir = example_dir) {
-    std::ifstream f(dir + "/spec.json");
-    std::ostringstream s;
-    s << f.rdbuf();
-    return proto::parse_job_spec_text(s.str());
-}
+using test::example_dir;
+using test::example_spec;
+using test::paper_dir;
 
 std::string temp_dir(const std::string& name) {
     const auto d = std::filesystem::temp_directory_path() /
