@@ -94,9 +94,12 @@ void reorder_spatially(Particles& p, double cell) {
     std::vector<std::uint64_t> key(n);
     for (std::size_t i = 0; i < n; ++i) {
         const Vec3& x = p.position[i];
+        // Mobile spheres first (the integration loops then stop at the last mobile one), each
+        // kind in Morton order.
         key[i] = spread_bits(static_cast<std::uint64_t>(g.coord(x.x, 0))) |
                  spread_bits(static_cast<std::uint64_t>(g.coord(x.y, 1))) << 1 |
-                 spread_bits(static_cast<std::uint64_t>(g.coord(x.z, 2))) << 2;
+                 spread_bits(static_cast<std::uint64_t>(g.coord(x.z, 2))) << 2 |
+                 static_cast<std::uint64_t>(p.fixed[i] != 0) << 63;
     }
     std::vector<std::uint32_t> order(n);
     std::iota(order.begin(), order.end(), 0u);
@@ -181,46 +184,44 @@ Vec3 lookup(const std::vector<std::pair<std::uint64_t, Vec3>>& h, std::uint64_t 
     return it != h.end() && it->first == key ? it->second : Vec3{};
 }
 
-// The springs of the pairs in contact, indexed by the global id of the pair's first sphere.
+// The springs of the last list, found by the global ids of a pair. The list is sorted by its
+// first sphere, so each sphere's pairs are one run of it; the old springs are moved aside, not
+// copied, and the storage is kept from build to build.
 class PairHistory {
 public:
-    PairHistory(const Particles& p, const std::vector<std::uint32_t>& first,
-                const std::vector<std::uint32_t>& second, const std::vector<Vec3>& shear) {
+    PairHistory(const Particles& p, NeighbourList& nl) : s_(nl.history) {
         std::int64_t max_id = -1;
         for (std::size_t i = 0; i < p.n_owned; ++i)
             max_id = std::max(max_id, p.id[i]);
-        start_.assign(static_cast<std::size_t>(max_id + 2), 0);
-        auto active = [&](std::size_t k) {
-            return shear[k].x != 0 || shear[k].y != 0 || shear[k].z != 0;
-        };
-        for (std::size_t k = 0; k < first.size(); ++k)
-            if (active(k))
-                ++start_[static_cast<std::size_t>(p.id[first[k]]) + 1];
-        std::partial_sum(start_.begin(), start_.end(), start_.begin());
-        other_.resize(start_.back());
-        shear_.resize(start_.back());
-        std::vector<std::uint32_t> fill(start_.begin(), start_.end() - 1);
-        for (std::size_t k = 0; k < first.size(); ++k)
-            if (active(k)) {
-                const std::uint32_t slot = fill[static_cast<std::size_t>(p.id[first[k]])]++;
-                other_[slot] = p.id[second[k]];
-                shear_[slot] = shear[k];
-            }
+        s_.run_begin.assign(static_cast<std::size_t>(max_id + 1), 0);
+        s_.run_end.assign(static_cast<std::size_t>(max_id + 1), 0);
+        const std::size_t n = nl.first.size();
+        s_.other.resize(n);
+        for (std::size_t k = 0; k < n; ++k) {
+            const auto a = static_cast<std::size_t>(p.id[nl.first[k]]);
+            if (k == 0 || nl.first[k] != nl.first[k - 1])
+                s_.run_begin[a] = static_cast<std::uint32_t>(k);
+            s_.run_end[a] = static_cast<std::uint32_t>(k + 1);
+            s_.other[k] = p.id[nl.second[k]];
+        }
+        std::swap(s_.x, nl.shear_x);
+        std::swap(s_.y, nl.shear_y);
+        std::swap(s_.z, nl.shear_z);
+        if (s_.x.size() != n || s_.y.size() != n || s_.z.size() != n)
+            throw std::logic_error("neighbour list: springs and pairs differ in number");
     }
-    Vec3 find(std::int64_t a, std::int64_t b) const {
+    Vec3 find(std::int64_t a, std::int64_t b) const noexcept {
         const auto ia = static_cast<std::size_t>(a);
-        if (ia + 1 >= start_.size())
+        if (ia >= s_.run_begin.size())
             return {};
-        for (std::uint32_t s = start_[ia]; s < start_[ia + 1]; ++s)
-            if (other_[s] == b)
-                return shear_[s];
+        for (std::uint32_t k = s_.run_begin[ia]; k < s_.run_end[ia]; ++k)
+            if (s_.other[k] == b)
+                return {s_.x[k], s_.y[k], s_.z[k]};
         return {};
     }
 
 private:
-    std::vector<std::uint32_t> start_;
-    std::vector<std::int64_t> other_;
-    std::vector<Vec3> shear_;
+    NeighbourList::History& s_;
 };
 
 } // namespace
@@ -262,7 +263,10 @@ void rebuild_neighbours(Particles& p, const Domain& domain, const std::vector<Wa
         throw std::invalid_argument("too many spheres for one process");
 
     // Remember the springs by global ids: the local indices change below.
-    const PairHistory pair_history(p, nl.first, nl.second, nl.shear);
+    for (std::size_t k = 1; k < nl.first.size(); ++k)
+        if (nl.first[k] < nl.first[k - 1])
+            throw std::logic_error("neighbour list not sorted by first sphere");
+    const PairHistory pair_history(p, nl);
     std::vector<std::uint64_t> old_wall_keys(nl.wall_sphere.size());
     for (std::size_t k = 0; k < nl.wall_sphere.size(); ++k)
         old_wall_keys[k] = pair_key(p.id[nl.wall_sphere[k]], nl.wall_index[k]);
@@ -279,38 +283,89 @@ void rebuild_neighbours(Particles& p, const Domain& domain, const std::vector<Wa
     const std::size_t n_owned = p.n_owned;
     const CellGrid grid = make_grid(p.position, p.size(), range);
 
+    // The candidates in cell order, so that a row of cells is read contiguously: position,
+    // radius, and the key of the pair rule below.
+    const std::size_t n_all = p.size();
+    auto& bin = nl.binned;
+    bin.x.resize(n_all);
+    bin.y.resize(n_all);
+    bin.z.resize(n_all);
+    bin.radius.resize(n_all);
+    bin.key.resize(n_all);
+    for (std::size_t s = 0; s < n_all; ++s) {
+        const std::uint32_t j = grid.items[s];
+        const std::size_t o = p.owner_of(j);
+        bin.x[s] = p.position[j].x;
+        bin.y[s] = p.position[j].y;
+        bin.z[s] = p.position[j].z;
+        bin.radius[s] = p.radius[j];
+        bin.key[s] = p.fixed[o] ? std::numeric_limits<std::int64_t>::max() : p.id[o];
+    }
+
     // Only mobile spheres search: a pair of two fixed spheres is never listed. A mobile-fixed
-    // pair is listed by its mobile sphere, a mobile-mobile pair by the one with the lower id, so
-    // `first` is always mobile and owned and each pair's orientation is the same at every build.
-    auto for_each_partner = [&](std::size_t i, auto&& emit) {
+    // pair is listed by its mobile sphere, a mobile-mobile pair by the one with the lower id (key
+    // above: a fixed partner's is the largest, a ghost's is its owner's, so a sphere never pairs
+    // with its own image), so `first` is always mobile and owned and each pair's orientation is
+    // the same at every build.
+    // Appends sphere i's partners to `out` without a branch per candidate (the accept test is
+    // taken for about one candidate in eight, which no predictor guesses): every candidate is
+    // written, and the write position advances only for a partner.
+    auto add_partners = [&](std::size_t i, ThreadPairs& out) {
         const Vec3 xi = p.position[i];
-        const double ri = p.radius[i];
+        const double reach = p.radius[i] + skin;
         const std::int64_t id_i = p.id[i];
+        const double* __restrict bx = bin.x.data();
+        const double* __restrict by = bin.y.data();
+        const double* __restrict bz = bin.z.data();
+        const double* __restrict br = bin.radius.data();
+        const std::int64_t* __restrict bk = bin.key.data();
+        const std::uint32_t* __restrict items = grid.items.data();
         const int cx = grid.coord(xi.x, 0), cy = grid.coord(xi.y, 1), cz = grid.coord(xi.z, 2);
         const int x0 = std::max(cx - 1, 0), x1 = std::min(cx + 1, grid.dims[0] - 1);
-        for (int z = std::max(cz - 1, 0); z <= std::min(cz + 1, grid.dims[2] - 1); ++z)
-            for (int y = std::max(cy - 1, 0); y <= std::min(cy + 1, grid.dims[1] - 1); ++y) {
+        const int y0 = std::max(cy - 1, 0), y1 = std::min(cy + 1, grid.dims[1] - 1);
+        const int z0 = std::max(cz - 1, 0), z1 = std::min(cz + 1, grid.dims[2] - 1);
+        // Cells x0..x1 of a row (y, z) are contiguous in the item array.
+        std::uint32_t row_begin[9], row_end[9];
+        int rows = 0;
+        std::size_t candidates = 0;
+        for (int z = z0; z <= z1; ++z)
+            for (int y = y0; y <= y1; ++y, ++rows) {
                 const std::size_t row =
                     (static_cast<std::size_t>(z) * static_cast<std::size_t>(grid.dims[1]) +
                      static_cast<std::size_t>(y)) *
                     static_cast<std::size_t>(grid.dims[0]);
-                // Cells x0..x1 of a row are contiguous in the item array.
-                const std::uint32_t s0 = grid.start[row + static_cast<std::size_t>(x0)];
-                const std::uint32_t s1 = grid.start[row + static_cast<std::size_t>(x1) + 1];
-                for (std::uint32_t s = s0; s < s1; ++s) {
-                    const std::uint32_t j = grid.items[s];
-                    const std::size_t o = p.owner_of(j);
-                    if (o == i || (!p.fixed[j] && id_i >= p.id[o]))
-                        continue;
-                    const double cut = ri + p.radius[j] + skin;
-                    if (norm2(xi - p.position[j]) < cut * cut)
-                        emit(j);
-                }
+                row_begin[rows] = grid.start[row + static_cast<std::size_t>(x0)];
+                row_end[rows] = grid.start[row + static_cast<std::size_t>(x1) + 1];
+                candidates += row_end[rows] - row_begin[rows];
             }
+        if (out.used + candidates > out.second.size()) {
+            const std::size_t size = std::max(2 * out.second.size(), out.used + candidates);
+            out.first.resize(size);
+            out.second.resize(size);
+        }
+        std::uint32_t* __restrict first = out.first.data();
+        std::uint32_t* __restrict second = out.second.data();
+        std::size_t used = out.used;
+        const auto self = static_cast<std::uint32_t>(i);
+        for (int r = 0; r < rows; ++r)
+            for (std::uint32_t s = row_begin[r]; s < row_end[r]; ++s) {
+                const double dx = xi.x - bx[s], dy = xi.y - by[s], dz = xi.z - bz[s];
+                const double cut = reach + br[s];
+                const bool partner = (bk[s] > id_i) & (dx * dx + dy * dy + dz * dz < cut * cut);
+                first[used] = self;
+                second[used] = items[s];
+                used += partner;
+            }
+        out.used = used;
     };
-    // One pass; each thread fills its own buffer for a contiguous range of spheres, and the
-    // buffers are joined in range order: the list is the same whatever the number of threads.
-    const std::ptrdiff_t n = static_cast<std::ptrdiff_t>(n_owned);
+    // One pass; each thread fills its own buffer for a contiguous range of spheres (up to the
+    // last mobile one: mobile spheres come first), and the buffers are joined in range order: the
+    // list is the same whatever the number of threads.
+    std::size_t search_end = 0;
+    for (std::size_t i = 0; i < n_owned; ++i)
+        if (!p.fixed[i])
+            search_end = i + 1;
+    const std::ptrdiff_t n = static_cast<std::ptrdiff_t>(search_end);
     const int max_threads = n > parallel_threshold ? omp_get_max_threads() : 1;
     if (nl.scratch.size() < static_cast<std::size_t>(max_threads))
         nl.scratch.resize(static_cast<std::size_t>(max_threads));
@@ -320,52 +375,35 @@ void rebuild_neighbours(Particles& p, const Domain& domain, const std::vector<Wa
         const int t = omp_get_thread_num(), nt = omp_get_num_threads();
 #pragma omp single
         used_threads = nt;
-        auto& buf = nl.scratch[static_cast<std::size_t>(t)];
-        buf.clear();
+        ThreadPairs& buf = nl.scratch[static_cast<std::size_t>(t)];
+        buf.used = 0;
         const std::ptrdiff_t lo = n * t / nt, hi = n * (t + 1) / nt;
-        for (std::ptrdiff_t i = lo; i < hi; ++i) {
-            if (p.fixed[i])
-                continue;
-            for_each_partner(static_cast<std::size_t>(i), [&](std::uint32_t j) {
-                buf.push_back(static_cast<std::uint32_t>(i));
-                buf.push_back(j);
-            });
-        }
+        for (std::ptrdiff_t i = lo; i < hi; ++i)
+            if (!p.fixed[i])
+                add_partners(static_cast<std::size_t>(i), buf);
     }
     std::size_t n_pairs = 0;
     for (int t = 0; t < used_threads; ++t)
-        n_pairs += nl.scratch[static_cast<std::size_t>(t)].size() / 2;
+        n_pairs += nl.scratch[static_cast<std::size_t>(t)].used;
     nl.first.resize(n_pairs);
     nl.second.resize(n_pairs);
-    for (int t = 0, k = 0; t < used_threads; ++t) {
-        const auto& buf = nl.scratch[static_cast<std::size_t>(t)];
-        for (std::size_t q = 0; q < buf.size(); q += 2, ++k) {
-            nl.first[static_cast<std::size_t>(k)] = buf[q];
-            nl.second[static_cast<std::size_t>(k)] = buf[q + 1];
-        }
+    for (std::size_t t = 0, k = 0; t < static_cast<std::size_t>(used_threads); ++t) {
+        const ThreadPairs& buf = nl.scratch[t];
+        std::copy_n(buf.first.begin(), buf.used, nl.first.begin() + static_cast<std::ptrdiff_t>(k));
+        std::copy_n(buf.second.begin(), buf.used,
+                    nl.second.begin() + static_cast<std::ptrdiff_t>(k));
+        k += buf.used;
     }
 
-    nl.shear.resize(n_pairs);
+    for (auto* v : {&nl.shear_x, &nl.shear_y, &nl.shear_z})
+        v->resize(n_pairs);
     const std::ptrdiff_t np = static_cast<std::ptrdiff_t>(n_pairs);
 #pragma omp parallel for schedule(static) if (np > parallel_threshold)
     for (std::ptrdiff_t k = 0; k < np; ++k)
-        nl.shear[k] = pair_history.find(p.id[nl.first[k]], p.id[nl.second[k]]);
-    // Incidence rows: each owned sphere's pairs, in pair order.
-    nl.row.assign(n_owned + 1, 0);
-    for (std::size_t k = 0; k < n_pairs; ++k) {
-        ++nl.row[nl.first[k] + 1];
-        ++nl.row[p.owner_of(nl.second[k]) + 1];
-    }
-    std::partial_sum(nl.row.begin(), nl.row.end(), nl.row.begin());
-    nl.entry.resize(2 * n_pairs);
-    std::vector<std::uint32_t> fill(nl.row.begin(), nl.row.end() - 1);
-    for (std::size_t k = 0; k < n_pairs; ++k) {
-        const auto code = static_cast<std::uint32_t>(k << 1);
-        nl.entry[fill[nl.first[k]]++] = code;
-        nl.entry[fill[p.owner_of(nl.second[k])]++] = code | 1u;
-    }
+        nl.set_spring(static_cast<std::size_t>(k),
+                      pair_history.find(p.id[nl.first[k]], p.id[nl.second[k]]));
     for (auto* v : {&nl.force_x, &nl.force_y, &nl.force_z, &nl.nft_x, &nl.nft_y, &nl.nft_z})
-        v->assign(n_pairs, 0.0);
+        v->resize(n_pairs); // written by the next force computation
 
     // Sphere-wall pairs of mobile spheres.
     nl.wall_sphere.clear();
@@ -386,7 +424,7 @@ void rebuild_neighbours(Particles& p, const Domain& domain, const std::vector<Wa
         }
     }
 
-    nl.position_at_build.assign(p.position.begin(), p.position.begin() + n);
+    nl.position_at_build.assign(p.position.begin(), p.position.begin() + n_owned);
     nl.skin = skin;
     ++nl.builds;
 }

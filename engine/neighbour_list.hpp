@@ -5,9 +5,9 @@
 // Each physical pair appears once; `first` is an owned mobile sphere (the one with the lower
 // global id when both are mobile), `second` may be fixed or a ghost (periodic image). Pairs of
 // two fixed spheres are left out: they exert no force that matters (neither moves). The force loop
-// writes one result per pair; the incidence rows then let every owned sphere sum its pairs in a
-// fixed order, so the forces are bit-identical for any thread count and Newton's third law holds
-// exactly.
+// adds one result per pair to both spheres, and every sphere sums its pairs in pair order, so the
+// forces are bit-identical for any thread count and Newton's third law holds exactly. Pairs are
+// sorted by `first`.
 #pragma once
 
 #include "engine/boundaries.hpp"
@@ -23,21 +23,30 @@ struct NeighbourSettings {
     int reorder_every = 8; // spatially reorder the spheres every this many rebuilds (0: never)
 };
 
+// Pairs found by one thread of the build: [0, used) are valid.
+struct ThreadPairs {
+    std::vector<std::uint32_t> first, second;
+    std::size_t used = 0;
+};
+
 struct NeighbourList {
     // Sphere pairs.
     std::vector<std::uint32_t> first, second; // local indices
-    std::vector<Vec3> shear;                  // tangential history xi_t, in first's frame
+    // Tangential history xi_t of each pair, in first's frame (structure of arrays: the force loop
+    // reads and writes it with vector loads).
+    std::vector<double> shear_x, shear_y, shear_z;
 
     // This step's result of each pair (structure of arrays, written by the vectorised force
     // loop): the force on first, and n x F_t (the torque on a sphere of radius R is -R times it).
     std::vector<double> force_x, force_y, force_z, nft_x, nft_y, nft_z;
 
-    // Incidence rows over owned spheres: entries [row[i], row[i + 1]) are (pair << 1) | role,
-    // role 0 when i is the pair's first, 1 when i (or a ghost of it) is its second. A sphere
-    // sums its pairs in this order: the same bits for any thread count.
-    std::vector<std::uint32_t> row, entry;
-
     Vec3 pair_force(std::size_t k) const noexcept { return {force_x[k], force_y[k], force_z[k]}; }
+    Vec3 spring(std::size_t k) const noexcept { return {shear_x[k], shear_y[k], shear_z[k]}; }
+    void set_spring(std::size_t k, const Vec3& s) noexcept {
+        shear_x[k] = s.x;
+        shear_y[k] = s.y;
+        shear_z[k] = s.z;
+    }
 
     // Sphere-wall pairs, sorted by sphere.
     std::vector<std::uint32_t> wall_sphere; // owned local index
@@ -49,7 +58,18 @@ struct NeighbourList {
     double skin = 0.1;
     std::int64_t builds = 0;
 
-    std::vector<std::vector<std::uint32_t>> scratch; // per-thread pair buffers of the build
+    // Scratch of the build, kept to spare allocations: per-thread pair buffers, and the
+    // candidates in cell order.
+    std::vector<ThreadPairs> scratch;
+    struct Binned {
+        std::vector<double> x, y, z, radius;
+        std::vector<std::int64_t> key;
+    } binned;
+    struct History {                                   // the last list's springs, during a build
+        std::vector<std::uint32_t> run_begin, run_end; // by global id of the first sphere
+        std::vector<std::int64_t> other;               // global id of the second sphere
+        std::vector<double> x, y, z;
+    } history;
 };
 
 // Largest displacement of a mobile owned sphere since the last build exceeds skin / 2.

@@ -25,11 +25,19 @@ Simulation::Simulation(Particles particles, SimulationConfig config)
     for (std::size_t i = 0; i < p_.n_owned; ++i)
         min_radius_ = std::min(min_radius_, p_.radius[i]);
     rebuild_neighbours(p_, cfg_.domain, cfg_.walls, cfg_.neighbour, nl_);
+    find_mobile_end();
     compute_forces();
 }
 
+void Simulation::find_mobile_end() {
+    mobile_end_ = 0;
+    for (std::size_t i = 0; i < p_.n_owned; ++i)
+        if (!p_.fixed[i])
+            mobile_end_ = i + 1;
+}
+
 void Simulation::kick(double half_dt) {
-    const std::ptrdiff_t n = static_cast<std::ptrdiff_t>(p_.n_owned);
+    const std::ptrdiff_t n = static_cast<std::ptrdiff_t>(mobile_end_);
 #pragma omp parallel for schedule(static) if (n > parallel_threshold)
     for (std::ptrdiff_t i = 0; i < n; ++i) {
         if (p_.fixed[i])
@@ -39,20 +47,30 @@ void Simulation::kick(double half_dt) {
     }
 }
 
-void Simulation::drift() {
-    const std::ptrdiff_t n = static_cast<std::ptrdiff_t>(p_.n_owned);
+bool Simulation::drift() {
+    // Also checks whether a sphere moved more than half the skin since the last build.
+    const std::ptrdiff_t n = static_cast<std::ptrdiff_t>(mobile_end_);
     const double dt = cfg_.dt;
-#pragma omp parallel for schedule(static) if (n > parallel_threshold)
-    for (std::ptrdiff_t i = 0; i < n; ++i)
-        if (!p_.fixed[i])
-            p_.position[i] += dt * p_.velocity[i];
+    const double limit2 = 0.25 * nl_.skin * nl_.skin;
+    const Vec3* x0 = nl_.position_at_build.data();
+    const bool built = nl_.position_at_build.size() == p_.n_owned;
+    int moved = !built;
+#pragma omp parallel for schedule(static) reduction(| : moved) if (n > parallel_threshold)
+    for (std::ptrdiff_t i = 0; i < n; ++i) {
+        if (p_.fixed[i])
+            continue;
+        p_.position[i] += dt * p_.velocity[i];
+        moved |= built && norm2(p_.position[i] - x0[i]) > limit2;
+    }
+    return moved != 0;
 }
 
 void Simulation::step() {
     kick(0.5 * cfg_.dt);
-    drift();
-    if (force_rebuild_ || needs_rebuild(p_, nl_)) {
+    const bool moved = drift();
+    if (force_rebuild_ || moved) {
         rebuild_neighbours(p_, cfg_.domain, cfg_.walls, cfg_.neighbour, nl_);
+        find_mobile_end();
         force_rebuild_ = false;
     } else {
         update_ghosts(p_);
@@ -75,7 +93,7 @@ struct PairLoop {
     const std::uint8_t* fixed;
     const std::uint32_t* first;
     const std::uint32_t* second;
-    double* shear; // 3 per pair
+    double *sx, *sy, *sz; // springs
     double *fx, *fy, *fz, *tx, *ty, *tz;
 };
 
@@ -96,7 +114,9 @@ double pair_block(const ContactParams& params, double dt, const PairLoop& L, std
     const std::uint8_t* __restrict fixed = L.fixed;
     const std::uint32_t* __restrict first = L.first;
     const std::uint32_t* __restrict second = L.second;
-    double* __restrict shear = L.shear;
+    double* __restrict sx = L.sx;
+    double* __restrict sy = L.sy;
+    double* __restrict sz = L.sz;
     double* __restrict fx = L.fx;
     double* __restrict fy = L.fy;
     double* __restrict fz = L.fz;
@@ -126,11 +146,11 @@ double pair_block(const ContactParams& params, double dt, const PairLoop& L, std
         const Vec3 wi{w[i], w[i + 1], w[i + 2]}, wj{w[j], w[j + 1], w[j + 2]};
         const Vec3 v_rel = Vec3{v[i] - v[j], v[i + 1] - v[j + 1], v[i + 2] - v[j + 2]} -
                            cross(ri * wi + rj * wj, n);
-        Vec3 spring{shear[3 * k], shear[3 * k + 1], shear[3 * k + 2]};
+        Vec3 spring{sx[k], sy[k], sz[k]};
         const ContactForce c = contact_force(cp, n, xi, v_rel, m_eff, dt, spring);
-        shear[3 * k] = touching ? spring.x : 0.0;
-        shear[3 * k + 1] = touching ? spring.y : 0.0;
-        shear[3 * k + 2] = touching ? spring.z : 0.0;
+        sx[k] = touching ? spring.x : 0.0;
+        sy[k] = touching ? spring.y : 0.0;
+        sz[k] = touching ? spring.z : 0.0;
         fx[k] = touching ? c.force.x : 0.0;
         fy[k] = touching ? c.force.y : 0.0;
         fz[k] = touching ? c.force.z : 0.0;
@@ -146,42 +166,129 @@ double pair_block(const ContactParams& params, double dt, const PairLoop& L, std
 
 } // namespace
 
+void Simulation::plan_scatter(int ranges) {
+    // Pairs [range_start[r], range_start[r + 1]) form range r. A sphere's force is summed in pair
+    // order (gravity first), as one thread would: the lowest range that touches a sphere adds to it
+    // directly, higher ranges queue their terms, which are added afterwards in range order.
+    const std::size_t n_pairs = nl_.first.size();
+    ScatterPlan& plan = plan_;
+    plan.range_start.resize(static_cast<std::size_t>(ranges) + 1);
+    for (int r = 0; r <= ranges; ++r)
+        plan.range_start[static_cast<std::size_t>(r)] = static_cast<std::uint32_t>(
+            n_pairs * static_cast<std::size_t>(r) / static_cast<std::size_t>(ranges));
+    constexpr std::uint16_t none = std::numeric_limits<std::uint16_t>::max();
+    plan.first_range.assign(p_.n_owned, none);
+    for (int r = 0; r < ranges; ++r)
+        for (std::uint32_t k = plan.range_start[static_cast<std::size_t>(r)];
+             k < plan.range_start[static_cast<std::size_t>(r) + 1]; ++k) {
+            const auto mark = [&](std::size_t i) {
+                if (plan.first_range[i] == none)
+                    plan.first_range[i] = static_cast<std::uint16_t>(r);
+            };
+            mark(nl_.first[k]);
+            mark(p_.owner_of(nl_.second[k]));
+        }
+    plan.queued.resize(static_cast<std::size_t>(ranges));
+    plan.builds = nl_.builds;
+}
+
+namespace {
+
+// Adds the results of pairs [k0, k1) of range r to both spheres, or, with several ranges, queues
+// the term of a sphere that a lower range also touches. Fixed spheres get their sums too (they
+// are not integrated, but the results report the forces on them), which also keeps the loop free
+// of a branch on fixed or mobile that no predictor could guess.
+template <bool one_range>
+void scatter_block(const Particles& p, const NeighbourList& nl,
+                   const std::vector<std::uint16_t>& first_range, std::uint16_t r,
+                   std::ptrdiff_t k0, std::ptrdiff_t k1, std::vector<QueuedTerm>& queued,
+                   Vec3* __restrict f, Vec3* __restrict t) {
+    const std::size_t n_owned = p.n_owned;
+    for (std::ptrdiff_t k = k0; k < k1; ++k) {
+        const Vec3 fk{nl.force_x[k], nl.force_y[k], nl.force_z[k]};
+        const Vec3 nk{nl.nft_x[k], nl.nft_y[k], nl.nft_z[k]};
+        const std::uint32_t a = nl.first[k], b = nl.second[k];
+        const std::uint32_t o = b < n_owned ? b : p.ghost_owner[b - n_owned];
+        if (one_range || first_range[a] == r) {
+            f[a] += fk;
+            t[a] -= p.radius[a] * nk;
+        } else {
+            queued.push_back({a, fk, -(p.radius[a] * nk)});
+        }
+        if (one_range || first_range[o] == r) {
+            f[o] -= fk;
+            t[o] -= p.radius[b] * nk;
+        } else {
+            queued.push_back({o, -fk, -(p.radius[b] * nk)});
+        }
+    }
+}
+
+} // namespace
+
 void Simulation::compute_forces() {
     const ContactParams cp = cfg_.contact;
     const double dt = cfg_.dt;
     static_assert(sizeof(Vec3) == 3 * sizeof(double));
     const PairLoop L{&p_.position.data()->x, &p_.velocity.data()->x, &p_.angular_velocity.data()->x,
                      p_.radius.data(),       p_.mass.data(),         p_.fixed.data(),
-                     nl_.first.data(),       nl_.second.data(),      &nl_.shear.data()->x,
-                     nl_.force_x.data(),     nl_.force_y.data(),     nl_.force_z.data(),
-                     nl_.nft_x.data(),       nl_.nft_y.data(),       nl_.nft_z.data()};
+                     nl_.first.data(),       nl_.second.data(),      nl_.shear_x.data(),
+                     nl_.shear_y.data(),     nl_.shear_z.data(),     nl_.force_x.data(),
+                     nl_.force_y.data(),     nl_.force_z.data(),     nl_.nft_x.data(),
+                     nl_.nft_y.data(),       nl_.nft_z.data()};
     const Vec3* x = p_.position.data();
     const Vec3* v = p_.velocity.data();
     const Vec3* w = p_.angular_velocity.data();
     const double* rad = p_.radius.data();
     const double* mass = p_.mass.data();
-    const bool hertzian = cp.tangential_damping == TangentialDamping::hertzian;
-
-    // 1. Each pair once, in blocks of pairs spread over the threads.
-    constexpr std::ptrdiff_t block = pair_block_size;
-    double worst = 0;
-    const std::ptrdiff_t n_pairs = static_cast<std::ptrdiff_t>(nl_.first.size());
-    const std::ptrdiff_t n_blocks = (n_pairs + block - 1) / block;
-#pragma omp parallel for schedule(static) reduction(max : worst) if (n_pairs > parallel_threshold)
-    for (std::ptrdiff_t b = 0; b < n_blocks; ++b) {
-        const std::ptrdiff_t k0 = b * block, k1 = std::min(n_pairs, k0 + block);
-        const double wb =
-            hertzian ? pair_block<true>(cp, dt, L, k0, k1) : pair_block<false>(cp, dt, L, k0, k1);
-        worst = std::max(worst, wb);
-    }
-    // Overlaps are compared with the smallest sum of radii (a bound; exact for monodisperse).
-    worst /= 2 * min_radius_;
-
-    // 2. Every mobile sphere sums its pairs in a fixed order: the same bits for any thread count.
-    // (Fixed spheres need their forces only for the results: sum_fixed_forces.)
-    gather_pair_forces(false);
     Vec3* f = p_.force.data();
     Vec3* t = p_.torque.data();
+    const bool hertzian = cp.tangential_damping == TangentialDamping::hertzian;
+
+    // 1. Gravity on every sphere.
+    const Vec3 g = cfg_.gravity;
+    const std::ptrdiff_t n = static_cast<std::ptrdiff_t>(p_.n_owned);
+#pragma omp parallel for schedule(static) if (n > parallel_threshold)
+    for (std::ptrdiff_t i = 0; i < n; ++i) {
+        f[i] = mass[i] * g;
+        t[i] = Vec3{};
+    }
+
+    // 2. Each pair once, in contiguous ranges of pairs, one per thread: the contact law in
+    // vectorised blocks, then its force and torque added to both spheres in pair order.
+    const std::ptrdiff_t n_pairs = static_cast<std::ptrdiff_t>(nl_.first.size());
+    const int ranges = n_pairs > parallel_threshold ? std::min(omp_get_max_threads(), 4096) : 1;
+    if (plan_.builds != nl_.builds ||
+        plan_.range_start.size() != static_cast<std::size_t>(ranges) + 1)
+        plan_scatter(ranges);
+    double worst = 0;
+#pragma omp parallel for schedule(static, 1) reduction(max : worst) if (ranges > 1)
+    for (int r = 0; r < ranges; ++r) {
+        auto& queued = plan_.queued[static_cast<std::size_t>(r)];
+        queued.clear();
+        const std::ptrdiff_t end = plan_.range_start[static_cast<std::size_t>(r) + 1];
+        for (std::ptrdiff_t k0 = plan_.range_start[static_cast<std::size_t>(r)]; k0 < end;
+             k0 += pair_block_size) {
+            const std::ptrdiff_t k1 = std::min(end, k0 + pair_block_size);
+            const double wb = hertzian ? pair_block<true>(cp, dt, L, k0, k1)
+                                       : pair_block<false>(cp, dt, L, k0, k1);
+            worst = std::max(worst, wb);
+            if (ranges == 1)
+                scatter_block<true>(p_, nl_, plan_.first_range, 0, k0, k1, queued, f, t);
+            else
+                scatter_block<false>(p_, nl_, plan_.first_range, static_cast<std::uint16_t>(r), k0,
+                                     k1, queued, f, t);
+        }
+    }
+    // Terms of spheres shared with a lower range, in range order: the sum of every sphere has
+    // the order of one thread's, so the forces have the same bits for any thread count.
+    for (int r = 1; r < ranges; ++r)
+        for (const QueuedTerm& q : plan_.queued[static_cast<std::size_t>(r)]) {
+            f[q.sphere] += q.force;
+            t[q.sphere] += q.torque;
+        }
+    // Overlaps are compared with the smallest sum of radii (a bound; exact for monodisperse).
+    worst /= 2 * min_radius_;
 
     // 3. Walls (few contacts, near the boundary): in list order.
     for (std::size_t k = 0; k < nl_.wall_sphere.size(); ++k) {
@@ -209,43 +316,6 @@ void Simulation::compute_forces() {
           << cfg_.max_overlap_fraction << "); dt too large for the stiffness?";
         blow_up_ = s.str();
     }
-}
-
-void Simulation::gather_pair_forces(bool fixed_spheres) {
-    const Vec3 g = cfg_.gravity;
-    const double* rad = p_.radius.data();
-    const double* mass = p_.mass.data();
-    const std::uint8_t* fixed = p_.fixed.data();
-    const std::uint32_t* row = nl_.row.data();
-    const std::uint32_t* entry = nl_.entry.data();
-    const double *fx = nl_.force_x.data(), *fy = nl_.force_y.data(), *fz = nl_.force_z.data();
-    const double *tx = nl_.nft_x.data(), *ty = nl_.nft_y.data(), *tz = nl_.nft_z.data();
-    Vec3* f = p_.force.data();
-    Vec3* t = p_.torque.data();
-    const std::ptrdiff_t n = static_cast<std::ptrdiff_t>(p_.n_owned);
-#pragma omp parallel for schedule(static) if (n > parallel_threshold)
-    for (std::ptrdiff_t i = 0; i < n; ++i) {
-        if ((fixed[i] != 0) != fixed_spheres)
-            continue;
-        Vec3 fi = mass[i] * g;
-        Vec3 ti{};
-        for (std::uint32_t s = row[i]; s < row[i + 1]; ++s) {
-            const std::uint32_t e = entry[s];
-            const std::uint32_t k = e >> 1;
-            const Vec3 fk{fx[k], fy[k], fz[k]};
-            if (e & 1u)
-                fi -= fk;
-            else
-                fi += fk;
-            ti -= rad[i] * Vec3{tx[k], ty[k], tz[k]};
-        }
-        f[i] = fi;
-        t[i] = ti;
-    }
-}
-
-void Simulation::sum_fixed_forces() {
-    gather_pair_forces(true);
 }
 
 void Simulation::check_finite() {
@@ -306,7 +376,7 @@ std::vector<int> Simulation::contact_counts() const {
 namespace dem::engine {
 
 namespace {
-constexpr std::uint64_t state_magic = 0x31544154534d4544ULL; // "DEMSTAT1"
+constexpr std::uint64_t state_magic = 0x32544154534d4544ULL; // "DEMSTAT2" (1: with incidence rows)
 }
 
 void Simulation::save_state(std::ostream& out) const {
@@ -331,9 +401,9 @@ void Simulation::save_state(std::ostream& out) const {
     put_vec(out, p_.ghost_shift);
     put_vec(out, nl_.first);
     put_vec(out, nl_.second);
-    put_vec(out, nl_.shear);
-    put_vec(out, nl_.row);
-    put_vec(out, nl_.entry);
+    put_vec(out, nl_.shear_x);
+    put_vec(out, nl_.shear_y);
+    put_vec(out, nl_.shear_z);
     put_vec(out, nl_.wall_sphere);
     put_vec(out, nl_.wall_index);
     put_vec(out, nl_.wall_shear);
@@ -370,9 +440,9 @@ void Simulation::restore_state(std::istream& in) {
     p_.n_owned = static_cast<std::size_t>(n_owned);
     get_vec(in, nl_.first);
     get_vec(in, nl_.second);
-    get_vec(in, nl_.shear);
-    get_vec(in, nl_.row);
-    get_vec(in, nl_.entry);
+    get_vec(in, nl_.shear_x);
+    get_vec(in, nl_.shear_y);
+    get_vec(in, nl_.shear_z);
     get_vec(in, nl_.wall_sphere);
     get_vec(in, nl_.wall_index);
     get_vec(in, nl_.wall_shear);
@@ -387,16 +457,13 @@ void Simulation::restore_state(std::istream& in) {
     const std::size_t n = p_.id.size();
     if (p_.position.size() != n || p_.fixed.size() != n || p_.n_owned > n ||
         p_.ghost_owner.size() != n - p_.n_owned || nl_.first.size() != nl_.second.size() ||
-        nl_.shear.size() != nl_.first.size() || nl_.row.size() != p_.n_owned + 1)
+        nl_.shear_x.size() != nl_.first.size() || nl_.shear_y.size() != nl_.first.size() ||
+        nl_.shear_z.size() != nl_.first.size())
         throw std::runtime_error("simulation state inconsistent");
     for (std::size_t k = 0; k < nl_.first.size(); ++k)
-        if (nl_.first[k] >= p_.n_owned || nl_.second[k] >= n)
+        if (nl_.first[k] >= p_.n_owned || nl_.second[k] >= n ||
+            (k > 0 && nl_.first[k] < nl_.first[k - 1]))
             throw std::runtime_error("simulation state inconsistent: pair index");
-    if (nl_.entry.size() != 2 * nl_.first.size())
-        throw std::runtime_error("simulation state inconsistent: incidence");
-    for (std::uint32_t e : nl_.entry)
-        if ((e >> 1) >= nl_.first.size())
-            throw std::runtime_error("simulation state inconsistent: incidence");
     for (std::size_t k = 0; k < nl_.wall_sphere.size(); ++k)
         if (nl_.wall_sphere[k] >= p_.n_owned || nl_.wall_index[k] >= cfg_.walls.size())
             throw std::runtime_error("simulation state inconsistent: wall pair");
@@ -405,6 +472,8 @@ void Simulation::restore_state(std::istream& in) {
             throw std::runtime_error("simulation state inconsistent: ghost owner");
     for (auto* v : {&nl_.force_x, &nl_.force_y, &nl_.force_z, &nl_.nft_x, &nl_.nft_y, &nl_.nft_z})
         v->assign(nl_.first.size(), 0.0);
+    plan_ = ScatterPlan{};
+    find_mobile_end();
     blow_up_.clear();
 }
 

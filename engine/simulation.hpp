@@ -3,7 +3,8 @@
 // A step: half kick (v += dt/2 F/m, w += dt/2 T/I) and drift (x += dt v) of the mobile spheres;
 // a neighbour rebuild if a sphere moved more than half the skin (else the ghosts follow their
 // owners); forces at the new positions (velocities at the half step, as LAMMPS's nve/sphere);
-// second half kick. Fixed spheres never move and have zero velocity.
+// second half kick. Fixed spheres never move and have zero velocity; the forces on them are
+// computed (gravity plus their pairs with mobile spheres), for the results.
 #pragma once
 
 #include "engine/boundaries.hpp"
@@ -31,6 +32,21 @@ struct SimulationConfig {
     int threads = 0; // 0: OpenMP's default (all cores)
 };
 
+// A force and torque term of a sphere, added after the pair loop (see Simulation::compute_forces).
+struct QueuedTerm {
+    std::uint32_t sphere;
+    Vec3 force, torque;
+};
+
+// How the force loop splits the pair list over threads: contiguous ranges of pairs, and for each
+// owned sphere the lowest range with a pair on it (that range adds to the sphere directly).
+struct ScatterPlan {
+    std::vector<std::uint32_t> range_start;
+    std::vector<std::uint16_t> first_range;
+    std::vector<std::vector<QueuedTerm>> queued; // per range, the terms for lower ranges' spheres
+    std::int64_t builds = -1;                    // neighbour build the plan was made for
+};
+
 class Simulation {
 public:
     // Takes the spheres (owned, at rest or with velocities) and computes the initial forces.
@@ -51,9 +67,6 @@ public:
     double max_overlap_fraction() const noexcept { return max_overlap_; }
     // Empty while the run is sane; else why it blew up (NaN, runaway overlap).
     const std::string& blow_up() const noexcept { return blow_up_; }
-    // The step leaves the forces on fixed spheres alone (nothing integrates them); this sums
-    // them from the last force computation (gravity plus their pairs; walls do not touch them).
-    void sum_fixed_forces();
 
     // Energy stored in the normal springs, sum of 2/5 k_n xi^{5/2} over sphere and wall contacts.
     double normal_elastic_energy() const;
@@ -71,8 +84,9 @@ public:
 
 private:
     void kick(double half_dt);
-    void gather_pair_forces(bool fixed_spheres);
-    void drift();
+    void find_mobile_end();
+    void plan_scatter(int ranges);
+    bool drift(); // true when the neighbour list must be rebuilt
 
     Particles p_;
     SimulationConfig cfg_;
@@ -83,6 +97,8 @@ private:
     double min_radius_ = 1;
     std::string blow_up_;
     bool force_rebuild_ = false;
+    ScatterPlan plan_;
+    std::size_t mobile_end_ = 0; // one past the last mobile sphere (mobile ones come first)
 };
 
 } // namespace dem::engine

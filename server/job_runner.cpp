@@ -311,8 +311,9 @@ JobOutcome run_job(const proto::JobSpec& spec, PreparedJob job, const std::strin
                     : r.reason == engine::StopReason::blow_up   ? exit_blow_up
                                                                 : exit_cap_reached;
 
-    // Final state by global id (the engine reorders spheres).
-    sim.sum_fixed_forces();
+    // Final state by global id (the engine reorders spheres). The forces on fixed spheres are
+    // their pairs' (gravity included) from the last step; pairs of two fixed spheres are not
+    // listed.
     const auto& p = sim.particles();
     std::vector<Vec3> x(n), v(n), w(n), f(n);
     std::vector<std::int32_t> contacts(n);

@@ -97,7 +97,7 @@ TEST(NeighbourList, MatchesBruteForceWithPeriodicImages) {
     }
 }
 
-TEST(NeighbourList, IncidenceRowsListEveryPairTwice) {
+TEST(NeighbourList, PairsAreSortedByTheirMobileFirstSphere) {
     Particles p = random_spheres(2000, 12, 3, 0.2);
     Domain d;
     d.lo = {0, 0, 0};
@@ -105,16 +105,14 @@ TEST(NeighbourList, IncidenceRowsListEveryPairTwice) {
     d.periodic = {true, true, false};
     NeighbourList nl;
     rebuild_neighbours(p, d, {}, NeighbourSettings{}, nl);
-    std::vector<int> seen(nl.first.size(), 0);
-    for (std::size_t i = 0; i < p.n_owned; ++i)
-        for (std::uint32_t s = nl.row[i]; s < nl.row[i + 1]; ++s) {
-            const std::uint32_t k = nl.entry[s] >> 1;
-            const bool second = nl.entry[s] & 1u;
-            EXPECT_EQ(second ? p.owner_of(nl.second[k]) : nl.first[k], i);
-            seen[k] += second ? 10 : 1;
+    ASSERT_GT(nl.first.size(), 1000u);
+    for (std::size_t k = 0; k < nl.first.size(); ++k) {
+        EXPECT_LT(nl.first[k], p.n_owned);
+        EXPECT_FALSE(p.fixed[nl.first[k]]);
+        if (k > 0) {
+            EXPECT_LE(nl.first[k - 1], nl.first[k]);
         }
-    for (int v : seen)
-        EXPECT_EQ(v, 11);
+    }
 }
 
 TEST(NeighbourList, SpringsFollowTheirPairsThroughReordering) {
@@ -127,7 +125,7 @@ TEST(NeighbourList, SpringsFollowTheirPairsThroughReordering) {
     std::map<std::pair<std::int64_t, std::int64_t>, Vec3> expected;
     for (std::size_t k = 0; k < nl.first.size(); ++k) {
         const Vec3 spring{0.001 * static_cast<double>(k), 1e-4, -2e-4};
-        nl.shear[k] = spring;
+        nl.set_spring(k, spring);
         expected[{p.id[nl.first[k]], p.id[nl.second[k]]}] = spring;
     }
     const std::vector<std::int64_t> ids_before = p.id;
@@ -137,8 +135,8 @@ TEST(NeighbourList, SpringsFollowTheirPairsThroughReordering) {
     for (std::size_t k = 0; k < nl.first.size(); ++k) {
         auto it = expected.find({p.id[nl.first[k]], p.id[nl.second[k]]});
         ASSERT_NE(it, expected.end());
-        EXPECT_EQ(nl.shear[k].x, it->second.x);
-        EXPECT_EQ(nl.shear[k].z, it->second.z);
+        EXPECT_EQ(nl.spring(k).x, it->second.x);
+        EXPECT_EQ(nl.spring(k).z, it->second.z);
         ++matched;
     }
     EXPECT_EQ(matched, expected.size());

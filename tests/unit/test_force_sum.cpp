@@ -1,0 +1,115 @@
+// The force loop's sums over pairs: every sphere (fixed ones included) gets gravity plus the
+// terms of its pairs, Newton's third law holds, and the bits do not depend on the number of
+// threads, also when the pair list is long enough to be split over threads (the lowest range
+// touching a sphere adds to it directly, higher ranges queue their terms).
+#include "engine/parallel.hpp"
+#include "engine/simulation.hpp"
+
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <random>
+
+using namespace dem::engine;
+
+namespace {
+
+// A jittered simple cubic lattice of 22^3 unit spheres 0.995 apart (overlaps up to ~0.03), with
+// random velocities and spins, the bottom two layers fixed: about 30k listed pairs, far above
+// the parallel threshold.
+Particles lattice() {
+    constexpr int n = 22;
+    std::mt19937_64 rng(7);
+    std::uniform_real_distribution<double> jitter(-0.005, 0.005), u(-0.2, 0.2);
+    Particles p;
+    std::int64_t id = 0;
+    for (int z = 0; z < n; ++z)
+        for (int y = 0; y < n; ++y)
+            for (int x = 0; x < n; ++x) {
+                const Vec3 c{0.995 * x + jitter(rng), 0.995 * y + jitter(rng),
+                             0.995 * z + jitter(rng)};
+                p.add(id++, c, 1.0, z < 2);
+                if (z >= 2) {
+                    p.velocity.back() = {u(rng), u(rng), u(rng)};
+                    p.angular_velocity.back() = {u(rng), u(rng), u(rng)};
+                }
+            }
+    return p;
+}
+
+Simulation make_sim(int threads) {
+    SimulationConfig cfg;
+    cfg.contact.tangential_damping = TangentialDamping::hertzian;
+    cfg.threads = threads;
+    return Simulation(lattice(), cfg);
+}
+
+} // namespace
+
+TEST(ForceSum, ListIsLongEnoughToSplit) {
+    const Simulation s = make_sim(1);
+    EXPECT_GT(static_cast<std::ptrdiff_t>(s.neighbours().first.size()), parallel_threshold);
+}
+
+TEST(ForceSum, EverySphereSumsGravityAndItsPairs) {
+    Simulation s = make_sim(2);
+    for (int k = 0; k < 5; ++k)
+        s.step();
+    const Particles& p = s.particles();
+    const NeighbourList& nl = s.neighbours();
+    // Independent sums in a different order (long double), from the pair results.
+    std::vector<long double> f(3 * p.n_owned), t(3 * p.n_owned);
+    for (std::size_t i = 0; i < p.n_owned; ++i)
+        for (int a = 0; a < 3; ++a)
+            f[3 * i + a] = p.mass[i] * s.config().gravity[a];
+    for (std::size_t k = 0; k < nl.first.size(); ++k) {
+        const std::size_t i = nl.first[k], j = p.owner_of(nl.second[k]);
+        const Vec3 fk = nl.pair_force(k);
+        const Vec3 nk{nl.nft_x[k], nl.nft_y[k], nl.nft_z[k]};
+        for (int a = 0; a < 3; ++a) {
+            f[3 * i + a] += fk[a];
+            f[3 * j + a] -= fk[a];
+            t[3 * i + a] -= p.radius[i] * nk[a];
+            t[3 * j + a] -= p.radius[j] * nk[a];
+        }
+    }
+    double scale = 0;
+    for (std::size_t k = 0; k < nl.first.size(); ++k)
+        scale = std::max(scale, norm(nl.pair_force(k)));
+    ASSERT_GT(scale, 10.0) << "the lattice was meant to be compressed";
+    for (std::size_t i = 0; i < p.n_owned; ++i)
+        for (int a = 0; a < 3; ++a) {
+            // A sphere has at most ~10 terms: rounding of the order of 10 eps of the largest.
+            ASSERT_NEAR(p.force[i][a], static_cast<double>(f[3 * i + a]), 1e-13 * scale)
+                << "sphere " << i << (p.fixed[i] ? " (fixed)" : "");
+            ASSERT_NEAR(p.torque[i][a], static_cast<double>(t[3 * i + a]), 1e-13 * scale);
+        }
+    // Newton's third law: the pair terms cancel in the total, which is the total weight.
+    long double total_z = 0, weight = 0;
+    for (std::size_t i = 0; i < p.n_owned; ++i) {
+        total_z += p.force[i].z;
+        weight += p.mass[i] * s.config().gravity.z;
+    }
+    EXPECT_NEAR(static_cast<double>(total_z), static_cast<double>(weight),
+                1e-11 * scale * static_cast<double>(p.n_owned));
+}
+
+TEST(ForceSum, SameBitsForAnyNumberOfThreads) {
+    std::vector<std::vector<Vec3>> runs;
+    for (int threads : {1, 2, 3, 7}) {
+        Simulation s = make_sim(threads);
+        for (int k = 0; k < 40; ++k)
+            s.step();
+        ASSERT_TRUE(s.blow_up().empty()) << s.blow_up();
+        std::vector<Vec3> by_id(s.particles().n_owned);
+        for (std::size_t i = 0; i < s.particles().n_owned; ++i) {
+            by_id[static_cast<std::size_t>(s.particles().id[i])] = s.particles().position[i];
+            ASSERT_TRUE(is_finite(s.particles().force[i]));
+        }
+        runs.push_back(by_id);
+    }
+    for (std::size_t r = 1; r < runs.size(); ++r)
+        for (std::size_t i = 0; i < runs[0].size(); ++i)
+            for (int a = 0; a < 3; ++a)
+                ASSERT_EQ(runs[0][i][a], runs[r][i][a]) << "sphere " << i << ", run " << r;
+}
