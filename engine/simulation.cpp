@@ -31,19 +31,37 @@ Simulation::Simulation(Particles particles, SimulationConfig config)
 
 void Simulation::find_mobile_end() {
     mobile_end_ = 0;
+    std::size_t n_mobile = 0;
     for (std::size_t i = 0; i < p_.n_owned; ++i)
-        if (!p_.fixed[i])
+        if (!p_.fixed[i]) {
             mobile_end_ = i + 1;
+            ++n_mobile;
+        }
+    mobile_first_ = n_mobile == mobile_end_;
 }
 
 void Simulation::kick(double half_dt) {
     const std::ptrdiff_t n = static_cast<std::ptrdiff_t>(mobile_end_);
+    Vec3* __restrict v = p_.velocity.data();
+    Vec3* __restrict w = p_.angular_velocity.data();
+    const Vec3* __restrict f = p_.force.data();
+    const Vec3* __restrict t = p_.torque.data();
+    const double* __restrict inv_m = p_.inv_mass.data();
+    const double* __restrict inv_i = p_.inv_inertia.data();
+    if (mobile_first_) { // no fixed sphere below mobile_end_: no test, and the loop vectorises
+#pragma omp parallel for schedule(static) if (n > parallel_threshold)
+        for (std::ptrdiff_t i = 0; i < n; ++i) {
+            v[i] += (half_dt * inv_m[i]) * f[i];
+            w[i] += (half_dt * inv_i[i]) * t[i];
+        }
+        return;
+    }
 #pragma omp parallel for schedule(static) if (n > parallel_threshold)
     for (std::ptrdiff_t i = 0; i < n; ++i) {
         if (p_.fixed[i])
             continue;
-        p_.velocity[i] += (half_dt * p_.inv_mass[i]) * p_.force[i];
-        p_.angular_velocity[i] += (half_dt * p_.inv_inertia[i]) * p_.torque[i];
+        v[i] += (half_dt * inv_m[i]) * f[i];
+        w[i] += (half_dt * inv_i[i]) * t[i];
     }
 }
 
@@ -52,15 +70,26 @@ bool Simulation::drift() {
     const std::ptrdiff_t n = static_cast<std::ptrdiff_t>(mobile_end_);
     const double dt = cfg_.dt;
     const double limit2 = 0.25 * nl_.skin * nl_.skin;
-    const Vec3* x0 = nl_.position_at_build.data();
-    const bool built = nl_.position_at_build.size() == p_.n_owned;
-    int moved = !built;
+    const Vec3* __restrict x0 = nl_.position_at_build.data();
+    Vec3* __restrict x = p_.position.data();
+    const Vec3* __restrict v = p_.velocity.data();
+    if (nl_.position_at_build.size() != p_.n_owned)
+        return true; // before a first build (nothing to drift yet)
+    int moved = 0;
+    if (mobile_first_) {
+#pragma omp parallel for schedule(static) reduction(| : moved) if (n > parallel_threshold)
+        for (std::ptrdiff_t i = 0; i < n; ++i) {
+            x[i] += dt * v[i];
+            moved |= norm2(x[i] - x0[i]) > limit2;
+        }
+        return moved != 0;
+    }
 #pragma omp parallel for schedule(static) reduction(| : moved) if (n > parallel_threshold)
     for (std::ptrdiff_t i = 0; i < n; ++i) {
         if (p_.fixed[i])
             continue;
-        p_.position[i] += dt * p_.velocity[i];
-        moved |= built && norm2(p_.position[i] - x0[i]) > limit2;
+        x[i] += dt * v[i];
+        moved |= norm2(x[i] - x0[i]) > limit2;
     }
     return moved != 0;
 }

@@ -99,6 +99,7 @@ private:
     bool force_rebuild_ = false;
     ScatterPlan plan_;
     std::size_t mobile_end_ = 0; // one past the last mobile sphere (mobile ones come first)
+    bool mobile_first_ = false;  // no fixed sphere below mobile_end_
 };
 
 } // namespace dem::engine
