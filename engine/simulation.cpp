@@ -7,6 +7,7 @@
 
 #include <cmath>
 #include <limits>
+#include <numeric>
 #include <sstream>
 #include <utility>
 
@@ -217,6 +218,19 @@ void Simulation::plan_scatter(int ranges) {
             mark(nl_.first[k]);
             mark(p_.owner_of(nl_.second[k]));
         }
+    // Each range also sets gravity on its spheres (those of no pair: range 0), so that a sphere's
+    // force lives in the cache of the thread that sums it.
+    plan.sphere_start.assign(static_cast<std::size_t>(ranges) + 1, 0);
+    for (std::uint16_t& r : plan.first_range) {
+        if (r == none)
+            r = 0;
+        ++plan.sphere_start[r + 1u];
+    }
+    std::partial_sum(plan.sphere_start.begin(), plan.sphere_start.end(), plan.sphere_start.begin());
+    plan.spheres.resize(p_.n_owned);
+    std::vector<std::uint32_t> fill(plan.sphere_start.begin(), plan.sphere_start.end() - 1);
+    for (std::size_t i = 0; i < p_.n_owned; ++i)
+        plan.spheres[fill[plan.first_range[i]]++] = static_cast<std::uint32_t>(i);
     plan.queued.resize(static_cast<std::size_t>(ranges));
     plan.builds = nl_.builds;
 }
@@ -274,17 +288,10 @@ void Simulation::compute_forces() {
     Vec3* t = p_.torque.data();
     const bool hertzian = cp.tangential_damping == TangentialDamping::hertzian;
 
-    // 1. Gravity on every sphere.
+    // Each pair once, in contiguous ranges of pairs, one per thread: gravity on the range's
+    // spheres, then the contact law in vectorised blocks, and each pair's force and torque added to
+    // both spheres in pair order.
     const Vec3 g = cfg_.gravity;
-    const std::ptrdiff_t n = static_cast<std::ptrdiff_t>(p_.n_owned);
-#pragma omp parallel for schedule(static) if (n > parallel_threshold)
-    for (std::ptrdiff_t i = 0; i < n; ++i) {
-        f[i] = mass[i] * g;
-        t[i] = Vec3{};
-    }
-
-    // 2. Each pair once, in contiguous ranges of pairs, one per thread: the contact law in
-    // vectorised blocks, then its force and torque added to both spheres in pair order.
     const std::ptrdiff_t n_pairs = static_cast<std::ptrdiff_t>(nl_.first.size());
     const int ranges = n_pairs > parallel_threshold ? std::min(omp_get_max_threads(), 4096) : 1;
     if (plan_.builds != nl_.builds ||
@@ -295,6 +302,12 @@ void Simulation::compute_forces() {
     for (int r = 0; r < ranges; ++r) {
         auto& queued = plan_.queued[static_cast<std::size_t>(r)];
         queued.clear();
+        for (std::uint32_t q = plan_.sphere_start[static_cast<std::size_t>(r)];
+             q < plan_.sphere_start[static_cast<std::size_t>(r) + 1]; ++q) {
+            const std::uint32_t i = plan_.spheres[q];
+            f[i] = mass[i] * g;
+            t[i] = Vec3{};
+        }
         const std::ptrdiff_t end = plan_.range_start[static_cast<std::size_t>(r) + 1];
         for (std::ptrdiff_t k0 = plan_.range_start[static_cast<std::size_t>(r)]; k0 < end;
              k0 += pair_block_size) {
