@@ -23,8 +23,9 @@ struct NeighbourSettings {
     int reorder_every = 8; // spatially reorder the spheres every this many rebuilds (0: never)
 };
 
-// Pairs found by one thread of the build: [0, used) are valid.
-struct ThreadPairs {
+// Pairs found by one thread of the build: [0, used) are valid. One cache line each: the threads
+// update theirs all the time.
+struct alignas(64) ThreadPairs {
     std::vector<std::uint32_t> first, second;
     std::size_t used = 0;
 };

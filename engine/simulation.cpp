@@ -300,7 +300,7 @@ void Simulation::compute_forces() {
     double worst = 0;
 #pragma omp parallel for schedule(static, 1) reduction(max : worst) if (ranges > 1)
     for (int r = 0; r < ranges; ++r) {
-        auto& queued = plan_.queued[static_cast<std::size_t>(r)];
+        auto& queued = plan_.queued[static_cast<std::size_t>(r)].terms;
         queued.clear();
         for (std::uint32_t q = plan_.sphere_start[static_cast<std::size_t>(r)];
              q < plan_.sphere_start[static_cast<std::size_t>(r) + 1]; ++q) {
@@ -325,7 +325,7 @@ void Simulation::compute_forces() {
     // Terms of spheres shared with a lower range, in range order: the sum of every sphere has
     // the order of one thread's, so the forces have the same bits for any thread count.
     for (int r = 1; r < ranges; ++r)
-        for (const QueuedTerm& q : plan_.queued[static_cast<std::size_t>(r)]) {
+        for (const QueuedTerm& q : plan_.queued[static_cast<std::size_t>(r)].terms) {
             f[q.sphere] += q.force;
             t[q.sphere] += q.torque;
         }

@@ -44,9 +44,12 @@ struct ScatterPlan {
     std::vector<std::uint32_t> range_start;
     std::vector<std::uint16_t> first_range;
     std::vector<std::uint32_t> sphere_start,
-        spheres;                                 // range r's spheres: [sphere_start[r], ..[r+1])
-    std::vector<std::vector<QueuedTerm>> queued; // per range, the terms for lower ranges' spheres
-    std::int64_t builds = -1;                    // neighbour build the plan was made for
+        spheres;               // range r's spheres: [sphere_start[r], ..[r+1])
+    struct alignas(64) Queue { // one cache line each: the ranges append to theirs concurrently
+        std::vector<QueuedTerm> terms;
+    };
+    std::vector<Queue> queued; // per range, the terms for lower ranges' spheres
+    std::int64_t builds = -1;  // neighbour build the plan was made for
 };
 
 class Simulation {
