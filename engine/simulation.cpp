@@ -153,44 +153,95 @@ double pair_block(const ContactParams& params, double dt, const PairLoop& L, std
     double* __restrict tx = L.tx;
     double* __restrict ty = L.ty;
     double* __restrict tz = L.tz;
-    // Overlaps of the block, for the largest one (kept out of the vector loop).
-    double overlap[pair_block_size];
-    double* __restrict ov = overlap - k0;
+    // Two vector loops over the block: the geometry and relative velocities, which gather sphere
+    // data, into block arrays (in L1); then the contact law on those, with contiguous loads only.
+    // Split, each loop keeps its values in registers (one loop would spill).
+    struct alignas(64) Geometry {
+        double nx[pair_block_size], ny[pair_block_size], nz[pair_block_size];
+        double xi[pair_block_size], touch[pair_block_size], m_eff[pair_block_size];
+        double vx[pair_block_size], vy[pair_block_size], vz[pair_block_size];
+    } geo;
+    const std::ptrdiff_t len = k1 - k0;
+    {
+        double* __restrict gnx = geo.nx;
+        double* __restrict gny = geo.ny;
+        double* __restrict gnz = geo.nz;
+        double* __restrict gxi = geo.xi;
+        double* __restrict gtouch = geo.touch;
+        double* __restrict gm = geo.m_eff;
+        double* __restrict gvx = geo.vx;
+        double* __restrict gvy = geo.vy;
+        double* __restrict gvz = geo.vz;
 #pragma GCC ivdep
-    for (std::ptrdiff_t k = k0; k < k1; ++k) {
-        const int a = static_cast<int>(first[k]), b = static_cast<int>(second[k]);
-        const int i = 3 * a, j = 3 * b;
-        const Vec3 d{x[i] - x[j], x[i + 1] - x[j + 1], x[i + 2] - x[j + 2]};
-        const double r2 = norm2(d);
-        const double ri = rad[a], rj = rad[b];
-        const double sum_r = ri + rj;
-        const bool touching = r2 < sum_r * sum_r;
-        const double r = std::sqrt(r2);
-        const Vec3 n = (1.0 / r) * d;
-        const double xi = touching ? sum_r - r : 0.0;
-        ov[k] = xi;
-        // A fixed sphere is an infinite mass, as a wall is (the first sphere is never fixed).
-        double m_eff = 0;
-        if constexpr (hertzian)
-            m_eff = fixed[b] ? mass[a] : mass[a] * mass[b] / (mass[a] + mass[b]);
-        const Vec3 wi{w[i], w[i + 1], w[i + 2]}, wj{w[j], w[j + 1], w[j + 2]};
-        const Vec3 v_rel = Vec3{v[i] - v[j], v[i + 1] - v[j + 1], v[i + 2] - v[j + 2]} -
-                           cross(ri * wi + rj * wj, n);
-        Vec3 spring{sx[k], sy[k], sz[k]};
-        const ContactForce c = contact_force(cp, n, xi, v_rel, m_eff, dt, spring);
-        sx[k] = touching ? spring.x : 0.0;
-        sy[k] = touching ? spring.y : 0.0;
-        sz[k] = touching ? spring.z : 0.0;
-        fx[k] = touching ? c.force.x : 0.0;
-        fy[k] = touching ? c.force.y : 0.0;
-        fz[k] = touching ? c.force.z : 0.0;
-        tx[k] = touching ? c.n_x_ft.x : 0.0;
-        ty[k] = touching ? c.n_x_ft.y : 0.0;
-        tz[k] = touching ? c.n_x_ft.z : 0.0;
+        for (std::ptrdiff_t q = 0; q < len; ++q) {
+            const std::ptrdiff_t k = k0 + q;
+            const int a = static_cast<int>(first[k]), b = static_cast<int>(second[k]);
+            const int i = 3 * a, j = 3 * b;
+            const Vec3 d{x[i] - x[j], x[i + 1] - x[j + 1], x[i + 2] - x[j + 2]};
+            const double r2 = norm2(d);
+            const double ri = rad[a], rj = rad[b];
+            const double sum_r = ri + rj;
+            const bool touching = r2 < sum_r * sum_r;
+            const double r = std::sqrt(r2);
+            const Vec3 n = (1.0 / r) * d;
+            gxi[q] = touching ? sum_r - r : 0.0;
+            gtouch[q] = touching ? 1.0 : 0.0;
+            // A fixed sphere is an infinite mass, as a wall is (the first sphere is never fixed).
+            if constexpr (hertzian)
+                gm[q] = fixed[b] ? mass[a] : mass[a] * mass[b] / (mass[a] + mass[b]);
+            else
+                gm[q] = 0;
+            const Vec3 wi{w[i], w[i + 1], w[i + 2]}, wj{w[j], w[j + 1], w[j + 2]};
+            const Vec3 v_rel = Vec3{v[i] - v[j], v[i + 1] - v[j + 1], v[i + 2] - v[j + 2]} -
+                               cross(ri * wi + rj * wj, n);
+            gnx[q] = n.x;
+            gny[q] = n.y;
+            gnz[q] = n.z;
+            gvx[q] = v_rel.x;
+            gvy[q] = v_rel.y;
+            gvz[q] = v_rel.z;
+        }
+    }
+    {
+        const double* __restrict gnx = geo.nx;
+        const double* __restrict gny = geo.ny;
+        const double* __restrict gnz = geo.nz;
+        const double* __restrict gxi = geo.xi;
+        const double* __restrict gtouch = geo.touch;
+        const double* __restrict gm = geo.m_eff;
+        const double* __restrict gvx = geo.vx;
+        const double* __restrict gvy = geo.vy;
+        const double* __restrict gvz = geo.vz;
+        double* __restrict ssx = sx + k0;
+        double* __restrict ssy = sy + k0;
+        double* __restrict ssz = sz + k0;
+        double* __restrict ofx = fx + k0;
+        double* __restrict ofy = fy + k0;
+        double* __restrict ofz = fz + k0;
+        double* __restrict otx = tx + k0;
+        double* __restrict oty = ty + k0;
+        double* __restrict otz = tz + k0;
+#pragma GCC ivdep
+        for (std::ptrdiff_t q = 0; q < len; ++q) {
+            const bool touching = gtouch[q] != 0;
+            const Vec3 n{gnx[q], gny[q], gnz[q]};
+            const Vec3 v_rel{gvx[q], gvy[q], gvz[q]};
+            Vec3 spring{ssx[q], ssy[q], ssz[q]};
+            const ContactForce c = contact_force(cp, n, gxi[q], v_rel, gm[q], dt, spring);
+            ssx[q] = touching ? spring.x : 0.0;
+            ssy[q] = touching ? spring.y : 0.0;
+            ssz[q] = touching ? spring.z : 0.0;
+            ofx[q] = touching ? c.force.x : 0.0;
+            ofy[q] = touching ? c.force.y : 0.0;
+            ofz[q] = touching ? c.force.z : 0.0;
+            otx[q] = touching ? c.n_x_ft.x : 0.0;
+            oty[q] = touching ? c.n_x_ft.y : 0.0;
+            otz[q] = touching ? c.n_x_ft.z : 0.0;
+        }
     }
     double worst = 0;
-    for (std::ptrdiff_t k = 0; k < k1 - k0; ++k)
-        worst = std::max(worst, overlap[k]);
+    for (std::ptrdiff_t q = 0; q < len; ++q)
+        worst = std::max(worst, geo.xi[q]);
     return worst;
 }
 
