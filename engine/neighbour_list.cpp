@@ -197,12 +197,16 @@ public:
         s_.run_end.assign(static_cast<std::size_t>(max_id + 1), 0);
         const std::size_t n = nl.first.size();
         s_.other.resize(n);
-        for (std::size_t k = 0; k < n; ++k) {
-            const auto a = static_cast<std::size_t>(p.id[nl.first[k]]);
-            if (k == 0 || nl.first[k] != nl.first[k - 1])
+        const std::ptrdiff_t np = static_cast<std::ptrdiff_t>(n);
+        const std::uint32_t* first = nl.first.data();
+#pragma omp parallel for schedule(static) if (np > parallel_threshold)
+        for (std::ptrdiff_t k = 0; k < np; ++k) {
+            const auto a = static_cast<std::size_t>(p.id[first[k]]);
+            if (k == 0 || first[k] != first[k - 1]) // each run's ends are written once
                 s_.run_begin[a] = static_cast<std::uint32_t>(k);
-            s_.run_end[a] = static_cast<std::uint32_t>(k + 1);
-            s_.other[k] = p.id[nl.second[k]];
+            if (k + 1 == np || first[k + 1] != first[k])
+                s_.run_end[a] = static_cast<std::uint32_t>(k + 1);
+            s_.other[static_cast<std::size_t>(k)] = p.id[nl.second[static_cast<std::size_t>(k)]];
         }
         std::swap(s_.x, nl.shear_x);
         std::swap(s_.y, nl.shear_y);
@@ -292,8 +296,10 @@ void rebuild_neighbours(Particles& p, const Domain& domain, const std::vector<Wa
     bin.z.resize(n_all);
     bin.radius.resize(n_all);
     bin.key.resize(n_all);
-    for (std::size_t s = 0; s < n_all; ++s) {
-        const std::uint32_t j = grid.items[s];
+    const std::ptrdiff_t n_bin = static_cast<std::ptrdiff_t>(n_all);
+#pragma omp parallel for schedule(static) if (n_bin > parallel_threshold)
+    for (std::ptrdiff_t s = 0; s < n_bin; ++s) {
+        const std::uint32_t j = grid.items[static_cast<std::size_t>(s)];
         const std::size_t o = p.owner_of(j);
         bin.x[s] = p.position[j].x;
         bin.y[s] = p.position[j].y;

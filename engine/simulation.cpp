@@ -5,6 +5,7 @@
 
 #include <omp.h>
 
+#include <atomic>
 #include <cmath>
 #include <limits>
 #include <numeric>
@@ -258,17 +259,26 @@ void Simulation::plan_scatter(int ranges) {
         plan.range_start[static_cast<std::size_t>(r)] = static_cast<std::uint32_t>(
             n_pairs * static_cast<std::size_t>(r) / static_cast<std::size_t>(ranges));
     constexpr std::uint16_t none = std::numeric_limits<std::uint16_t>::max();
-    plan.first_range.assign(p_.n_owned, none);
-    for (int r = 0; r < ranges; ++r)
-        for (std::uint32_t k = plan.range_start[static_cast<std::size_t>(r)];
-             k < plan.range_start[static_cast<std::size_t>(r) + 1]; ++k) {
+    plan.first_range.assign(p_.n_owned, ranges == 1 ? 0 : none);
+    if (ranges > 1) {
+        // Each range marks the spheres it touches; a sphere keeps the lowest mark.
+#pragma omp parallel for schedule(static, 1)
+        for (int r = 0; r < ranges; ++r) {
+            const auto mine = static_cast<std::uint16_t>(r);
             const auto mark = [&](std::size_t i) {
-                if (plan.first_range[i] == none)
-                    plan.first_range[i] = static_cast<std::uint16_t>(r);
+                std::atomic_ref<std::uint16_t> slot(plan.first_range[i]);
+                std::uint16_t seen = slot.load(std::memory_order_relaxed);
+                while (mine < seen &&
+                       !slot.compare_exchange_weak(seen, mine, std::memory_order_relaxed)) {
+                }
             };
-            mark(nl_.first[k]);
-            mark(p_.owner_of(nl_.second[k]));
+            for (std::uint32_t k = plan.range_start[static_cast<std::size_t>(r)];
+                 k < plan.range_start[static_cast<std::size_t>(r) + 1]; ++k) {
+                mark(nl_.first[k]);
+                mark(p_.owner_of(nl_.second[k]));
+            }
         }
+    }
     // Each range also sets gravity on its spheres (those of no pair: range 0), so that a sphere's
     // force lives in the cache of the thread that sums it.
     plan.sphere_start.assign(static_cast<std::size_t>(ranges) + 1, 0);
