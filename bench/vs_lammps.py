@@ -163,26 +163,24 @@ def section_throughput(tmp, steps, warmup, reps, skins):
     return rows
 
 
-def replicate_periodic(tmp, copies):
+def replicate_periodic(tmp, nx, ny, nz):
     """A cube cut from the 36k interior, spheres near its + faces dropped so that copies do not
-    overlap, replicated copies x copies x (copies) times; periodic in x and y, bottom wall."""
+    overlap, replicated nx x ny x nz times; periodic in x and y, bottom wall."""
     import numpy as np
     pts = np.loadtxt(DATA36)[:, :3]
     side = 16.0
     lo = np.array([-8.0, -8.0, 6.0])
     inside = np.all((pts >= lo) & (pts < lo + side - 0.55), axis=1)
     cube = pts[inside] - lo
-    n_z = max(1, copies // 2)
     out = []
-    for i in range(copies):
-        for j in range(copies):
-            for k in range(n_z):
+    for i in range(nx):
+        for j in range(ny):
+            for k in range(nz):
                 out.append(cube + side * np.array([i, j, k]) + np.array([0, 0, 0.5]))
     allp = np.concatenate(out)
     path = os.path.join(tmp, "periodic-%d.txt" % len(allp))
     np.savetxt(path, allp, fmt="%.6f")
-    box = {"type": "box", "lo": [0, 0, 0], "hi": [side * copies, side * copies,
-                                                  side * n_z + 20],
+    box = {"type": "box", "lo": [0, 0, 0], "hi": [side * nx, side * ny, side * nz + 20],
            "periodic": [True, True, False], "walls": True}
     return path, len(allp), box
 
@@ -192,9 +190,10 @@ def section_scaling(tmp, steps, warmup):
     cases = [("2k cylinder", DATA2, 2500, {"type": "cylinder", "axis": "z", "center": [0, 0],
                                           "radius": 6.0, "bottom": 0.0, "walls": False}, 4.0),
              ("36k cylinder", DATA36, 36461, None, 4.0)]
-    for copies in (4, 6):
-        path, n, box = replicate_periodic(tmp, copies)
-        cases.append(("periodic x%d" % (copies * copies * max(1, copies // 2)), path, n, box, 2.0))
+    # 4,513 spheres a copy: 6x6x2 copies ~ 325k spheres, 8x8x4 ~ 1.16M.
+    for nx, ny, nz in ((6, 6, 2), (8, 8, 4)):
+        path, n, box = replicate_periodic(tmp, nx, ny, nz)
+        cases.append(("periodic %dx%dx%d" % (nx, ny, nz), path, n, box, 2.0))
     print("| case | spheres | mobile | threads | s | ns per particle-step | ns per mobile "
           "particle-step | memory per sphere (B) | 2-thread efficiency |")
     print("|---|---|---|---|---|---|---|---|---|")

@@ -5,6 +5,7 @@
 
 #include <omp.h>
 
+#include <algorithm>
 #include <atomic>
 #include <cmath>
 #include <limits>
@@ -42,58 +43,77 @@ void Simulation::find_mobile_end() {
     mobile_first_ = n_mobile == mobile_end_;
 }
 
+// Mobile spheres [0, mobile_end_) in parts, one per thread: split where the pair ranges of the
+// force loop split their first spheres, so that a thread integrates the spheres whose forces it
+// summed (a sphere's data then stays in one core's cache).
+template <class Part>
+int Simulation::for_mobile_parts(Part&& part) {
+    const std::vector<std::size_t>& split = plan_.sphere_split;
+    const int parts = static_cast<int>(split.size()) - 1;
+    if (parts <= 1 || split.back() != mobile_end_)
+        return part(std::size_t{0}, mobile_end_);
+    int any = 0;
+#pragma omp parallel for schedule(static, 1) reduction(| : any)
+    for (int r = 0; r < parts; ++r)
+        any |= part(split[static_cast<std::size_t>(r)], split[static_cast<std::size_t>(r) + 1]);
+    return any;
+}
+
 void Simulation::kick(double half_dt) {
-    const std::ptrdiff_t n = static_cast<std::ptrdiff_t>(mobile_end_);
     Vec3* __restrict v = p_.velocity.data();
     Vec3* __restrict w = p_.angular_velocity.data();
     const Vec3* __restrict f = p_.force.data();
     const Vec3* __restrict t = p_.torque.data();
     const double* __restrict inv_m = p_.inv_mass.data();
     const double* __restrict inv_i = p_.inv_inertia.data();
-    if (mobile_first_) { // no fixed sphere below mobile_end_: no test, and the loop vectorises
-#pragma omp parallel for schedule(static) if (n > parallel_threshold)
-        for (std::ptrdiff_t i = 0; i < n; ++i) {
+    const std::uint8_t* fixed = p_.fixed.data();
+    const bool mobile_first = mobile_first_;
+    for_mobile_parts([&](std::size_t lo, std::size_t hi) {
+        if (mobile_first) { // no fixed sphere below mobile_end_: no test, and the loop vectorises
+            for (std::size_t i = lo; i < hi; ++i) {
+                v[i] += (half_dt * inv_m[i]) * f[i];
+                w[i] += (half_dt * inv_i[i]) * t[i];
+            }
+            return 0;
+        }
+        for (std::size_t i = lo; i < hi; ++i) {
+            if (fixed[i])
+                continue;
             v[i] += (half_dt * inv_m[i]) * f[i];
             w[i] += (half_dt * inv_i[i]) * t[i];
         }
-        return;
-    }
-#pragma omp parallel for schedule(static) if (n > parallel_threshold)
-    for (std::ptrdiff_t i = 0; i < n; ++i) {
-        if (p_.fixed[i])
-            continue;
-        v[i] += (half_dt * inv_m[i]) * f[i];
-        w[i] += (half_dt * inv_i[i]) * t[i];
-    }
+        return 0;
+    });
 }
 
 bool Simulation::drift() {
     // Also checks whether a sphere moved more than half the skin since the last build.
-    const std::ptrdiff_t n = static_cast<std::ptrdiff_t>(mobile_end_);
     const double dt = cfg_.dt;
     const double limit2 = 0.25 * nl_.skin * nl_.skin;
     const Vec3* __restrict x0 = nl_.position_at_build.data();
     Vec3* __restrict x = p_.position.data();
     const Vec3* __restrict v = p_.velocity.data();
+    const std::uint8_t* fixed = p_.fixed.data();
+    const bool mobile_first = mobile_first_;
     if (nl_.position_at_build.size() != p_.n_owned)
         return true; // before a first build (nothing to drift yet)
-    int moved = 0;
-    if (mobile_first_) {
-#pragma omp parallel for schedule(static) reduction(| : moved) if (n > parallel_threshold)
-        for (std::ptrdiff_t i = 0; i < n; ++i) {
-            x[i] += dt * v[i];
-            moved |= norm2(x[i] - x0[i]) > limit2;
-        }
-        return moved != 0;
-    }
-#pragma omp parallel for schedule(static) reduction(| : moved) if (n > parallel_threshold)
-    for (std::ptrdiff_t i = 0; i < n; ++i) {
-        if (p_.fixed[i])
-            continue;
-        x[i] += dt * v[i];
-        moved |= norm2(x[i] - x0[i]) > limit2;
-    }
-    return moved != 0;
+    return for_mobile_parts([&](std::size_t lo, std::size_t hi) {
+               int moved = 0;
+               if (mobile_first) {
+                   for (std::size_t i = lo; i < hi; ++i) {
+                       x[i] += dt * v[i];
+                       moved |= norm2(x[i] - x0[i]) > limit2;
+                   }
+                   return moved;
+               }
+               for (std::size_t i = lo; i < hi; ++i) {
+                   if (fixed[i])
+                       continue;
+                   x[i] += dt * v[i];
+                   moved |= norm2(x[i] - x0[i]) > limit2;
+               }
+               return moved;
+           }) != 0;
 }
 
 void Simulation::step() {
@@ -254,10 +274,38 @@ void Simulation::plan_scatter(int ranges) {
     // directly, higher ranges queue their terms, which are added afterwards in range order.
     const std::size_t n_pairs = nl_.first.size();
     ScatterPlan& plan = plan_;
-    plan.range_start.resize(static_cast<std::size_t>(ranges) + 1);
-    for (int r = 0; r <= ranges; ++r)
-        plan.range_start[static_cast<std::size_t>(r)] = static_cast<std::uint32_t>(
-            n_pairs * static_cast<std::size_t>(r) / static_cast<std::size_t>(ranges));
+    const auto n_ranges = static_cast<std::size_t>(ranges);
+    // Shares: equal at first, then moved halfway towards what would have balanced the time of
+    // the ranges since the last plan.
+    const bool measured = plan.share.size() == n_ranges && plan.queued.size() == n_ranges &&
+                          std::all_of(plan.queued.begin(), plan.queued.end(),
+                                      [](const ScatterPlan::Queue& q) { return q.busy > 0; });
+    if (!measured) {
+        plan.share.assign(n_ranges, 1.0 / static_cast<double>(ranges));
+    } else {
+        double total_speed = 0;
+        for (std::size_t r = 0; r < n_ranges; ++r)
+            total_speed += plan.share[r] / plan.queued[r].busy;
+        for (std::size_t r = 0; r < n_ranges; ++r) {
+            const double balanced = plan.share[r] / plan.queued[r].busy / total_speed;
+            // Bounded, so that one disturbed measurement cannot starve a range.
+            plan.share[r] =
+                std::clamp(0.5 * (plan.share[r] + balanced), 0.25 / static_cast<double>(ranges),
+                           4.0 / static_cast<double>(ranges));
+        }
+        const double sum = std::accumulate(plan.share.begin(), plan.share.end(), 0.0);
+        for (double& f : plan.share)
+            f /= sum;
+    }
+    plan.range_start.resize(n_ranges + 1);
+    double cumulative = 0;
+    plan.range_start[0] = 0;
+    for (std::size_t r = 1; r < n_ranges; ++r) {
+        cumulative += plan.share[r - 1];
+        plan.range_start[r] = static_cast<std::uint32_t>(
+            std::min(static_cast<double>(n_pairs), cumulative * static_cast<double>(n_pairs)));
+    }
+    plan.range_start[n_ranges] = static_cast<std::uint32_t>(n_pairs);
     constexpr std::uint16_t none = std::numeric_limits<std::uint16_t>::max();
     plan.first_range.assign(p_.n_owned, ranges == 1 ? 0 : none);
     if (ranges > 1) {
@@ -292,7 +340,17 @@ void Simulation::plan_scatter(int ranges) {
     std::vector<std::uint32_t> fill(plan.sphere_start.begin(), plan.sphere_start.end() - 1);
     for (std::size_t i = 0; i < p_.n_owned; ++i)
         plan.spheres[fill[plan.first_range[i]]++] = static_cast<std::uint32_t>(i);
-    plan.queued.resize(static_cast<std::size_t>(ranges));
+    // Where the ranges' first spheres start: the split of kick and drift.
+    plan.sphere_split.assign(n_ranges + 1, mobile_end_);
+    plan.sphere_split[0] = 0;
+    for (std::size_t r = 1; r < n_ranges; ++r)
+        plan.sphere_split[r] =
+            std::max(plan.sphere_split[r - 1], plan.range_start[r] < n_pairs
+                                                   ? std::size_t{nl_.first[plan.range_start[r]]}
+                                                   : mobile_end_);
+    plan.queued.resize(n_ranges);
+    for (ScatterPlan::Queue& q : plan.queued)
+        q.busy = 0;
     plan.builds = nl_.builds;
 }
 
@@ -361,6 +419,7 @@ void Simulation::compute_forces() {
     double worst = 0;
 #pragma omp parallel for schedule(static, 1) reduction(max : worst) if (ranges > 1)
     for (int r = 0; r < ranges; ++r) {
+        const double started = omp_get_wtime();
         auto& queued = plan_.queued[static_cast<std::size_t>(r)].terms;
         queued.clear();
         for (std::uint32_t q = plan_.sphere_start[static_cast<std::size_t>(r)];
@@ -382,6 +441,7 @@ void Simulation::compute_forces() {
                 scatter_block<false>(p_, nl_, plan_.first_range, static_cast<std::uint16_t>(r), k0,
                                      k1, queued, f, t);
         }
+        plan_.queued[static_cast<std::size_t>(r)].busy += omp_get_wtime() - started;
     }
     // Terms of spheres shared with a lower range, in range order: the sum of every sphere has
     // the order of one thread's, so the forces have the same bits for any thread count.

@@ -47,9 +47,14 @@ struct ScatterPlan {
         spheres;               // range r's spheres: [sphere_start[r], ..[r+1])
     struct alignas(64) Queue { // one cache line each: the ranges append to theirs concurrently
         std::vector<QueuedTerm> terms;
+        double busy = 0; // seconds the range took since the plan was made
     };
     std::vector<Queue> queued; // per range, the terms for lower ranges' spheres
-    std::int64_t builds = -1;  // neighbour build the plan was made for
+    // Fraction of the pairs each range gets, balanced by the measured speed of the ranges (a core
+    // that is slower or busier gets less). The bits do not depend on the split.
+    std::vector<double> share;
+    std::vector<std::size_t> sphere_split; // kick and drift: part r is [split[r], split[r + 1])
+    std::int64_t builds = -1;              // neighbour build the plan was made for
 };
 
 class Simulation {
@@ -90,6 +95,8 @@ public:
 private:
     void kick(double half_dt);
     void find_mobile_end();
+    template <class Part>
+    int for_mobile_parts(Part&& part);
     void plan_scatter(int ranges);
     bool drift(); // true when the neighbour list must be rebuilt
 
