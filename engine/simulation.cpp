@@ -86,21 +86,32 @@ void Simulation::kick(double half_dt) {
     });
 }
 
-bool Simulation::drift() {
-    // Also checks whether a sphere moved more than half the skin since the last build.
+bool Simulation::kick_and_drift(double half_dt) {
+    // The first half kick and the drift in one pass (each sphere's own arithmetic, as two passes
+    // would do it); also checks whether a sphere moved more than half the skin since the last
+    // build.
     const double dt = cfg_.dt;
     const double limit2 = 0.25 * nl_.skin * nl_.skin;
     const Vec3* __restrict x0 = nl_.position_at_build.data();
     Vec3* __restrict x = p_.position.data();
-    const Vec3* __restrict v = p_.velocity.data();
+    Vec3* __restrict v = p_.velocity.data();
+    Vec3* __restrict w = p_.angular_velocity.data();
+    const Vec3* __restrict f = p_.force.data();
+    const Vec3* __restrict t = p_.torque.data();
+    const double* __restrict inv_m = p_.inv_mass.data();
+    const double* __restrict inv_i = p_.inv_inertia.data();
     const std::uint8_t* fixed = p_.fixed.data();
     const bool mobile_first = mobile_first_;
-    if (nl_.position_at_build.size() != p_.n_owned)
-        return true; // before a first build (nothing to drift yet)
+    if (nl_.position_at_build.size() != p_.n_owned) { // before a first build
+        kick(half_dt);
+        return true;
+    }
     return for_mobile_parts([&](std::size_t lo, std::size_t hi) {
                int moved = 0;
                if (mobile_first) {
                    for (std::size_t i = lo; i < hi; ++i) {
+                       v[i] += (half_dt * inv_m[i]) * f[i];
+                       w[i] += (half_dt * inv_i[i]) * t[i];
                        x[i] += dt * v[i];
                        moved |= norm2(x[i] - x0[i]) > limit2;
                    }
@@ -109,6 +120,8 @@ bool Simulation::drift() {
                for (std::size_t i = lo; i < hi; ++i) {
                    if (fixed[i])
                        continue;
+                   v[i] += (half_dt * inv_m[i]) * f[i];
+                   w[i] += (half_dt * inv_i[i]) * t[i];
                    x[i] += dt * v[i];
                    moved |= norm2(x[i] - x0[i]) > limit2;
                }
@@ -117,8 +130,7 @@ bool Simulation::drift() {
 }
 
 void Simulation::step() {
-    kick(0.5 * cfg_.dt);
-    const bool moved = drift();
+    const bool moved = kick_and_drift(0.5 * cfg_.dt);
     if (force_rebuild_ || moved) {
         rebuild_neighbours(p_, cfg_.domain, cfg_.walls, cfg_.neighbour, nl_);
         find_mobile_end();
@@ -140,8 +152,7 @@ struct PairLoop {
     const double* v; // velocities
     const double* w; // angular velocities
     const double* rad;
-    const double* mass;
-    const std::uint8_t* fixed;
+    const double* m_eff; // per pair (hertzian damping only)
     const std::uint32_t* first;
     const std::uint32_t* second;
     double *sx, *sy, *sz; // springs
@@ -161,8 +172,7 @@ double pair_block(const ContactParams& params, double dt, const PairLoop& L, std
     const double* __restrict v = L.v;
     const double* __restrict w = L.w;
     const double* __restrict rad = L.rad;
-    const double* __restrict mass = L.mass;
-    const std::uint8_t* __restrict fixed = L.fixed;
+    const double* __restrict m_eff = L.m_eff;
     const std::uint32_t* __restrict first = L.first;
     const std::uint32_t* __restrict second = L.second;
     double* __restrict sx = L.sx;
@@ -207,9 +217,8 @@ double pair_block(const ContactParams& params, double dt, const PairLoop& L, std
             const Vec3 n = (1.0 / r) * d;
             gxi[q] = touching ? sum_r - r : 0.0;
             gtouch[q] = touching ? 1.0 : 0.0;
-            // A fixed sphere is an infinite mass, as a wall is (the first sphere is never fixed).
             if constexpr (hertzian)
-                gm[q] = fixed[b] ? mass[a] : mass[a] * mass[b] / (mass[a] + mass[b]);
+                gm[q] = m_eff[k];
             else
                 gm[q] = 0;
             const Vec3 wi{w[i], w[i + 1], w[i + 2]}, wj{w[j], w[j + 1], w[j + 2]};
@@ -351,6 +360,7 @@ void Simulation::plan_scatter(int ranges) {
     plan.queued.resize(n_ranges);
     for (ScatterPlan::Queue& q : plan.queued)
         q.busy = 0;
+    plan.m_eff.clear(); // recomputed for the new list when the law needs it
     plan.builds = nl_.builds;
 }
 
@@ -392,12 +402,6 @@ void Simulation::compute_forces() {
     const ContactParams cp = cfg_.contact;
     const double dt = cfg_.dt;
     static_assert(sizeof(Vec3) == 3 * sizeof(double));
-    const PairLoop L{&p_.position.data()->x, &p_.velocity.data()->x, &p_.angular_velocity.data()->x,
-                     p_.radius.data(),       p_.mass.data(),         p_.fixed.data(),
-                     nl_.first.data(),       nl_.second.data(),      nl_.shear_x.data(),
-                     nl_.shear_y.data(),     nl_.shear_z.data(),     nl_.force_x.data(),
-                     nl_.force_y.data(),     nl_.force_z.data(),     nl_.nft_x.data(),
-                     nl_.nft_y.data(),       nl_.nft_z.data()};
     const Vec3* x = p_.position.data();
     const Vec3* v = p_.velocity.data();
     const Vec3* w = p_.angular_velocity.data();
@@ -416,6 +420,21 @@ void Simulation::compute_forces() {
     if (plan_.builds != nl_.builds ||
         plan_.range_start.size() != static_cast<std::size_t>(ranges) + 1)
         plan_scatter(ranges);
+    if (hertzian && plan_.m_eff.size() != nl_.first.size()) {
+        // Effective masses of the pairs (they change only with the list). A fixed sphere is an
+        // infinite mass, as a wall is (the first sphere is never fixed).
+        plan_.m_eff.resize(nl_.first.size());
+        for (std::size_t k = 0; k < nl_.first.size(); ++k) {
+            const double ma = mass[nl_.first[k]], mb = mass[nl_.second[k]];
+            plan_.m_eff[k] = p_.fixed[nl_.second[k]] ? ma : ma * mb / (ma + mb);
+        }
+    }
+    const PairLoop L{&p_.position.data()->x, &p_.velocity.data()->x, &p_.angular_velocity.data()->x,
+                     p_.radius.data(),       plan_.m_eff.data(),     nl_.first.data(),
+                     nl_.second.data(),      nl_.shear_x.data(),     nl_.shear_y.data(),
+                     nl_.shear_z.data(),     nl_.force_x.data(),     nl_.force_y.data(),
+                     nl_.force_z.data(),     nl_.nft_x.data(),       nl_.nft_y.data(),
+                     nl_.nft_z.data()};
     double worst = 0;
 #pragma omp parallel for schedule(static, 1) reduction(max : worst) if (ranges > 1)
     for (int r = 0; r < ranges; ++r) {

@@ -54,6 +54,7 @@ struct ScatterPlan {
     // that is slower or busier gets less). The bits do not depend on the split.
     std::vector<double> share;
     std::vector<std::size_t> sphere_split; // kick and drift: part r is [split[r], split[r + 1])
+    std::vector<double> m_eff;             // per pair, for hertzian tangential damping
     std::int64_t builds = -1;              // neighbour build the plan was made for
 };
 
@@ -98,7 +99,7 @@ private:
     template <class Part>
     int for_mobile_parts(Part&& part);
     void plan_scatter(int ranges);
-    bool drift(); // true when the neighbour list must be rebuilt
+    bool kick_and_drift(double half_dt); // true when the neighbour list must be rebuilt
 
     Particles p_;
     SimulationConfig cfg_;
