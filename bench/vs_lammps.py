@@ -279,6 +279,9 @@ def main():
     print("machine: %s, %d cores; %s" % (os.uname().machine, os.cpu_count(),
           subprocess.run(["lmp", "-h"], capture_output=True, text=True).stdout.splitlines()[1]
           if shutil.which("lmp") else "no LAMMPS"))
+    probe = os.path.join(ROOT, "build", "bench", "core-probe")
+    if os.path.exists(probe):
+        print(subprocess.run([probe], capture_output=True, text=True).stdout.strip())
     tmp = tempfile.mkdtemp(prefix="dem-bench-")
     try:
         if "check" in a.only:

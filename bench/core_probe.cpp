@@ -1,0 +1,85 @@
+// Are the machine's first two CPUs independent cores? Runs the same small streaming loop (an
+// array that fits in a core's L2) on CPU 0 alone, on CPU 1 alone, then on both at once in two
+// processes, and prints the time per pass of each. Two SMT siblings of one physical core (as
+// cloud "2 vCPU" machines often are) slow each other down when both run; two cores do not. This
+// decides what a 2-thread speed-up can be on the machine, for any code.
+#include <sched.h>
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include <chrono>
+#include <cstdio>
+#include <cstdlib>
+#include <vector>
+
+namespace {
+
+// Microseconds per pass of the loop, pinned to `cpu`. Scalar on purpose: one instruction stream
+// that leaves most of a core idle, as most codes do.
+__attribute__((optimize("no-tree-vectorize"))) double pass_time(int cpu) {
+    cpu_set_t set;
+    CPU_ZERO(&set);
+    CPU_SET(cpu, &set);
+    if (sched_setaffinity(0, sizeof set, &set) != 0)
+        return -1;
+    std::vector<double> a(40000, 1.0); // 320 KB
+    constexpr int reps = 20000;
+    const auto t0 = std::chrono::steady_clock::now();
+    for (int r = 0; r < reps; ++r)
+        for (double& x : a)
+            x = x * 1.0000001 + 1e-9;
+    const auto t1 = std::chrono::steady_clock::now();
+    volatile double sink = a[7];
+    (void)sink;
+    return std::chrono::duration<double>(t1 - t0).count() / reps * 1e6;
+}
+
+// Runs pass_time(cpu) in a child process; the result comes back through a pipe.
+pid_t start(int cpu, int fd[2]) {
+    if (pipe(fd) != 0)
+        std::exit(1);
+    const pid_t pid = fork();
+    if (pid == 0) {
+        const double t = pass_time(cpu);
+        if (write(fd[1], &t, sizeof t) != sizeof t)
+            _exit(1);
+        _exit(0);
+    }
+    return pid;
+}
+
+double finish(pid_t pid, int fd[2]) {
+    double t = -1;
+    if (read(fd[0], &t, sizeof t) != sizeof t)
+        t = -1;
+    waitpid(pid, nullptr, 0);
+    close(fd[0]);
+    close(fd[1]);
+    return t;
+}
+
+} // namespace
+
+int main() {
+    if (sysconf(_SC_NPROCESSORS_ONLN) < 2) {
+        std::printf("core probe: one CPU only\n");
+        return 0;
+    }
+    // Three rounds: the speed of a virtual CPU can change from one second to the next.
+    std::printf(
+        "core probe, us per pass of a 320 KB loop (alone on CPU 0 | alone on CPU 1 | both at "
+        "once):");
+    double alone = 0, both = 0;
+    for (int round = 0; round < 3; ++round) {
+        const double alone0 = pass_time(0), alone1 = pass_time(1);
+        int fa[2], fb[2];
+        const pid_t a = start(0, fa), b = start(1, fb);
+        const double both0 = finish(a, fa), both1 = finish(b, fb);
+        std::printf(" %.1f | %.1f | %.1f, %.1f;", alone0, alone1, both0, both1);
+        alone += alone0 + alone1;
+        both += both0 + both1;
+    }
+    std::printf(" both at once / alone: %.2f (1: independent cores; about 2: one core shared)\n",
+                both / alone);
+    return 0;
+}
