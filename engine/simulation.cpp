@@ -59,37 +59,11 @@ int Simulation::for_mobile_parts(Part&& part) {
     return any;
 }
 
-void Simulation::kick(double half_dt) {
-    Vec3* __restrict v = p_.velocity.data();
-    Vec3* __restrict w = p_.angular_velocity.data();
-    const Vec3* __restrict f = p_.force.data();
-    const Vec3* __restrict t = p_.torque.data();
-    const double* __restrict inv_m = p_.inv_mass.data();
-    const double* __restrict inv_i = p_.inv_inertia.data();
-    const std::uint8_t* fixed = p_.fixed.data();
-    const bool mobile_first = mobile_first_;
-    for_mobile_parts([&](std::size_t lo, std::size_t hi) {
-        if (mobile_first) { // no fixed sphere below mobile_end_: no test, and the loop vectorises
-            for (std::size_t i = lo; i < hi; ++i) {
-                v[i] += (half_dt * inv_m[i]) * f[i];
-                w[i] += (half_dt * inv_i[i]) * t[i];
-            }
-            return 0;
-        }
-        for (std::size_t i = lo; i < hi; ++i) {
-            if (fixed[i])
-                continue;
-            v[i] += (half_dt * inv_m[i]) * f[i];
-            w[i] += (half_dt * inv_i[i]) * t[i];
-        }
-        return 0;
-    });
-}
-
-bool Simulation::kick_and_drift(double half_dt) {
-    // The first half kick and the drift in one pass (each sphere's own arithmetic, as two passes
-    // would do it); also checks whether a sphere moved more than half the skin since the last
-    // build.
+template <bool with_drift>
+bool Simulation::integrate(double half_dt) {
+    // A half kick of every mobile sphere, with the drift after it in the same pass when asked
+    // (each sphere's own arithmetic, as two passes would do it); the drift also checks whether a
+    // sphere moved more than half the skin since the last build.
     const double dt = cfg_.dt;
     const double limit2 = 0.25 * nl_.skin * nl_.skin;
     const Vec3* __restrict x0 = nl_.position_at_build.data();
@@ -102,31 +76,39 @@ bool Simulation::kick_and_drift(double half_dt) {
     const double* __restrict inv_i = p_.inv_inertia.data();
     const std::uint8_t* fixed = p_.fixed.data();
     const bool mobile_first = mobile_first_;
+    const auto advance = [&](std::size_t i) {
+        v[i] += (half_dt * inv_m[i]) * f[i];
+        w[i] += (half_dt * inv_i[i]) * t[i];
+        if constexpr (with_drift) {
+            x[i] += dt * v[i];
+            return norm2(x[i] - x0[i]) > limit2;
+        }
+        return false;
+    };
+    return for_mobile_parts([&](std::size_t lo, std::size_t hi) {
+               int moved = 0;
+               if (mobile_first) { // no fixed sphere below mobile_end_: no test, and it vectorises
+                   for (std::size_t i = lo; i < hi; ++i)
+                       moved |= advance(i);
+                   return moved;
+               }
+               for (std::size_t i = lo; i < hi; ++i)
+                   if (!fixed[i])
+                       moved |= advance(i);
+               return moved;
+           }) != 0;
+}
+
+void Simulation::kick(double half_dt) {
+    integrate<false>(half_dt);
+}
+
+bool Simulation::kick_and_drift(double half_dt) {
     if (nl_.position_at_build.size() != p_.n_owned) { // before a first build
         kick(half_dt);
         return true;
     }
-    return for_mobile_parts([&](std::size_t lo, std::size_t hi) {
-               int moved = 0;
-               if (mobile_first) {
-                   for (std::size_t i = lo; i < hi; ++i) {
-                       v[i] += (half_dt * inv_m[i]) * f[i];
-                       w[i] += (half_dt * inv_i[i]) * t[i];
-                       x[i] += dt * v[i];
-                       moved |= norm2(x[i] - x0[i]) > limit2;
-                   }
-                   return moved;
-               }
-               for (std::size_t i = lo; i < hi; ++i) {
-                   if (fixed[i])
-                       continue;
-                   v[i] += (half_dt * inv_m[i]) * f[i];
-                   w[i] += (half_dt * inv_i[i]) * t[i];
-                   x[i] += dt * v[i];
-                   moved |= norm2(x[i] - x0[i]) > limit2;
-               }
-               return moved;
-           }) != 0;
+    return integrate<true>(half_dt);
 }
 
 void Simulation::step() {

@@ -96,6 +96,8 @@ public:
 private:
     void kick(double half_dt);
     void find_mobile_end();
+    template <bool with_drift>
+    bool integrate(double half_dt);
     template <class Part>
     int for_mobile_parts(Part&& part);
     void plan_scatter(int ranges);
