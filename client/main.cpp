@@ -1,6 +1,6 @@
 // dem-client: the command-line client of demd (JSON-RPC over TCP). See docs/service.md.
-#include "client/client_util.hpp"
 #include "client/rpc_client.hpp"
+#include "proto/codec.hpp"
 #include "proto/job_spec.hpp"
 
 #include <nlohmann/json.hpp>
@@ -319,7 +319,7 @@ private:
             return exit_bad_spec;
         }
         if (key.empty())
-            key = random_key(); // so that a retry after a lost connection is harmless
+            key = dem::proto::random_hex(16); // so that a retry after a lost connection is harmless
         const json params = {{"spec", spec}, {"priority", priority}, {"idempotency_key", key}};
         json job;
         try {
@@ -501,7 +501,7 @@ private:
             std::ofstream f(part, std::ios::binary | std::ios::trunc);
             if (!f)
                 throw std::runtime_error("cannot write '" + part.string() + "'");
-            Sha256 h;
+            dem::proto::Sha256 h;
             std::uint64_t offset = 0, size = 0;
             std::string sha;
             bool changed = false;
@@ -517,7 +517,7 @@ private:
                     changed = true; // the file changed on the server: start again
                     break;
                 }
-                const auto data = base64_decode(r.at("data").get<std::string>());
+                const auto data = dem::proto::base64_decode(r.at("data").get<std::string>());
                 if (!data)
                     throw std::runtime_error("demd sent bad base64 for " + name);
                 f.write(data->data(), static_cast<std::streamsize>(data->size()));
