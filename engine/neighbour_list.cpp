@@ -240,12 +240,11 @@ double interaction_range(const Particles& p, double skin) {
 bool needs_rebuild(const Particles& p, const NeighbourList& nl) {
     if (nl.position_at_build.size() != p.n_owned)
         return true;
-    const double limit2 = 0.25 * nl.skin * nl.skin;
     const std::ptrdiff_t n = static_cast<std::ptrdiff_t>(p.n_owned);
     int moved = 0;
 #pragma omp parallel for schedule(static) reduction(| : moved) if (n > parallel_threshold)
     for (std::ptrdiff_t i = 0; i < n; ++i)
-        if (!p.fixed[i] && norm2(p.position[i] - nl.position_at_build[i]) > limit2)
+        if (!p.fixed[i] && moved_beyond_half_skin(p.position[i], nl.position_at_build[i], nl.skin))
             moved = 1;
     return moved != 0;
 }

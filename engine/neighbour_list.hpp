@@ -73,7 +73,13 @@ struct NeighbourList {
     } history;
 };
 
-// Largest displacement of a mobile owned sphere since the last build exceeds skin / 2.
+// The rebuild rule: a sphere at x moved more than half the skin from x_build, its position at the
+// last build (the step applies it while it drifts the spheres).
+inline bool moved_beyond_half_skin(const Vec3& x, const Vec3& x_build, double skin) noexcept {
+    return 4 * norm2(x - x_build) > skin * skin;
+}
+
+// Some mobile owned sphere moved more than half the skin since the last build.
 bool needs_rebuild(const Particles& p, const NeighbourList& nl);
 
 // Rebuilds everything: wraps positions into the periodic box, reorders the spheres spatially

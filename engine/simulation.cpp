@@ -65,7 +65,7 @@ bool Simulation::integrate(double half_dt) {
     // (each sphere's own arithmetic, as two passes would do it); the drift also checks whether a
     // sphere moved more than half the skin since the last build.
     const double dt = cfg_.dt;
-    const double limit2 = 0.25 * nl_.skin * nl_.skin;
+    const double skin = nl_.skin;
     const Vec3* __restrict x0 = nl_.position_at_build.data();
     Vec3* __restrict x = p_.position.data();
     Vec3* __restrict v = p_.velocity.data();
@@ -81,7 +81,7 @@ bool Simulation::integrate(double half_dt) {
         w[i] += (half_dt * inv_i[i]) * t[i];
         if constexpr (with_drift) {
             x[i] += dt * v[i];
-            return norm2(x[i] - x0[i]) > limit2;
+            return moved_beyond_half_skin(x[i], x0[i], skin);
         }
         return false;
     };
