@@ -407,14 +407,11 @@ void rebuild_neighbours(Particles& p, const Domain& domain, const std::vector<Wa
     for (std::ptrdiff_t k = 0; k < np; ++k)
         nl.set_spring(static_cast<std::size_t>(k),
                       pair_history.find(p.id[nl.first[k]], p.id[nl.second[k]]));
-    for (auto* v : {&nl.force_x, &nl.force_y, &nl.force_z, &nl.nft_x, &nl.nft_y, &nl.nft_z})
-        v->resize(n_pairs); // written by the next force computation
 
     // Sphere-wall pairs of mobile spheres.
     nl.wall_sphere.clear();
     nl.wall_index.clear();
     nl.wall_shear.clear();
-    nl.wall_force.clear();
     for (std::size_t i = 0; i < n_owned; ++i) {
         if (p.fixed[i])
             continue;
@@ -422,7 +419,6 @@ void rebuild_neighbours(Particles& p, const Domain& domain, const std::vector<Wa
             if (wall_gap(walls[w], p.position[i]).distance < p.radius[i] + skin) {
                 nl.wall_sphere.push_back(static_cast<std::uint32_t>(i));
                 nl.wall_index.push_back(static_cast<std::uint32_t>(w));
-                nl.wall_force.push_back(Vec3{});
                 nl.wall_shear.push_back(
                     lookup(wall_history, pair_key(p.id[i], static_cast<std::int64_t>(w))));
             }

@@ -37,11 +37,9 @@ struct NeighbourList {
     // reads and writes it with vector loads).
     std::vector<double> shear_x, shear_y, shear_z;
 
-    // This step's result of each pair (structure of arrays, written by the vectorised force
-    // loop): the force on first, and n x F_t (the torque on a sphere of radius R is -R times it).
-    std::vector<double> force_x, force_y, force_z, nft_x, nft_y, nft_z;
+    // (The forces of the pairs are not kept: the force loop adds them to the spheres block by
+    // block; Simulation::evaluate_contact_forces gives them for the results.)
 
-    Vec3 pair_force(std::size_t k) const noexcept { return {force_x[k], force_y[k], force_z[k]}; }
     Vec3 spring(std::size_t k) const noexcept { return {shear_x[k], shear_y[k], shear_z[k]}; }
     void set_spring(std::size_t k, const Vec3& s) noexcept {
         shear_x[k] = s.x;
@@ -53,7 +51,6 @@ struct NeighbourList {
     std::vector<std::uint32_t> wall_sphere; // owned local index
     std::vector<std::uint32_t> wall_index;  // index into the wall list
     std::vector<Vec3> wall_shear;
-    std::vector<Vec3> wall_force; // force of the wall on the sphere (this step)
 
     std::vector<Vec3> position_at_build; // owned spheres
     double skin = 0.1;

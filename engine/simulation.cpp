@@ -138,16 +138,25 @@ struct PairLoop {
     const std::uint32_t* first;
     const std::uint32_t* second;
     double *sx, *sy, *sz; // springs
-    double *fx, *fy, *fz, *tx, *ty, *tz;
+};
+
+constexpr std::ptrdiff_t pair_block_size = 512;
+
+// The results of a block of pairs, in L1 until they are added to the spheres: the force on the
+// first sphere, and n x F_t (the torque on a sphere of radius R is -R times it). Not kept per pair
+// beyond the block: that would be 48 bytes a pair written and read again every step.
+struct alignas(64) BlockResults {
+    double fx[pair_block_size], fy[pair_block_size], fz[pair_block_size];
+    double tx[pair_block_size], ty[pair_block_size], tz[pair_block_size];
 };
 
 // Pairs [k0, k1): the contact law on every pair, without branches, so that the loop vectorises;
-// pairs not in contact get zero force and their spring is reset. Returns the largest overlap.
-constexpr std::ptrdiff_t pair_block_size = 512;
-
-template <bool hertzian>
+// pairs not in contact get zero force. Returns the largest overlap. With advance_springs (the
+// step) the springs are stored back (reset for pairs not in contact); without, they are only
+// read: an evaluation of the current state that changes nothing.
+template <bool hertzian, bool advance_springs>
 double pair_block(const ContactParams& params, double dt, const PairLoop& L, std::ptrdiff_t k0,
-                  std::ptrdiff_t k1) noexcept {
+                  std::ptrdiff_t k1, BlockResults& out) noexcept {
     // Local copies: the loop must not reload them through L (its stores could alias L).
     const ContactParams cp = params;
     const double* __restrict x = L.x;
@@ -160,12 +169,6 @@ double pair_block(const ContactParams& params, double dt, const PairLoop& L, std
     double* __restrict sx = L.sx;
     double* __restrict sy = L.sy;
     double* __restrict sz = L.sz;
-    double* __restrict fx = L.fx;
-    double* __restrict fy = L.fy;
-    double* __restrict fz = L.fz;
-    double* __restrict tx = L.tx;
-    double* __restrict ty = L.ty;
-    double* __restrict tz = L.tz;
     // Two vector loops over the block: the geometry and relative velocities, which gather sphere
     // data, into block arrays (in L1); then the contact law on those, with contiguous loads only.
     // Split, each loop keeps its values in registers (one loop would spill).
@@ -227,12 +230,12 @@ double pair_block(const ContactParams& params, double dt, const PairLoop& L, std
         double* __restrict ssx = sx + k0;
         double* __restrict ssy = sy + k0;
         double* __restrict ssz = sz + k0;
-        double* __restrict ofx = fx + k0;
-        double* __restrict ofy = fy + k0;
-        double* __restrict ofz = fz + k0;
-        double* __restrict otx = tx + k0;
-        double* __restrict oty = ty + k0;
-        double* __restrict otz = tz + k0;
+        double* __restrict ofx = out.fx;
+        double* __restrict ofy = out.fy;
+        double* __restrict ofz = out.fz;
+        double* __restrict otx = out.tx;
+        double* __restrict oty = out.ty;
+        double* __restrict otz = out.tz;
 #pragma GCC ivdep
         for (std::ptrdiff_t q = 0; q < len; ++q) {
             const bool touching = gtouch[q] != 0;
@@ -240,9 +243,11 @@ double pair_block(const ContactParams& params, double dt, const PairLoop& L, std
             const Vec3 v_rel{gvx[q], gvy[q], gvz[q]};
             Vec3 spring{ssx[q], ssy[q], ssz[q]};
             const ContactForce c = contact_force(cp, n, gxi[q], v_rel, gm[q], dt, spring);
-            ssx[q] = touching ? spring.x : 0.0;
-            ssy[q] = touching ? spring.y : 0.0;
-            ssz[q] = touching ? spring.z : 0.0;
+            if constexpr (advance_springs) {
+                ssx[q] = touching ? spring.x : 0.0;
+                ssy[q] = touching ? spring.y : 0.0;
+                ssz[q] = touching ? spring.z : 0.0;
+            }
             ofx[q] = touching ? c.force.x : 0.0;
             ofy[q] = touching ? c.force.y : 0.0;
             ofz[q] = touching ? c.force.z : 0.0;
@@ -255,6 +260,17 @@ double pair_block(const ContactParams& params, double dt, const PairLoop& L, std
     for (std::ptrdiff_t q = 0; q < len; ++q)
         worst = std::max(worst, geo.xi[q]);
     return worst;
+}
+
+// Effective masses of the listed pairs, for hertzian tangential damping. A fixed sphere is an
+// infinite mass, as a wall is (the first sphere is never fixed).
+std::vector<double> pair_effective_masses(const Particles& p, const NeighbourList& nl) {
+    std::vector<double> m(nl.first.size());
+    for (std::size_t k = 0; k < m.size(); ++k) {
+        const double ma = p.mass[nl.first[k]], mb = p.mass[nl.second[k]];
+        m[k] = p.fixed[nl.second[k]] ? ma : ma * mb / (ma + mb);
+    }
+    return m;
 }
 
 } // namespace
@@ -355,12 +371,13 @@ namespace {
 template <bool one_range>
 void scatter_block(const Particles& p, const NeighbourList& nl,
                    const std::vector<std::uint16_t>& first_range, std::uint16_t r,
-                   std::ptrdiff_t k0, std::ptrdiff_t k1, std::vector<QueuedTerm>& queued,
-                   Vec3* __restrict f, Vec3* __restrict t) {
+                   std::ptrdiff_t k0, std::ptrdiff_t k1, const BlockResults& res,
+                   std::vector<QueuedTerm>& queued, Vec3* __restrict f, Vec3* __restrict t) {
     const std::size_t n_owned = p.n_owned;
     for (std::ptrdiff_t k = k0; k < k1; ++k) {
-        const Vec3 fk{nl.force_x[k], nl.force_y[k], nl.force_z[k]};
-        const Vec3 nk{nl.nft_x[k], nl.nft_y[k], nl.nft_z[k]};
+        const std::ptrdiff_t q = k - k0;
+        const Vec3 fk{res.fx[q], res.fy[q], res.fz[q]};
+        const Vec3 nk{res.tx[q], res.ty[q], res.tz[q]};
         const std::uint32_t a = nl.first[k], b = nl.second[k];
         const std::uint32_t o = b < n_owned ? b : p.ghost_owner[b - n_owned];
         if (one_range || first_range[a] == r) {
@@ -402,21 +419,12 @@ void Simulation::compute_forces() {
     if (plan_.builds != nl_.builds ||
         plan_.range_start.size() != static_cast<std::size_t>(ranges) + 1)
         plan_scatter(ranges);
-    if (hertzian && plan_.m_eff.size() != nl_.first.size()) {
-        // Effective masses of the pairs (they change only with the list). A fixed sphere is an
-        // infinite mass, as a wall is (the first sphere is never fixed).
-        plan_.m_eff.resize(nl_.first.size());
-        for (std::size_t k = 0; k < nl_.first.size(); ++k) {
-            const double ma = mass[nl_.first[k]], mb = mass[nl_.second[k]];
-            plan_.m_eff[k] = p_.fixed[nl_.second[k]] ? ma : ma * mb / (ma + mb);
-        }
-    }
+    if (hertzian && plan_.m_eff.size() != nl_.first.size())
+        plan_.m_eff = pair_effective_masses(p_, nl_); // they change only with the list
     const PairLoop L{&p_.position.data()->x, &p_.velocity.data()->x, &p_.angular_velocity.data()->x,
                      p_.radius.data(),       plan_.m_eff.data(),     nl_.first.data(),
                      nl_.second.data(),      nl_.shear_x.data(),     nl_.shear_y.data(),
-                     nl_.shear_z.data(),     nl_.force_x.data(),     nl_.force_y.data(),
-                     nl_.force_z.data(),     nl_.nft_x.data(),       nl_.nft_y.data(),
-                     nl_.nft_z.data()};
+                     nl_.shear_z.data()};
     double worst = 0;
 #pragma omp parallel for schedule(static, 1) reduction(max : worst) if (ranges > 1)
     for (int r = 0; r < ranges; ++r) {
@@ -430,17 +438,18 @@ void Simulation::compute_forces() {
             t[i] = Vec3{};
         }
         const std::ptrdiff_t end = plan_.range_start[static_cast<std::size_t>(r) + 1];
+        BlockResults res;
         for (std::ptrdiff_t k0 = plan_.range_start[static_cast<std::size_t>(r)]; k0 < end;
              k0 += pair_block_size) {
             const std::ptrdiff_t k1 = std::min(end, k0 + pair_block_size);
-            const double wb = hertzian ? pair_block<true>(cp, dt, L, k0, k1)
-                                       : pair_block<false>(cp, dt, L, k0, k1);
+            const double wb = hertzian ? pair_block<true, true>(cp, dt, L, k0, k1, res)
+                                       : pair_block<false, true>(cp, dt, L, k0, k1, res);
             worst = std::max(worst, wb);
             if (ranges == 1)
-                scatter_block<true>(p_, nl_, plan_.first_range, 0, k0, k1, queued, f, t);
+                scatter_block<true>(p_, nl_, plan_.first_range, 0, k0, k1, res, queued, f, t);
             else
                 scatter_block<false>(p_, nl_, plan_.first_range, static_cast<std::uint16_t>(r), k0,
-                                     k1, queued, f, t);
+                                     k1, res, queued, f, t);
         }
         plan_.queued[static_cast<std::size_t>(r)].busy += omp_get_wtime() - started;
     }
@@ -461,7 +470,6 @@ void Simulation::compute_forces() {
         const double xi = rad[i] - gap.distance;
         if (!(xi > 0)) {
             nl_.wall_shear[k] = Vec3{};
-            nl_.wall_force[k] = Vec3{};
             continue;
         }
         worst = std::max(worst, xi / rad[i]);
@@ -470,7 +478,6 @@ void Simulation::compute_forces() {
             contact_force(cp, gap.normal, xi, v_rel, mass[i], dt, nl_.wall_shear[k]);
         f[i] += c.force;
         t[i] -= rad[i] * c.n_x_ft;
-        nl_.wall_force[k] = c.force;
     }
 
     max_overlap_ = worst;
@@ -480,6 +487,60 @@ void Simulation::compute_forces() {
           << cfg_.max_overlap_fraction << "); dt too large for the stiffness?";
         blow_up_ = s.str();
     }
+}
+
+ContactForceList Simulation::evaluate_contact_forces() const {
+    // The step's law on the current state with the spring increment dt v_t left out (dt = 0) and
+    // the springs only read: the force each spring and overlap give at these positions and
+    // velocities.
+    const ContactParams cp = cfg_.contact;
+    const bool hertzian = cp.tangential_damping == TangentialDamping::hertzian;
+    std::vector<double> m_eff;
+    if (hertzian)
+        m_eff =
+            plan_.m_eff.size() == nl_.first.size() ? plan_.m_eff : pair_effective_masses(p_, nl_);
+    // The loop's pointers are writable (the step stores springs through them); this evaluation
+    // instantiates the loop that only reads them.
+    auto* writable = const_cast<NeighbourList*>(&nl_);
+    const PairLoop L{&p_.position.data()->x,
+                     &p_.velocity.data()->x,
+                     &p_.angular_velocity.data()->x,
+                     p_.radius.data(),
+                     m_eff.data(),
+                     nl_.first.data(),
+                     nl_.second.data(),
+                     writable->shear_x.data(),
+                     writable->shear_y.data(),
+                     writable->shear_z.data()};
+    ContactForceList out;
+    BlockResults res;
+    const std::ptrdiff_t n_pairs = static_cast<std::ptrdiff_t>(nl_.first.size());
+    for (std::ptrdiff_t k0 = 0; k0 < n_pairs; k0 += pair_block_size) {
+        const std::ptrdiff_t k1 = std::min(n_pairs, k0 + pair_block_size);
+        if (hertzian)
+            pair_block<true, false>(cp, 0.0, L, k0, k1, res);
+        else
+            pair_block<false, false>(cp, 0.0, L, k0, k1, res);
+        for (std::ptrdiff_t k = k0; k < k1; ++k) {
+            const std::uint32_t a = nl_.first[k], b = nl_.second[k];
+            const double sum_r = p_.radius[a] + p_.radius[b];
+            if (norm2(p_.position[a] - p_.position[b]) < sum_r * sum_r) // as the loop decides
+                out.pairs.push_back({a, b, {res.fx[k - k0], res.fy[k - k0], res.fz[k - k0]}});
+        }
+    }
+    for (std::size_t k = 0; k < nl_.wall_sphere.size(); ++k) {
+        const std::uint32_t i = nl_.wall_sphere[k];
+        const WallGap gap = wall_gap(cfg_.walls[nl_.wall_index[k]], p_.position[i]);
+        const double xi = p_.radius[i] - gap.distance;
+        if (!(xi > 0))
+            continue;
+        const Vec3 v_rel =
+            p_.velocity[i] - p_.radius[i] * cross(p_.angular_velocity[i], gap.normal);
+        Vec3 spring = nl_.wall_shear[k];
+        const ContactForce c = contact_force(cp, gap.normal, xi, v_rel, p_.mass[i], 0.0, spring);
+        out.walls.push_back({i, nl_.wall_index[k], c.force});
+    }
+    return out;
 }
 
 void Simulation::check_finite() {
@@ -610,7 +671,6 @@ void Simulation::restore_state(std::istream& in) {
     get_vec(in, nl_.wall_sphere);
     get_vec(in, nl_.wall_index);
     get_vec(in, nl_.wall_shear);
-    nl_.wall_force.assign(nl_.wall_shear.size(), Vec3{});
     get_vec(in, nl_.position_at_build);
     get(in, nl_.skin);
     get(in, nl_.builds);
@@ -634,8 +694,6 @@ void Simulation::restore_state(std::istream& in) {
     for (std::uint32_t o : p_.ghost_owner)
         if (o >= p_.n_owned)
             throw std::runtime_error("simulation state inconsistent: ghost owner");
-    for (auto* v : {&nl_.force_x, &nl_.force_y, &nl_.force_z, &nl_.nft_x, &nl_.nft_y, &nl_.nft_z})
-        v->assign(nl_.first.size(), 0.0);
     plan_ = ScatterPlan{};
     find_mobile_end();
     blow_up_.clear();

@@ -58,13 +58,34 @@ struct ScatterPlan {
     std::int64_t builds = -1;              // neighbour build the plan was made for
 };
 
+// Contact forces of a state, for the results (the step does not keep them per pair).
+struct PairContactForce {
+    std::uint32_t first, second; // local indices as in the neighbour list (second may be a ghost)
+    Vec3 force;                  // on first
+};
+struct WallContactForce {
+    std::uint32_t sphere, wall; // local sphere index, index into the walls
+    Vec3 force;                 // of the wall on the sphere
+};
+struct ContactForceList {
+    std::vector<PairContactForce> pairs; // the listed pairs in contact, in list order
+    std::vector<WallContactForce> walls;
+};
+
 class Simulation {
 public:
     // Takes the spheres (owned, at rest or with velocities) and computes the initial forces.
     Simulation(Particles particles, SimulationConfig config);
 
     void step();
+    // Forces and torques at the current positions and velocities; advances the springs by one
+    // dt (part of the step; public for tests).
     void compute_forces();
+    // The force of every contact at the current state (positions, velocities, springs): the
+    // step's law with the springs read but not advanced. Changes nothing. After a step this
+    // differs from the step's own forces only by the velocities (v at the full step here, at the
+    // half step in the step's force computation).
+    ContactForceList evaluate_contact_forces() const;
 
     const Particles& particles() const noexcept { return p_; }
     Particles& particles() noexcept { return p_; }

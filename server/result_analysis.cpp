@@ -5,7 +5,6 @@
 #include <filesystem>
 #include <fstream>
 #include <stdexcept>
-#include <unordered_map>
 
 namespace dem::server {
 
@@ -18,25 +17,34 @@ std::uint64_t key(std::int64_t a, std::int64_t b) {
     return static_cast<std::uint64_t>(a) << 32 | static_cast<std::uint64_t>(b);
 }
 
-// The engine's force on the lower-id sphere of every pair it integrates (mobile pairs and pairs
-// with a fixed sphere), and on the sphere of every wall contact.
+// The engine's force on the lower-id sphere of every contact it integrates (mobile pairs and
+// pairs with a fixed sphere), and on the sphere of every wall contact, at the final state:
+// sorted by key, for lookup (a flat array, a third of the memory of a hash map).
 struct EngineForces {
-    std::unordered_map<std::uint64_t, Vec3> pair, wall;
+    std::vector<std::pair<std::uint64_t, Vec3>> pair, wall;
+
+    static const Vec3* find(const std::vector<std::pair<std::uint64_t, Vec3>>& v, std::uint64_t k) {
+        auto it = std::lower_bound(v.begin(), v.end(), k,
+                                   [](const auto& e, std::uint64_t x) { return e.first < x; });
+        return it != v.end() && it->first == k ? &it->second : nullptr;
+    }
 };
 
 EngineForces engine_forces(const engine::Simulation& sim) {
     EngineForces out;
     const auto& p = sim.particles();
-    const auto& nl = sim.neighbours();
-    for (std::size_t k = 0; k < nl.first.size(); ++k) {
-        const std::int64_t a = p.id[nl.first[k]], b = p.id[nl.second[k]];
-        const Vec3 f_first = nl.pair_force(k);
-        if (f_first.x == 0 && f_first.y == 0 && f_first.z == 0)
-            continue;
-        out.pair[a < b ? key(a, b) : key(b, a)] = a < b ? f_first : -f_first;
+    const engine::ContactForceList forces = sim.evaluate_contact_forces();
+    out.pair.reserve(forces.pairs.size());
+    for (const engine::PairContactForce& c : forces.pairs) {
+        const std::int64_t a = p.id[c.first], b = p.id[c.second];
+        out.pair.emplace_back(a < b ? key(a, b) : key(b, a), a < b ? c.force : -c.force);
     }
-    for (std::size_t k = 0; k < nl.wall_sphere.size(); ++k)
-        out.wall[key(p.id[nl.wall_sphere[k]], nl.wall_index[k])] = nl.wall_force[k];
+    out.wall.reserve(forces.walls.size());
+    for (const engine::WallContactForce& c : forces.walls)
+        out.wall.emplace_back(key(p.id[c.sphere], c.wall), c.force);
+    const auto by_key = [](const auto& x, const auto& y) { return x.first < y.first; };
+    std::sort(out.pair.begin(), out.pair.end(), by_key);
+    std::sort(out.wall.begin(), out.wall.end(), by_key);
     return out;
 }
 
@@ -113,18 +121,13 @@ AnalysisResults analyse(const proto::AnalysisSpec& spec, const PreparedJob& job,
     r.from_dynamics.assign(m, 0);
     for (std::size_t c = 0; c < m; ++c) {
         Vec3 f = statics.force[c];
-        if (r.contacts.is_wall(c)) {
-            auto it = ef.wall.find(key(r.contacts.i[c], r.contacts.wall[c]));
-            if (it != ef.wall.end()) {
-                f = it->second;
-                r.from_dynamics[c] = 1;
-            }
-        } else {
-            auto it = ef.pair.find(key(r.contacts.i[c], r.contacts.j[c]));
-            if (it != ef.pair.end()) {
-                f = it->second;
-                r.from_dynamics[c] = 1;
-            }
+        const Vec3* dynamic =
+            r.contacts.is_wall(c)
+                ? EngineForces::find(ef.wall, key(r.contacts.i[c], r.contacts.wall[c]))
+                : EngineForces::find(ef.pair, key(r.contacts.i[c], r.contacts.j[c]));
+        if (dynamic) {
+            f = *dynamic;
+            r.from_dynamics[c] = 1;
         }
         const Vec3& nrm = r.contacts.normal[c];
         force[c] = f;

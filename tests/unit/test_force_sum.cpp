@@ -55,31 +55,37 @@ TEST(ForceSum, EverySphereSumsGravityAndItsPairs) {
     Simulation s = make_sim(2);
     for (int k = 0; k < 5; ++k)
         s.step();
+    // Forces at the state as it is now; the evaluation of the same state (which reads the
+    // springs this force computation advanced) gives each pair's term.
+    s.compute_forces();
     const Particles& p = s.particles();
-    const NeighbourList& nl = s.neighbours();
-    // Independent sums in a different order (long double), from the pair results.
+    const ContactForceList pairs = s.evaluate_contact_forces();
+    ASSERT_GT(pairs.pairs.size(), 1000u);
+    // Independent sums in a different order (long double), from the pair forces. The torques
+    // follow from the tangential part: -R n x F_t = -R n x F (n x F_n = 0).
     std::vector<long double> f(3 * p.n_owned), t(3 * p.n_owned);
     for (std::size_t i = 0; i < p.n_owned; ++i)
         for (int a = 0; a < 3; ++a)
             f[3 * i + a] = p.mass[i] * s.config().gravity[a];
-    for (std::size_t k = 0; k < nl.first.size(); ++k) {
-        const std::size_t i = nl.first[k], j = p.owner_of(nl.second[k]);
-        const Vec3 fk = nl.pair_force(k);
-        const Vec3 nk{nl.nft_x[k], nl.nft_y[k], nl.nft_z[k]};
+    double scale = 0;
+    for (const PairContactForce& c : pairs.pairs) {
+        const std::size_t i = c.first, j = p.owner_of(c.second);
+        const Vec3 n = (1.0 / norm(p.position[c.first] - p.position[c.second])) *
+                       (p.position[c.first] - p.position[c.second]);
+        const Vec3 nk = cross(n, c.force);
         for (int a = 0; a < 3; ++a) {
-            f[3 * i + a] += fk[a];
-            f[3 * j + a] -= fk[a];
+            f[3 * i + a] += c.force[a];
+            f[3 * j + a] -= c.force[a];
             t[3 * i + a] -= p.radius[i] * nk[a];
             t[3 * j + a] -= p.radius[j] * nk[a];
         }
+        scale = std::max(scale, norm(c.force));
     }
-    double scale = 0;
-    for (std::size_t k = 0; k < nl.first.size(); ++k)
-        scale = std::max(scale, norm(nl.pair_force(k)));
     ASSERT_GT(scale, 10.0) << "the lattice was meant to be compressed";
     for (std::size_t i = 0; i < p.n_owned; ++i)
         for (int a = 0; a < 3; ++a) {
-            // A sphere has at most ~10 terms: rounding of the order of 10 eps of the largest.
+            // A sphere has at most ~10 terms: rounding of the order of 10 eps of the largest
+            // (the evaluation projects each spring once more, which moves it by rounding only).
             ASSERT_NEAR(p.force[i][a], static_cast<double>(f[3 * i + a]), 1e-13 * scale)
                 << "sphere " << i << (p.fixed[i] ? " (fixed)" : "");
             ASSERT_NEAR(p.torque[i][a], static_cast<double>(t[3 * i + a]), 1e-13 * scale);
