@@ -68,6 +68,13 @@ struct NeighbourList {
         std::vector<std::int64_t> other;               // global id of the second sphere
         std::vector<double> x, y, z;
     } history;
+
+    // Frees the build's scratch (the next build allocates it again).
+    void release_scratch() noexcept {
+        scratch = {};
+        binned = {};
+        history = {};
+    }
 };
 
 // The rebuild rule: a sphere at x moved more than half the skin from x_build, its position at the

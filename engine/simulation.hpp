@@ -104,6 +104,12 @@ public:
     double normal_elastic_energy() const;
     // Contacts with overlap > 0 per owned sphere (with spheres, fixed ones included, and walls).
     std::vector<int> contact_counts() const;
+    // Frees what only the step needs and makes again when it runs (the neighbour build's scratch,
+    // the pairs' effective masses): for the analysis after the last step.
+    void release_build_buffers() noexcept {
+        nl_.release_scratch();
+        plan_.m_eff = {};
+    }
     // Checks positions and velocities for NaN/inf (O(N); call at check intervals).
     void check_finite();
     // Forces a neighbour rebuild at the next step (for tests of history carry-over).

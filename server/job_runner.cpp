@@ -228,7 +228,7 @@ JobOutcome run_job(const proto::JobSpec& spec, PreparedJob job, const std::strin
     engine::RunControls rc = controls_from(spec.run, options.cancel);
     rc.suspend = options.suspend;
     const std::string spec_text = proto::to_json(spec).dump();
-    const std::vector<Vec3> reference = job.initial_position;
+    const std::vector<Vec3>& reference = job.initial_position; // by id, as the particles
 
     engine::Simulation sim(std::move(job.particles), job.config);
     const int threads = omp_get_max_threads();
@@ -372,6 +372,7 @@ JobOutcome run_job(const proto::JobSpec& spec, PreparedJob job, const std::strin
 
     if (r.reason != engine::StopReason::blow_up) {
         const auto t0 = clock::now();
+        sim.release_build_buffers(); // the job steps no more: room for the analysis
         const AnalysisResults analysis = analyse(spec.analysis, job, sim, x);
         summary["analysis"] = analysis.headline();
         summary["analysis_seconds"] = std::chrono::duration<double>(clock::now() - t0).count();

@@ -59,20 +59,11 @@ double peak(const an::RadialResult& g, double lo, double hi) {
     return at;
 }
 
-std::vector<double> flatten(const std::vector<Vec3>& v) {
-    std::vector<double> out;
-    out.reserve(3 * v.size());
-    for (const Vec3& x : v) {
-        out.push_back(x.x);
-        out.push_back(x.y);
-        out.push_back(x.z);
-    }
-    return out;
-}
-
+// Rows of three doubles straight from the array (a Vec3 is three packed doubles): no copy of a
+// list that can be the size of the contacts.
 void write_vec3(H5File& h5, const std::string& path, const std::vector<Vec3>& v) {
-    const std::vector<double> flat = flatten(v);
-    h5.write_rows(path, flat.data(), v.size(), 3);
+    static_assert(sizeof(Vec3) == 3 * sizeof(double));
+    h5.write_rows(path, v.empty() ? nullptr : &v.data()->x, v.size(), 3);
 }
 
 } // namespace
@@ -110,17 +101,19 @@ AnalysisResults analyse(const proto::AnalysisSpec& spec, const PreparedJob& job,
                  peak(r.rdf_final, 1.85, 2.2)};
 
     // Contacts with the engine's forces where it integrates them; between two fixed spheres
-    // (and a fixed sphere and a wall) the static Hertz force of the overlap.
+    // (and a fixed sphere and a wall) the static Hertz force of the overlap. The engine's forces
+    // first: their evaluation's scratch is gone before the contact list is made.
+    EngineForces ef = engine_forces(sim);
     r.contacts = an::find_contacts(relaxed, job.container);
-    const EngineForces ef = engine_forces(sim);
-    const an::ContactForces statics = an::contact_forces(r.contacts, job.config.contact);
     const std::size_t m = r.contacts.size();
     std::vector<Vec3> force(m);
     r.normal_force.resize(m);
     r.tangential_force.resize(m);
     r.from_dynamics.assign(m, 0);
     for (std::size_t c = 0; c < m; ++c) {
-        Vec3 f = statics.force[c];
+        const double xi = r.contacts.overlap[c];
+        Vec3 f = (xi > 0 ? engine::hertz_normal_force(job.config.contact, xi, 0.0) : 0.0) *
+                 r.contacts.normal[c];
         const Vec3* dynamic =
             r.contacts.is_wall(c)
                 ? EngineForces::find(ef.wall, key(r.contacts.i[c], r.contacts.wall[c]))
@@ -134,6 +127,7 @@ AnalysisResults analyse(const proto::AnalysisSpec& spec, const PreparedJob& job,
         r.normal_force[c] = dot(f, nrm);
         r.tangential_force[c] = f - r.normal_force[c] * nrm;
     }
+    ef = {}; // looked up; freed before the lists below
     r.coordination = an::coordination(relaxed, r.contacts, r.interior_final.mask);
     const std::vector<std::uint8_t> inside = an::contacts_in(r.contacts, r.interior_final.mask);
     r.force_distribution = an::force_distribution(r.normal_force, inside);
@@ -239,11 +233,10 @@ void AnalysisResults::write(H5File& h5) const {
         h5.write_scalar("/analysis/stress/pressure", stress.pressure);
         h5.write_scalar("/analysis/stress/q", stress.q);
         h5.write_scalar("/analysis/stress/volume", stress.volume);
-        std::vector<double> flat;
-        flat.reserve(9 * sphere_stress.size());
-        for (const auto& s : sphere_stress)
-            flat.insert(flat.end(), s.begin(), s.end());
-        h5.write_rows("/analysis/stress/per_sphere", flat.data(), sphere_stress.size(), 9);
+        static_assert(sizeof(an::Tensor3) == 9 * sizeof(double));
+        h5.write_rows("/analysis/stress/per_sphere",
+                      sphere_stress.empty() ? nullptr : sphere_stress.data()->data(),
+                      sphere_stress.size(), 9);
         h5.write("/analysis/stress/per_sphere_pressure", sphere_pressure);
         h5.write_attribute("/analysis/stress", "convention",
                            "Love-Weber sigma = (1/V) sum f (x) l over the interior region, "

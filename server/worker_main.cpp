@@ -4,6 +4,7 @@
 #include "server/job_runner.hpp"
 #include "server/job_setup.hpp"
 
+#include <malloc.h>
 #include <nlohmann/json.hpp>
 
 #include <atomic>
@@ -66,6 +67,11 @@ long long parse_count(const std::string& flag, const std::string& value) {
 } // namespace
 
 int main(int argc, char** argv) {
+    // Large arrays (a job's particle and pair arrays, the analysis' lists) in their own mappings,
+    // which go back to the system when freed: glibc's default raises the threshold to 32 MiB
+    // after the first such free, and arrays below it then leave holes in the heap that the peak
+    // memory of a large job carried (about a third more).
+    mallopt(M_MMAP_THRESHOLD, 1 << 20);
     std::string spec_path, out_dir;
     int threads = 0;
     bool quiet = false;
