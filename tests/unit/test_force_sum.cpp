@@ -119,3 +119,29 @@ TEST(ForceSum, SameBitsForAnyNumberOfThreads) {
             for (int a = 0; a < 3; ++a)
                 ASSERT_EQ(runs[0][i][a], runs[r][i][a]) << "sphere " << i << ", run " << r;
 }
+
+TEST(ForceSum, ReleasingTheBuildBuffersChangesNothing) {
+    // The job runner frees the build's scratch before its analysis; the evaluation of the contact
+    // forces and any later step must not depend on it.
+    Simulation a = make_sim(2), b = make_sim(2);
+    for (int k = 0; k < 5; ++k) {
+        a.step();
+        b.step();
+    }
+    const ContactForceList before = b.evaluate_contact_forces();
+    b.release_build_buffers();
+    const ContactForceList after = b.evaluate_contact_forces();
+    ASSERT_EQ(before.pairs.size(), after.pairs.size());
+    for (std::size_t c = 0; c < before.pairs.size(); ++c)
+        for (int d = 0; d < 3; ++d)
+            ASSERT_EQ(before.pairs[c].force[d], after.pairs[c].force[d]) << "contact " << c;
+    a.force_rebuild_next_step();
+    b.force_rebuild_next_step();
+    for (int k = 0; k < 20; ++k) {
+        a.step();
+        b.step();
+    }
+    for (std::size_t i = 0; i < a.particles().n_owned; ++i)
+        for (int d = 0; d < 3; ++d)
+            ASSERT_EQ(a.particles().position[i][d], b.particles().position[i][d]) << "sphere " << i;
+}
