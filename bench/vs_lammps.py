@@ -6,8 +6,8 @@ Sections (all by default; pick with --only):
   throughput  fixed number of steps after a warm-up, LAMMPS 1 and 2 MPI ranks vs demd 1 and 2
               threads, A B A B alternation, --reps repetitions: wall s, steps/s, mobile
               particle-steps/s, ratio demd / LAMMPS (median and spread), peak memory
-  scaling     demd on 2k, 36k and periodic replicas of ~300k and ~1M spheres: time per
-              particle-step, memory per sphere, 2-thread efficiency
+  scaling     demd on 2k, 36k and copies of one settled periodic cell (~4.5k, ~289k, ~1.16M
+              spheres): time per particle-step, memory per sphere, 2-thread efficiency
   rest        the whole 36k relaxation to the kinetic-energy stop with tangential damping, both
               codes, same stop rule: wall s, steps, contact number, mean height
 """
@@ -163,26 +163,45 @@ def section_throughput(tmp, steps, warmup, reps, skins):
     return rows
 
 
-def replicate_periodic(tmp, nx, ny, nz):
-    """A cube cut from the 36k interior, spheres near its + faces dropped so that copies do not
-    overlap, replicated nx x ny x nz times; periodic in x and y, bottom wall."""
+CELL = 16.0  # side of the periodic cell, d
+
+
+def periodic_cell(tmp, settle_steps=2000):
+    """A 16 d square cell cut from the 36k interior (a 16 d tall slab), made periodic in x and y:
+    spheres near its + faces are dropped so that images do not overlap, then the cell settles
+    for settle_steps in a box periodic in x and y (bottom wall, fixed bottom layer), which closes
+    the gaps at its faces. Returns the settled centres wrapped into the cell."""
+    import h5py
     import numpy as np
     pts = np.loadtxt(DATA36)[:, :3]
-    side = 16.0
     lo = np.array([-8.0, -8.0, 6.0])
-    inside = np.all((pts >= lo) & (pts < lo + side - 0.55), axis=1)
-    cube = pts[inside] - lo
-    out = []
-    for i in range(nx):
-        for j in range(ny):
-            for k in range(nz):
-                out.append(cube + side * np.array([i, j, k]) + np.array([0, 0, 0.5]))
+    inside = np.all((pts >= lo) & (pts < lo + CELL - 0.55), axis=1)
+    cube = pts[inside] - lo + np.array([0, 0, 0.5])
+    path = os.path.join(tmp, "cell-raw.txt")
+    np.savetxt(path, cube, fmt="%.6f")
+    _, _, _, h5 = run_demd(os.path.join(tmp, "cell-settle"),
+                           demd_spec(path, settle_steps, 2, 0.1, container=cell_box(1, 1),
+                                     fixed=2.0), 0)
+    with h5py.File(h5) as h:
+        x = h["/particles/final/position"][:]
+    x[:, :2] = np.mod(x[:, :2], CELL)
+    return x
+
+
+def cell_box(nx, ny):
+    return {"type": "box", "lo": [0, 0, 0], "hi": [CELL * nx, CELL * ny, CELL + 20],
+            "periodic": [True, True, False], "walls": True}
+
+
+def replicate_cell(tmp, cell, nx, ny):
+    """nx x ny copies of the settled periodic cell side by side: a seamless periodic bed, in which
+    every sphere has the surroundings it has in one cell."""
+    import numpy as np
+    out = [cell + CELL * np.array([i, j, 0]) for i in range(nx) for j in range(ny)]
     allp = np.concatenate(out)
     path = os.path.join(tmp, "periodic-%d.txt" % len(allp))
-    np.savetxt(path, allp, fmt="%.6f")
-    box = {"type": "box", "lo": [0, 0, 0], "hi": [side * nx, side * ny, side * nz + 20],
-           "periodic": [True, True, False], "walls": True}
-    return path, len(allp), box
+    np.savetxt(path, allp, fmt="%.9f")
+    return path, len(allp), cell_box(nx, ny)
 
 
 def section_scaling(tmp, steps, warmup):
@@ -190,10 +209,12 @@ def section_scaling(tmp, steps, warmup):
     cases = [("2k cylinder", DATA2, 2500, {"type": "cylinder", "axis": "z", "center": [0, 0],
                                           "radius": 6.0, "bottom": 0.0, "walls": False}, 4.0),
              ("36k cylinder", DATA36, 36461, None, 4.0)]
-    # 4,513 spheres a copy: 6x6x2 copies ~ 325k spheres, 8x8x4 ~ 1.16M.
-    for nx, ny, nz in ((6, 6, 2), (8, 8, 4)):
-        path, n, box = replicate_periodic(tmp, nx, ny, nz)
-        cases.append(("periodic %dx%dx%d" % (nx, ny, nz), path, n, box, 2.0))
+    # Copies of one settled periodic cell (~4.5k spheres): the same motion per sphere whatever the
+    # number of copies, so only N changes along this series (1 copy, 8x8 ~ 289k, 16x16 ~ 1.16M).
+    cell = periodic_cell(tmp)
+    for nx in (1, 8, 16):
+        path, n, box = replicate_cell(tmp, cell, nx, nx)
+        cases.append(("periodic %dx%d cells" % (nx, nx), path, n, box, 2.0))
     print("| case | spheres | mobile | threads | s | ns per particle-step | ns per mobile "
           "particle-step | memory per sphere (B) | 2-thread efficiency |")
     print("|---|---|---|---|---|---|---|---|---|")
