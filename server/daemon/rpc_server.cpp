@@ -311,8 +311,11 @@ private:
             socket_, asio::buffer(outq_.front()),
             [self = shared_from_this()](const boost::system::error_code& ec, std::size_t) {
                 self->writing_ = false;
-                if (ec) {
+                // Closed meanwhile (a stop, a timeout): the write may still have completed,
+                // but the session is over; close() left the queue for this handler to free.
+                if (ec || self->closed_) {
                     self->close();
+                    self->outq_.clear();
                     return;
                 }
                 self->out_bytes_ -= self->outq_.front().size();
@@ -368,7 +371,8 @@ private:
             api_.unwatch(w->token);
         }
         watches_.clear();
-        outq_.clear();
+        if (!writing_) // else the write in flight still points into the queue: its handler frees it
+            outq_.clear();
         slot_.reset();
         metrics_.connection_closed("jsonrpc");
         table_.remove(table_id_);

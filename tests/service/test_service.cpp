@@ -796,6 +796,36 @@ TEST(Service, SigtermOnAnIdleDaemonExitsAtOnce) {
     EXPECT_NE(d.log().find("stopped"), std::string::npos);
 }
 
+TEST(Service, SigtermWithTwoIoThreadsWhileAnswersAreBeingWritten) {
+    // Closing a JSON-RPC connection at the stop freed its queue of answers while a write of the
+    // other I/O thread still pointed into it (a double free, about 1 stop in 8 under load).
+    Daemon d({"--io-threads", "2"});
+    for (int round = 0; round < 6; ++round) {
+        d.start();
+        std::atomic<bool> go{true};
+        std::vector<std::thread> clients;
+        for (int c = 0; c < 3; ++c)
+            clients.emplace_back([&] {
+                try {
+                    RpcConn conn(d.rpc_port);
+                    const std::string ping = R"({"jsonrpc":"2.0","id":1,"method":"ping"})";
+                    while (go) {
+                        for (int k = 0; k < 16; ++k) // pipelined: answers are always in flight
+                            conn.send_line(ping);
+                        for (int k = 0; k < 16; ++k)
+                            conn.read();
+                    }
+                } catch (const std::exception&) { // the daemon closed the connection: expected
+                }
+            });
+        std::this_thread::sleep_for(std::chrono::milliseconds(300));
+        EXPECT_EQ(d.terminate(20), 0) << "round " << round << ": " << d.log();
+        go = false;
+        for (auto& t : clients)
+            t.join();
+    }
+}
+
 TEST(Service, SigtermStopsGracefullyAndTheJobResumesAtTheNextStart) {
     Daemon d({"--workers", "1"});
     d.start();
