@@ -11,6 +11,7 @@
 #include <limits>
 #include <numeric>
 #include <sstream>
+#include <type_traits>
 #include <utility>
 
 namespace dem::engine {
@@ -128,7 +129,9 @@ void Simulation::step() {
 
 namespace {
 
-// Everything the pair loop reads and writes, as plain pointers.
+// Everything the pair loop reads and writes, as plain pointers. Spring is double for the step
+// (which stores the springs back) and const double for an evaluation (which only reads them).
+template <class Spring>
 struct PairLoop {
     const double* x; // positions, 3 per sphere
     const double* v; // velocities
@@ -137,7 +140,7 @@ struct PairLoop {
     const double* m_eff; // per pair (hertzian damping only)
     const std::uint32_t* first;
     const std::uint32_t* second;
-    double *sx, *sy, *sz; // springs
+    Spring *sx, *sy, *sz;
 };
 
 constexpr std::ptrdiff_t pair_block_size = 512;
@@ -148,6 +151,7 @@ constexpr std::ptrdiff_t pair_block_size = 512;
 struct alignas(64) BlockResults {
     double fx[pair_block_size], fy[pair_block_size], fz[pair_block_size];
     double tx[pair_block_size], ty[pair_block_size], tz[pair_block_size];
+    double touch[pair_block_size]; // 1 for a pair in contact; written by an evaluation only
 };
 
 // Pairs [k0, k1): the contact law on every pair, without branches, so that the loop vectorises;
@@ -155,8 +159,10 @@ struct alignas(64) BlockResults {
 // step) the springs are stored back (reset for pairs not in contact); without, they are only
 // read: an evaluation of the current state that changes nothing.
 template <bool hertzian, bool advance_springs>
-double pair_block(const ContactParams& params, double dt, const PairLoop& L, std::ptrdiff_t k0,
-                  std::ptrdiff_t k1, BlockResults& out) noexcept {
+double pair_block(const ContactParams& params, double dt,
+                  const PairLoop<std::conditional_t<advance_springs, double, const double>>& L,
+                  std::ptrdiff_t k0, std::ptrdiff_t k1, BlockResults& out) noexcept {
+    using Spring = std::conditional_t<advance_springs, double, const double>;
     // Local copies: the loop must not reload them through L (its stores could alias L).
     const ContactParams cp = params;
     const double* __restrict x = L.x;
@@ -166,9 +172,9 @@ double pair_block(const ContactParams& params, double dt, const PairLoop& L, std
     const double* __restrict m_eff = L.m_eff;
     const std::uint32_t* __restrict first = L.first;
     const std::uint32_t* __restrict second = L.second;
-    double* __restrict sx = L.sx;
-    double* __restrict sy = L.sy;
-    double* __restrict sz = L.sz;
+    Spring* __restrict sx = L.sx;
+    Spring* __restrict sy = L.sy;
+    Spring* __restrict sz = L.sz;
     // Two vector loops over the block: the geometry and relative velocities, which gather sphere
     // data, into block arrays (in L1); then the contact law on those, with contiguous loads only.
     // Split, each loop keeps its values in registers (one loop would spill).
@@ -227,9 +233,9 @@ double pair_block(const ContactParams& params, double dt, const PairLoop& L, std
         const double* __restrict gvx = geo.vx;
         const double* __restrict gvy = geo.vy;
         const double* __restrict gvz = geo.vz;
-        double* __restrict ssx = sx + k0;
-        double* __restrict ssy = sy + k0;
-        double* __restrict ssz = sz + k0;
+        Spring* __restrict ssx = sx + k0;
+        Spring* __restrict ssy = sy + k0;
+        Spring* __restrict ssz = sz + k0;
         double* __restrict ofx = out.fx;
         double* __restrict ofy = out.fy;
         double* __restrict ofz = out.fz;
@@ -256,10 +262,31 @@ double pair_block(const ContactParams& params, double dt, const PairLoop& L, std
             otz[q] = touching ? c.n_x_ft.z : 0.0;
         }
     }
+    if constexpr (!advance_springs)
+        std::copy_n(geo.touch, len, out.touch);
     double worst = 0;
     for (std::ptrdiff_t q = 0; q < len; ++q)
         worst = std::max(worst, geo.xi[q]);
     return worst;
+}
+
+// Wall pair k at the current positions and velocities: the overlap, and when it is positive the
+// contact force, with the spring advanced by dt v_t (dt = 0: only read).
+struct WallContact {
+    double xi = 0;
+    ContactForce force;
+};
+WallContact wall_contact(const SimulationConfig& cfg, const Particles& p, const NeighbourList& nl,
+                         std::size_t k, double dt, Vec3& spring) noexcept {
+    const std::uint32_t i = nl.wall_sphere[k];
+    const WallGap gap = wall_gap(cfg.walls[nl.wall_index[k]], p.position[i]);
+    WallContact c;
+    c.xi = p.radius[i] - gap.distance;
+    if (c.xi > 0) {
+        const Vec3 v_rel = p.velocity[i] - p.radius[i] * cross(p.angular_velocity[i], gap.normal);
+        c.force = contact_force(cfg.contact, gap.normal, c.xi, v_rel, p.mass[i], dt, spring);
+    }
+    return c;
 }
 
 // Effective masses of the listed pairs, for hertzian tangential damping. A fixed sphere is an
@@ -401,9 +428,6 @@ void Simulation::compute_forces() {
     const ContactParams cp = cfg_.contact;
     const double dt = cfg_.dt;
     static_assert(sizeof(Vec3) == 3 * sizeof(double));
-    const Vec3* x = p_.position.data();
-    const Vec3* v = p_.velocity.data();
-    const Vec3* w = p_.angular_velocity.data();
     const double* rad = p_.radius.data();
     const double* mass = p_.mass.data();
     Vec3* f = p_.force.data();
@@ -421,10 +445,11 @@ void Simulation::compute_forces() {
         plan_scatter(ranges);
     if (hertzian && plan_.m_eff.size() != nl_.first.size())
         plan_.m_eff = pair_effective_masses(p_, nl_); // they change only with the list
-    const PairLoop L{&p_.position.data()->x, &p_.velocity.data()->x, &p_.angular_velocity.data()->x,
-                     p_.radius.data(),       plan_.m_eff.data(),     nl_.first.data(),
-                     nl_.second.data(),      nl_.shear_x.data(),     nl_.shear_y.data(),
-                     nl_.shear_z.data()};
+    const PairLoop<double> L{
+        &p_.position.data()->x, &p_.velocity.data()->x, &p_.angular_velocity.data()->x,
+        p_.radius.data(),       plan_.m_eff.data(),     nl_.first.data(),
+        nl_.second.data(),      nl_.shear_x.data(),     nl_.shear_y.data(),
+        nl_.shear_z.data()};
     double worst = 0;
 #pragma omp parallel for schedule(static, 1) reduction(max : worst) if (ranges > 1)
     for (int r = 0; r < ranges; ++r) {
@@ -466,18 +491,14 @@ void Simulation::compute_forces() {
     // 3. Walls (few contacts, near the boundary): in list order.
     for (std::size_t k = 0; k < nl_.wall_sphere.size(); ++k) {
         const std::uint32_t i = nl_.wall_sphere[k];
-        const WallGap gap = wall_gap(cfg_.walls[nl_.wall_index[k]], x[i]);
-        const double xi = rad[i] - gap.distance;
-        if (!(xi > 0)) {
+        const WallContact c = wall_contact(cfg_, p_, nl_, k, dt, nl_.wall_shear[k]);
+        if (!(c.xi > 0)) {
             nl_.wall_shear[k] = Vec3{};
             continue;
         }
-        worst = std::max(worst, xi / rad[i]);
-        const Vec3 v_rel = v[i] - rad[i] * cross(w[i], gap.normal);
-        const ContactForce c =
-            contact_force(cp, gap.normal, xi, v_rel, mass[i], dt, nl_.wall_shear[k]);
-        f[i] += c.force;
-        t[i] -= rad[i] * c.n_x_ft;
+        worst = std::max(worst, c.xi / rad[i]);
+        f[i] += c.force.force;
+        t[i] -= rad[i] * c.force.n_x_ft;
     }
 
     max_overlap_ = worst;
@@ -495,23 +516,22 @@ ContactForceList Simulation::evaluate_contact_forces() const {
     // velocities.
     const ContactParams cp = cfg_.contact;
     const bool hertzian = cp.tangential_damping == TangentialDamping::hertzian;
-    std::vector<double> m_eff;
-    if (hertzian)
-        m_eff =
-            plan_.m_eff.size() == nl_.first.size() ? plan_.m_eff : pair_effective_masses(p_, nl_);
-    // The loop's pointers are writable (the step stores springs through them); this evaluation
-    // instantiates the loop that only reads them.
-    auto* writable = const_cast<NeighbourList*>(&nl_);
-    const PairLoop L{&p_.position.data()->x,
-                     &p_.velocity.data()->x,
-                     &p_.angular_velocity.data()->x,
-                     p_.radius.data(),
-                     m_eff.data(),
-                     nl_.first.data(),
-                     nl_.second.data(),
-                     writable->shear_x.data(),
-                     writable->shear_y.data(),
-                     writable->shear_z.data()};
+    std::vector<double> own_m_eff; // when the step's are not at hand (released, or not made)
+    const double* m_eff = plan_.m_eff.data();
+    if (hertzian && plan_.m_eff.size() != nl_.first.size()) {
+        own_m_eff = pair_effective_masses(p_, nl_);
+        m_eff = own_m_eff.data();
+    }
+    const PairLoop<const double> L{&p_.position.data()->x,
+                                   &p_.velocity.data()->x,
+                                   &p_.angular_velocity.data()->x,
+                                   p_.radius.data(),
+                                   m_eff,
+                                   nl_.first.data(),
+                                   nl_.second.data(),
+                                   nl_.shear_x.data(),
+                                   nl_.shear_y.data(),
+                                   nl_.shear_z.data()};
     ContactForceList out;
     BlockResults res;
     const std::ptrdiff_t n_pairs = static_cast<std::ptrdiff_t>(nl_.first.size());
@@ -521,24 +541,16 @@ ContactForceList Simulation::evaluate_contact_forces() const {
             pair_block<true, false>(cp, 0.0, L, k0, k1, res);
         else
             pair_block<false, false>(cp, 0.0, L, k0, k1, res);
-        for (std::ptrdiff_t k = k0; k < k1; ++k) {
-            const std::uint32_t a = nl_.first[k], b = nl_.second[k];
-            const double sum_r = p_.radius[a] + p_.radius[b];
-            if (norm2(p_.position[a] - p_.position[b]) < sum_r * sum_r) // as the loop decides
-                out.pairs.push_back({a, b, {res.fx[k - k0], res.fy[k - k0], res.fz[k - k0]}});
-        }
+        for (std::ptrdiff_t q = 0; q < k1 - k0; ++q)
+            if (res.touch[q] != 0)
+                out.pairs.push_back(
+                    {nl_.first[k0 + q], nl_.second[k0 + q], {res.fx[q], res.fy[q], res.fz[q]}});
     }
     for (std::size_t k = 0; k < nl_.wall_sphere.size(); ++k) {
-        const std::uint32_t i = nl_.wall_sphere[k];
-        const WallGap gap = wall_gap(cfg_.walls[nl_.wall_index[k]], p_.position[i]);
-        const double xi = p_.radius[i] - gap.distance;
-        if (!(xi > 0))
-            continue;
-        const Vec3 v_rel =
-            p_.velocity[i] - p_.radius[i] * cross(p_.angular_velocity[i], gap.normal);
-        Vec3 spring = nl_.wall_shear[k];
-        const ContactForce c = contact_force(cp, gap.normal, xi, v_rel, p_.mass[i], 0.0, spring);
-        out.walls.push_back({i, nl_.wall_index[k], c.force});
+        Vec3 spring = nl_.wall_shear[k]; // a copy: read, not advanced
+        const WallContact c = wall_contact(cfg_, p_, nl_, k, 0.0, spring);
+        if (c.xi > 0)
+            out.walls.push_back({nl_.wall_sphere[k], nl_.wall_index[k], c.force.force});
     }
     return out;
 }

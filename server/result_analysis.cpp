@@ -111,8 +111,7 @@ AnalysisResults analyse(const proto::AnalysisSpec& spec, const PreparedJob& job,
     r.tangential_force.resize(m);
     r.from_dynamics.assign(m, 0);
     for (std::size_t c = 0; c < m; ++c) {
-        const double xi = r.contacts.overlap[c];
-        Vec3 f = (xi > 0 ? engine::hertz_normal_force(job.config.contact, xi, 0.0) : 0.0) *
+        Vec3 f = an::static_normal_force(job.config.contact, r.contacts.overlap[c]) *
                  r.contacts.normal[c];
         const Vec3* dynamic =
             r.contacts.is_wall(c)

@@ -118,8 +118,7 @@ ContactForces contact_forces(const ContactList& contacts, const ContactParams& p
     f.tangential.assign(m, Vec3{});
     f.force.resize(m);
     for (std::size_t c = 0; c < m; ++c) {
-        const double xi = contacts.overlap[c];
-        f.normal[c] = xi > 0 ? hertz_normal_force(params, xi, 0.0) : 0.0;
+        f.normal[c] = static_normal_force(params, contacts.overlap[c]);
         if (!tangential.empty())
             f.tangential[c] = tangential[c];
         f.force[c] = f.normal[c] * contacts.normal[c] + f.tangential[c];

@@ -49,6 +49,11 @@ struct ContactForces {
     std::vector<Vec3> force;      // f_n normal + tangential
 };
 
+// The static normal force of an overlap xi: k_n xi^{3/2}, 0 when xi <= 0 (see contact_forces).
+inline double static_normal_force(const ContactParams& params, double xi) noexcept {
+    return xi > 0 ? hertz_normal_force(params, xi, 0.0) : 0.0;
+}
+
 // Normal force of the engine's law at rest: the damping term -gamma_n xi^{1/2} v_n vanishes
 // when the spheres are at rest, so f_n = k_n xi^{3/2}. `tangential` holds the tangential force
 // on i of each contact (from the engine's history springs), or is empty for none. Throws
