@@ -204,7 +204,7 @@ def replicate_cell(tmp, cell, nx, ny):
     return path, len(allp), cell_box(nx, ny)
 
 
-def section_scaling(tmp, steps, warmup):
+def section_scaling(tmp, steps, warmup, cells=(1, 8, 16)):
     print("\n== scaling: demd, %d steps after %d warm-up" % (steps, warmup))
     cases = [("2k cylinder", DATA2, 2500, {"type": "cylinder", "axis": "z", "center": [0, 0],
                                           "radius": 6.0, "bottom": 0.0, "walls": False}, 4.0),
@@ -212,7 +212,7 @@ def section_scaling(tmp, steps, warmup):
     # Copies of one settled periodic cell (~4.5k spheres): the same motion per sphere whatever the
     # number of copies, so only N changes along this series (1 copy, 8x8 ~ 289k, 16x16 ~ 1.16M).
     cell = periodic_cell(tmp)
-    for nx in (1, 8, 16):
+    for nx in cells:
         path, n, box = replicate_cell(tmp, cell, nx, nx)
         cases.append(("periodic %dx%d cells" % (nx, nx), path, n, box, 2.0))
     print("| case | spheres | mobile | threads | s | ns per particle-step | ns per mobile "
@@ -294,6 +294,9 @@ def main():
     ap.add_argument("--reps", type=int, default=3)
     ap.add_argument("--skins", type=float, nargs="*", default=[0.1, 0.3])
     ap.add_argument("--scaling-steps", type=int, default=500)
+    ap.add_argument("--scaling-cells", type=int, nargs="*", default=[1, 8, 16],
+                    help="copies a side of the settled periodic cell (e.g. 1 2 3 4 6 8: where the "
+                         "spheres outgrow the caches)")
     ap.add_argument("--rest-threads", type=int, default=2)
     ap.add_argument("--keep", action="store_true", help="keep the work folder")
     a = ap.parse_args()
@@ -310,7 +313,7 @@ def main():
         if "throughput" in a.only:
             section_throughput(tmp, a.steps, a.warmup, a.reps, a.skins)
         if "scaling" in a.only:
-            section_scaling(tmp, a.scaling_steps, 100)
+            section_scaling(tmp, a.scaling_steps, 100, a.scaling_cells)
         if "rest" in a.only:
             section_rest(tmp, 0.1, a.rest_threads)
     finally:
