@@ -214,17 +214,30 @@ public:
         if (s_.x.size() != n || s_.y.size() != n || s_.z.size() != n)
             throw std::logic_error("neighbour list: springs and pairs differ in number");
     }
+    // The spring of pair (a, b) in a's frame: the last list's, negated when that list had the
+    // pair the other way round (the orientation follows the local order, which a reorder changes).
     Vec3 find(std::int64_t a, std::int64_t b) const noexcept {
-        const auto ia = static_cast<std::size_t>(a);
-        if (ia >= s_.run_begin.size())
-            return {};
-        for (std::uint32_t k = s_.run_begin[ia]; k < s_.run_end[ia]; ++k)
-            if (s_.other[k] == b)
-                return {s_.x[k], s_.y[k], s_.z[k]};
+        Vec3 spring;
+        if (find_oriented(a, b, spring))
+            return spring;
+        if (find_oriented(b, a, spring))
+            return -spring;
         return {};
     }
 
 private:
+    bool find_oriented(std::int64_t a, std::int64_t b, Vec3& spring) const noexcept {
+        const auto ia = static_cast<std::size_t>(a);
+        if (ia >= s_.run_begin.size())
+            return false;
+        for (std::uint32_t k = s_.run_begin[ia]; k < s_.run_end[ia]; ++k)
+            if (s_.other[k] == b) {
+                spring = {s_.x[k], s_.y[k], s_.z[k]};
+                return true;
+            }
+        return false;
+    }
+
     NeighbourList::History& s_;
 };
 
@@ -304,21 +317,23 @@ void rebuild_neighbours(Particles& p, const Domain& domain, const std::vector<Wa
         bin.y[s] = p.position[j].y;
         bin.z[s] = p.position[j].z;
         bin.radius[s] = p.radius[j];
-        bin.key[s] = p.fixed[o] ? std::numeric_limits<std::int64_t>::max() : p.id[o];
+        bin.key[s] = p.fixed[o] ? -1 : static_cast<std::int64_t>(o);
     }
 
     // Only mobile spheres search: a pair of two fixed spheres is never listed. A mobile-fixed
-    // pair is listed by its mobile sphere, a mobile-mobile pair by the one with the lower id (key
-    // above: a fixed partner's is the largest, a ghost's is its owner's, so a sphere never pairs
-    // with its own image), so `first` is always mobile and owned and each pair's orientation is
-    // the same at every build.
+    // pair is listed by its mobile sphere, a mobile-mobile pair by the one later in the local
+    // order (key above: a fixed partner's is below every index, a ghost's is its owner's index, so
+    // a sphere never pairs with its own image), so `first` is always mobile and owned, and the
+    // second sphere of a mobile pair was read just before, by the force loop's pass over the
+    // first spheres (at 300k spheres this made the step 30 % faster than orienting by global id,
+    // whose partners lay ahead, anywhere in memory). The orientation changes only at a reorder.
     // Appends sphere i's partners to `out` without a branch per candidate (the accept test is
     // taken for about one candidate in eight, which no predictor guesses): every candidate is
     // written, and the write position advances only for a partner.
     auto add_partners = [&](std::size_t i, ThreadPairs& out) {
         const Vec3 xi = p.position[i];
         const double reach = p.radius[i] + skin;
-        const std::int64_t id_i = p.id[i];
+        const auto key_i = static_cast<std::int64_t>(i);
         const double* __restrict bx = bin.x.data();
         const double* __restrict by = bin.y.data();
         const double* __restrict bz = bin.z.data();
@@ -356,7 +371,7 @@ void rebuild_neighbours(Particles& p, const Domain& domain, const std::vector<Wa
             for (std::uint32_t s = row_begin[r]; s < row_end[r]; ++s) {
                 const double dx = xi.x - bx[s], dy = xi.y - by[s], dz = xi.z - bz[s];
                 const double cut = reach + br[s];
-                const bool partner = (bk[s] > id_i) & (dx * dx + dy * dy + dz * dz < cut * cut);
+                const bool partner = (bk[s] < key_i) & (dx * dx + dy * dy + dz * dz < cut * cut);
                 first[used] = self;
                 second[used] = items[s];
                 used += partner;

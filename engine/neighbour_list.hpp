@@ -2,8 +2,11 @@
 // cell list, with the tangential spring history stored beside each pair and carried across
 // rebuilds (matched by the pair's global ids), and the sphere-wall pairs with their history.
 //
-// Each physical pair appears once; `first` is an owned mobile sphere (the one with the lower
-// global id when both are mobile), `second` may be fixed or a ghost (periodic image). Pairs of
+// Each physical pair appears once; `first` is an owned mobile sphere (when both are mobile, the
+// one later in the local order, by the owner's index for a ghost), `second` may be fixed or a
+// ghost (periodic image). So the force loop, which runs over `first` in order, finds the data of
+// a mobile `second` among the spheres it has just passed, still in cache. A reorder turns pairs
+// round; their springs are carried over with the sign turned. Pairs of
 // two fixed spheres are left out: they exert no force that matters (neither moves). The force loop
 // adds one result per pair to both spheres, and every sphere sums its pairs in pair order, so the
 // forces are bit-identical for any thread count and Newton's third law holds exactly. Pairs are

@@ -53,7 +53,8 @@ std::set<std::pair<std::int64_t, std::int64_t>> listed_pairs(const Particles& p,
         EXPECT_LT(nl.first[k], p.n_owned) << "first must be owned";
         EXPECT_FALSE(p.fixed[nl.first[k]]) << "first must be mobile";
         if (!p.fixed[nl.second[k]]) {
-            EXPECT_LT(a, b) << "mobile pairs are oriented by global id";
+            EXPECT_LT(p.owner_of(nl.second[k]), nl.first[k])
+                << "a mobile pair is listed by the sphere later in the local order";
         }
         EXPECT_TRUE(out.insert({std::min(a, b), std::max(a, b)}).second)
             << "pair listed twice: " << a << " " << b;
@@ -131,15 +132,26 @@ TEST(NeighbourList, SpringsFollowTheirPairsThroughReordering) {
     const std::vector<std::int64_t> ids_before = p.id;
     rebuild_neighbours(p, Domain{}, {}, s, nl);
     EXPECT_NE(ids_before, p.id) << "the rebuild was meant to reorder";
-    std::size_t matched = 0;
+    // The orientation follows the local order, so the reorder turned some pairs round: their
+    // springs, in the first sphere's frame, change sign.
+    std::size_t matched = 0, turned = 0;
     for (std::size_t k = 0; k < nl.first.size(); ++k) {
-        auto it = expected.find({p.id[nl.first[k]], p.id[nl.second[k]]});
+        const std::int64_t a = p.id[nl.first[k]], b = p.id[nl.second[k]];
+        auto it = expected.find({a, b});
+        double sign = 1;
+        if (it == expected.end()) {
+            it = expected.find({b, a});
+            sign = -1;
+            ++turned;
+        }
         ASSERT_NE(it, expected.end());
-        EXPECT_EQ(nl.spring(k).x, it->second.x);
-        EXPECT_EQ(nl.spring(k).z, it->second.z);
+        EXPECT_EQ(nl.spring(k).x, sign * it->second.x);
+        EXPECT_EQ(nl.spring(k).y, sign * it->second.y);
+        EXPECT_EQ(nl.spring(k).z, sign * it->second.z);
         ++matched;
     }
     EXPECT_EQ(matched, expected.size());
+    EXPECT_GT(turned, matched / 4) << "a reorder from random order turns about half the pairs";
 }
 
 TEST(NeighbourList, RebuildWhenASphereMovedHalfTheSkin) {
