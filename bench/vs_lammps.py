@@ -204,8 +204,9 @@ def replicate_cell(tmp, cell, nx, ny):
     return path, len(allp), cell_box(nx, ny)
 
 
-def section_scaling(tmp, steps, warmup, cells=(1, 8, 16)):
-    print("\n== scaling: demd, %d steps after %d warm-up" % (steps, warmup))
+def section_scaling(tmp, steps, warmup, cells=(1, 8, 16), rounds=1):
+    print("\n== scaling: demd, %d steps after %d warm-up, best of %d round(s)"
+          % (steps, warmup, rounds))
     cases = [("2k cylinder", DATA2, 2500, {"type": "cylinder", "axis": "z", "center": [0, 0],
                                           "radius": 6.0, "bottom": 0.0, "walls": False}, 4.0),
              ("36k cylinder", DATA36, 36461, None, 4.0)]
@@ -215,21 +216,33 @@ def section_scaling(tmp, steps, warmup, cells=(1, 8, 16)):
     for nx in cells:
         path, n, box = replicate_cell(tmp, cell, nx, nx)
         cases.append(("periodic %dx%d cells" % (nx, nx), path, n, box, 2.0))
+    # Each round runs every case once, so that a slow spell of the machine hits one round of
+    # every case rather than all rounds of one; the table takes each case's fastest round (the
+    # cost of the work itself; the spells only add).
+    best = {}
+    for rnd in range(rounds):
+        for name, path, n, box, shell in cases:
+            for threads in (1, 2):
+                s, summary, rss, _ = run_demd(os.path.join(tmp, "scale-%d-%d" % (n, threads)),
+                                              demd_spec(path, warmup + steps, threads, 0.1,
+                                                        container=box, fixed=shell,
+                                                        sample_every=warmup), warmup)
+                print("  round %d: %s, %d thread(s): %.2f s" % (rnd + 1, name, threads, s),
+                      flush=True)
+                key = (name, threads)
+                peak = max(rss, best[key][2]) if key in best else rss  # the largest of the rounds
+                fastest = min(s, best[key][0]) if key in best else s
+                best[key] = (fastest, summary["mobile"], peak)
     print("| case | spheres | mobile | threads | s | ns per particle-step | ns per mobile "
           "particle-step | memory per sphere (B) | 2-thread efficiency |")
     print("|---|---|---|---|---|---|---|---|---|")
     for name, path, n, box, shell in cases:
-        times = {}
         for threads in (1, 2):
-            s, summary, rss, _ = run_demd(os.path.join(tmp, "scale-%d-%d" % (n, threads)),
-                                          demd_spec(path, warmup + steps, threads, 0.1,
-                                                    container=box, fixed=shell,
-                                                    sample_every=warmup), warmup)
-            times[threads] = s
-            eff = "" if threads == 1 else "%.0f %%" % (100 * times[1] / (2 * s))
+            s, mobile, rss = best[(name, threads)]
+            eff = "" if threads == 1 else "%.0f %%" % (100 * best[(name, 1)][0] / (2 * s))
             print("| %s | %d | %d | %d | %.2f | %.1f | %.1f | %.0f | %s |" % (
-                name, n, summary["mobile"], threads, s, 1e9 * s / (steps * n),
-                1e9 * s / (steps * summary["mobile"]), rss * 1024 / n, eff), flush=True)
+                name, n, mobile, threads, s, 1e9 * s / (steps * n), 1e9 * s / (steps * mobile),
+                rss * 1024 / n, eff), flush=True)
 
 
 def section_rest(tmp, skin, threads):
@@ -297,6 +310,8 @@ def main():
     ap.add_argument("--scaling-cells", type=int, nargs="*", default=[1, 8, 16],
                     help="copies a side of the settled periodic cell (e.g. 1 2 3 4 6 8: where the "
                          "spheres outgrow the caches)")
+    ap.add_argument("--scaling-rounds", type=int, default=2,
+                    help="runs of each scaling case, interleaved; the table takes the fastest")
     ap.add_argument("--rest-threads", type=int, default=2)
     ap.add_argument("--keep", action="store_true", help="keep the work folder")
     a = ap.parse_args()
@@ -313,7 +328,7 @@ def main():
         if "throughput" in a.only:
             section_throughput(tmp, a.steps, a.warmup, a.reps, a.skins)
         if "scaling" in a.only:
-            section_scaling(tmp, a.scaling_steps, 100, a.scaling_cells)
+            section_scaling(tmp, a.scaling_steps, 100, a.scaling_cells, a.scaling_rounds)
         if "rest" in a.only:
             section_rest(tmp, 0.1, a.rest_threads)
     finally:
