@@ -1,5 +1,6 @@
 #include "engine/simulation.hpp"
 
+#include "engine/pair_geometry.hpp"
 #include "engine/parallel.hpp"
 #include "engine/state_io.hpp"
 
@@ -143,8 +144,6 @@ struct PairLoop {
     Spring *sx, *sy, *sz;
 };
 
-constexpr std::ptrdiff_t pair_block_size = 512;
-
 // The results of a block of pairs, in L1 until they are added to the spheres: the force on the
 // first sphere, and n x F_t (the torque on a sphere of radius R is -R times it). Not kept per pair
 // beyond the block: that would be 48 bytes a pair written and read again every step.
@@ -165,64 +164,16 @@ double pair_block(const ContactParams& params, double dt,
     using Spring = std::conditional_t<advance_springs, double, const double>;
     // Local copies: the loop must not reload them through L (its stores could alias L).
     const ContactParams cp = params;
-    const double* __restrict x = L.x;
-    const double* __restrict v = L.v;
-    const double* __restrict w = L.w;
-    const double* __restrict rad = L.rad;
-    const double* __restrict m_eff = L.m_eff;
-    const std::uint32_t* __restrict first = L.first;
-    const std::uint32_t* __restrict second = L.second;
     Spring* __restrict sx = L.sx;
     Spring* __restrict sy = L.sy;
     Spring* __restrict sz = L.sz;
     // Two vector loops over the block: the geometry and relative velocities, which gather sphere
     // data, into block arrays (in L1); then the contact law on those, with contiguous loads only.
     // Split, each loop keeps its values in registers (one loop would spill).
-    struct alignas(64) Geometry {
-        double nx[pair_block_size], ny[pair_block_size], nz[pair_block_size];
-        double xi[pair_block_size], touch[pair_block_size], m_eff[pair_block_size];
-        double vx[pair_block_size], vy[pair_block_size], vz[pair_block_size];
-    } geo;
+    PairGeometry geo;
     const std::ptrdiff_t len = k1 - k0;
-    {
-        double* __restrict gnx = geo.nx;
-        double* __restrict gny = geo.ny;
-        double* __restrict gnz = geo.nz;
-        double* __restrict gxi = geo.xi;
-        double* __restrict gtouch = geo.touch;
-        double* __restrict gm = geo.m_eff;
-        double* __restrict gvx = geo.vx;
-        double* __restrict gvy = geo.vy;
-        double* __restrict gvz = geo.vz;
-#pragma GCC ivdep
-        for (std::ptrdiff_t q = 0; q < len; ++q) {
-            const std::ptrdiff_t k = k0 + q;
-            const int a = static_cast<int>(first[k]), b = static_cast<int>(second[k]);
-            const int i = 3 * a, j = 3 * b;
-            const Vec3 d{x[i] - x[j], x[i + 1] - x[j + 1], x[i + 2] - x[j + 2]};
-            const double r2 = norm2(d);
-            const double ri = rad[a], rj = rad[b];
-            const double sum_r = ri + rj;
-            const bool touching = r2 < sum_r * sum_r;
-            const double r = std::sqrt(r2);
-            const Vec3 n = (1.0 / r) * d;
-            gxi[q] = touching ? sum_r - r : 0.0;
-            gtouch[q] = touching ? 1.0 : 0.0;
-            if constexpr (hertzian)
-                gm[q] = m_eff[k];
-            else
-                gm[q] = 0;
-            const Vec3 wi{w[i], w[i + 1], w[i + 2]}, wj{w[j], w[j + 1], w[j + 2]};
-            const Vec3 v_rel = Vec3{v[i] - v[j], v[i + 1] - v[j + 1], v[i + 2] - v[j + 2]} -
-                               cross(ri * wi + rj * wj, n);
-            gnx[q] = n.x;
-            gny[q] = n.y;
-            gnz[q] = n.z;
-            gvx[q] = v_rel.x;
-            gvy[q] = v_rel.y;
-            gvz[q] = v_rel.z;
-        }
-    }
+    pair_geometry<hertzian>({L.x, L.v, L.w, L.rad, L.m_eff, L.first, L.second}, k0, len, geo);
+
     {
         const double* __restrict gnx = geo.nx;
         const double* __restrict gny = geo.ny;
