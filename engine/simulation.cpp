@@ -313,18 +313,31 @@ void Simulation::plan_scatter(int ranges) {
         }
     }
     // Each range also sets gravity on its spheres (those of no pair: range 0), so that a sphere's
-    // force lives in the cache of the thread that sums it.
+    // force lives in the cache of the thread that sums it. A fixed sphere of no pair (most of a
+    // thick fixed shell) has its weight for a force until the list changes: set once, here, and
+    // left out of the step.
+    std::vector<std::uint8_t> paired(p_.n_owned, 0);
+    for (const std::uint32_t b : nl_.second)
+        paired[p_.owner_of(b)] = 1;
+    const auto every_step = [&](std::size_t i) { return !p_.fixed[i] || paired[i]; };
     plan.sphere_start.assign(static_cast<std::size_t>(ranges) + 1, 0);
-    for (std::uint16_t& r : plan.first_range) {
+    for (std::size_t i = 0; i < p_.n_owned; ++i) {
+        std::uint16_t& r = plan.first_range[i];
         if (r == none)
             r = 0;
-        ++plan.sphere_start[r + 1u];
+        if (every_step(i)) {
+            ++plan.sphere_start[r + 1u];
+        } else {
+            p_.force[i] = p_.mass[i] * cfg_.gravity;
+            p_.torque[i] = Vec3{};
+        }
     }
     std::partial_sum(plan.sphere_start.begin(), plan.sphere_start.end(), plan.sphere_start.begin());
-    plan.spheres.resize(p_.n_owned);
+    plan.spheres.resize(plan.sphere_start.back());
     std::vector<std::uint32_t> fill(plan.sphere_start.begin(), plan.sphere_start.end() - 1);
     for (std::size_t i = 0; i < p_.n_owned; ++i)
-        plan.spheres[fill[plan.first_range[i]]++] = static_cast<std::uint32_t>(i);
+        if (every_step(i))
+            plan.spheres[fill[plan.first_range[i]]++] = static_cast<std::uint32_t>(i);
     // Where the ranges' first spheres start: the split of kick and drift.
     plan.sphere_split.assign(n_ranges + 1, mobile_end_);
     plan.sphere_split[0] = 0;
