@@ -145,6 +145,10 @@ inline void pair_geometry(const PairGeometryInputs& in, std::ptrdiff_t k0, std::
     const __m512d one = _mm512_set1_pd(1.0), zero = _mm512_setzero_pd();
     for (std::ptrdiff_t q = 0; q < vector_end; q += 8) {
         const std::ptrdiff_t k = k0 + q;
+        // The pairs' indices twice from memory (L1): as eight ints for the rows' loads and as a
+        // vector for the radii's gathers. Storing the vector and reading the ints back instead
+        // was 6-7 % slower for the whole step (36k, 1 thread): the narrow reads of a wide store
+        // stall.
         int ia[8], ib[8];
         for (int l = 0; l < 8; ++l) {
             ia[l] = static_cast<int>(in.first[k + l]);

@@ -292,51 +292,46 @@ void Simulation::plan_scatter(int ranges) {
     }
     plan.range_start[n_ranges] = static_cast<std::uint32_t>(n_pairs);
     constexpr std::uint16_t none = std::numeric_limits<std::uint16_t>::max();
-    plan.first_range.assign(p_.n_owned, ranges == 1 ? 0 : none);
-    if (ranges > 1) {
-        // Each range marks the spheres it touches; a sphere keeps the lowest mark.
-#pragma omp parallel for schedule(static, 1)
-        for (int r = 0; r < ranges; ++r) {
-            const auto mine = static_cast<std::uint16_t>(r);
-            const auto mark = [&](std::size_t i) {
-                std::atomic_ref<std::uint16_t> slot(plan.first_range[i]);
-                std::uint16_t seen = slot.load(std::memory_order_relaxed);
-                while (mine < seen &&
-                       !slot.compare_exchange_weak(seen, mine, std::memory_order_relaxed)) {
-                }
-            };
-            for (std::uint32_t k = plan.range_start[static_cast<std::size_t>(r)];
-                 k < plan.range_start[static_cast<std::size_t>(r) + 1]; ++k) {
-                mark(nl_.first[k]);
-                mark(p_.owner_of(nl_.second[k]));
+    plan.first_range.assign(p_.n_owned, none);
+    // Each range marks the spheres it touches; a sphere keeps the lowest mark (with one range
+    // too: the marks also tell which spheres no pair touches).
+#pragma omp parallel for schedule(static, 1) if (ranges > 1)
+    for (int r = 0; r < ranges; ++r) {
+        const auto mine = static_cast<std::uint16_t>(r);
+        const auto mark = [&](std::size_t i) {
+            std::atomic_ref<std::uint16_t> slot(plan.first_range[i]);
+            std::uint16_t seen = slot.load(std::memory_order_relaxed);
+            while (mine < seen &&
+                   !slot.compare_exchange_weak(seen, mine, std::memory_order_relaxed)) {
             }
+        };
+        for (std::uint32_t k = plan.range_start[static_cast<std::size_t>(r)];
+             k < plan.range_start[static_cast<std::size_t>(r) + 1]; ++k) {
+            mark(nl_.first[k]);
+            mark(p_.owner_of(nl_.second[k]));
         }
     }
-    // Each range also sets gravity on its spheres (those of no pair: range 0), so that a sphere's
-    // force lives in the cache of the thread that sums it. A fixed sphere of no pair (most of a
-    // thick fixed shell) has its weight for a force until the list changes: set once, here, and
-    // left out of the step.
-    std::vector<std::uint8_t> paired(p_.n_owned, 0);
-    for (const std::uint32_t b : nl_.second)
-        paired[p_.owner_of(b)] = 1;
-    const auto every_step = [&](std::size_t i) { return !p_.fixed[i] || paired[i]; };
+    // Each range also sets gravity on its spheres (a mobile sphere of no pair: range 0), so that a
+    // sphere's force lives in the cache of the thread that sums it. A fixed sphere of no pair
+    // (most of a thick fixed shell) keeps no range: its force is its weight until the list
+    // changes, set once, here, and left out of the step.
     plan.sphere_start.assign(static_cast<std::size_t>(ranges) + 1, 0);
     for (std::size_t i = 0; i < p_.n_owned; ++i) {
         std::uint16_t& r = plan.first_range[i];
-        if (r == none)
-            r = 0;
-        if (every_step(i)) {
-            ++plan.sphere_start[r + 1u];
-        } else {
+        if (r == none && p_.fixed[i]) {
             p_.force[i] = p_.mass[i] * cfg_.gravity;
             p_.torque[i] = Vec3{};
+            continue;
         }
+        if (r == none)
+            r = 0;
+        ++plan.sphere_start[r + 1u];
     }
     std::partial_sum(plan.sphere_start.begin(), plan.sphere_start.end(), plan.sphere_start.begin());
     plan.spheres.resize(plan.sphere_start.back());
     std::vector<std::uint32_t> fill(plan.sphere_start.begin(), plan.sphere_start.end() - 1);
     for (std::size_t i = 0; i < p_.n_owned; ++i)
-        if (every_step(i))
+        if (plan.first_range[i] != none)
             plan.spheres[fill[plan.first_range[i]]++] = static_cast<std::uint32_t>(i);
     // Where the ranges' first spheres start: the split of kick and drift.
     plan.sphere_split.assign(n_ranges + 1, mobile_end_);

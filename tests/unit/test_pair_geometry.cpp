@@ -32,10 +32,10 @@ Spheres random_pairs(std::size_t n_spheres, std::size_t n_pairs, unsigned seed) 
         s.rad.push_back(r(rng));
     for (std::size_t k = 0; k < n_pairs; ++k) {
         std::uint32_t a = pick(rng), b = pick(rng);
-        if (a == b)
-            b = (a + 1) % static_cast<std::uint32_t>(n_spheres);
         if (k % 17 == 0)
             a = static_cast<std::uint32_t>(n_spheres - 1); // the last sphere: no read past it
+        if (a == b)                                        // a pair is two spheres
+            b = (a + 1) % static_cast<std::uint32_t>(n_spheres);
         s.first.push_back(a);
         s.second.push_back(b);
         s.m_eff.push_back(m(rng));
