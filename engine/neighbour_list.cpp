@@ -1,5 +1,6 @@
 #include "engine/neighbour_list.hpp"
 
+#include "engine/candidate_scan.hpp"
 #include "engine/parallel.hpp"
 
 #include <omp.h>
@@ -317,7 +318,7 @@ void rebuild_neighbours(Particles& p, const Domain& domain, const std::vector<Wa
         bin.y[s] = p.position[j].y;
         bin.z[s] = p.position[j].z;
         bin.radius[s] = p.radius[j];
-        bin.key[s] = p.fixed[o] ? -1 : static_cast<std::int64_t>(o);
+        bin.key[s] = p.fixed[o] ? -1 : static_cast<std::int32_t>(o);
     }
 
     // Only mobile spheres search: a pair of two fixed spheres is never listed. A mobile-fixed
@@ -327,19 +328,12 @@ void rebuild_neighbours(Particles& p, const Domain& domain, const std::vector<Wa
     // second sphere of a mobile pair was read just before, by the force loop's pass over the
     // first spheres (at 300k spheres this made the step 30 % faster than orienting by global id,
     // whose partners lay ahead, anywhere in memory). The orientation changes only at a reorder.
-    // Appends sphere i's partners to `out` without a branch per candidate (the accept test is
-    // taken for about one candidate in eight, which no predictor guesses): every candidate is
-    // written, and the write position advances only for a partner.
+    // Appends sphere i's partners to `out`, row by row of its 27 cells (engine/candidate_scan.hpp).
+    const CandidateRows rows_of{bin.x.data(),      bin.y.data(),   bin.z.data(),
+                                bin.radius.data(), bin.key.data(), grid.items.data()};
     auto add_partners = [&](std::size_t i, ThreadPairs& out) {
         const Vec3 xi = p.position[i];
         const double reach = p.radius[i] + skin;
-        const auto key_i = static_cast<std::int64_t>(i);
-        const double* __restrict bx = bin.x.data();
-        const double* __restrict by = bin.y.data();
-        const double* __restrict bz = bin.z.data();
-        const double* __restrict br = bin.radius.data();
-        const std::int64_t* __restrict bk = bin.key.data();
-        const std::uint32_t* __restrict items = grid.items.data();
         const int cx = grid.coord(xi.x, 0), cy = grid.coord(xi.y, 1), cz = grid.coord(xi.z, 2);
         const int x0 = std::max(cx - 1, 0), x1 = std::min(cx + 1, grid.dims[0] - 1);
         const int y0 = std::max(cy - 1, 0), y1 = std::min(cy + 1, grid.dims[1] - 1);
@@ -358,24 +352,21 @@ void rebuild_neighbours(Particles& p, const Domain& domain, const std::vector<Wa
                 row_end[rows] = grid.start[row + static_cast<std::size_t>(x1) + 1];
                 candidates += row_end[rows] - row_begin[rows];
             }
-        if (out.used + candidates > out.second.size()) {
-            const std::size_t size = std::max(2 * out.second.size(), out.used + candidates);
+        const std::size_t room = out.used + candidates + candidate_scan_slack;
+        if (room > out.second.size()) {
+            const std::size_t size = std::max(2 * out.second.size(), room);
             out.first.resize(size);
             out.second.resize(size);
         }
-        std::uint32_t* __restrict first = out.first.data();
-        std::uint32_t* __restrict second = out.second.data();
-        std::size_t used = out.used;
-        const auto self = static_cast<std::uint32_t>(i);
+        const std::size_t start = out.used;
+        std::size_t used = start;
+        const auto key_i = static_cast<std::int32_t>(i);
         for (int r = 0; r < rows; ++r)
-            for (std::uint32_t s = row_begin[r]; s < row_end[r]; ++s) {
-                const double dx = xi.x - bx[s], dy = xi.y - by[s], dz = xi.z - bz[s];
-                const double cut = reach + br[s];
-                const bool partner = (bk[s] < key_i) & (dx * dx + dy * dy + dz * dz < cut * cut);
-                first[used] = self;
-                second[used] = items[s];
-                used += partner;
-            }
+            used = scan_candidates(rows_of, row_begin[r], row_end[r], xi.x, xi.y, xi.z, reach,
+                                   key_i, out.second.data(), used);
+        std::fill(out.first.begin() + static_cast<std::ptrdiff_t>(start),
+                  out.first.begin() + static_cast<std::ptrdiff_t>(used),
+                  static_cast<std::uint32_t>(i));
         out.used = used;
     };
     // One pass; each thread fills its own buffer for a contiguous range of spheres (up to the

@@ -64,7 +64,7 @@ struct NeighbourList {
     std::vector<ThreadPairs> scratch;
     struct Binned {
         std::vector<double> x, y, z, radius;
-        std::vector<std::int64_t> key;
+        std::vector<std::int32_t> key; // the pair rule's (see rebuild_neighbours)
     } binned;
     struct History {                                   // the last list's springs, during a build
         std::vector<std::uint32_t> run_begin, run_end; // by global id of the first sphere

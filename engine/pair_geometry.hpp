@@ -9,21 +9,12 @@
 // 20 gathers per 8 pairs); the loads and shuffles take about half their time.
 #pragma once
 
+#include "engine/avx512.hpp"
 #include "engine/vec3.hpp"
 
 #include <cmath>
 #include <cstddef>
 #include <cstdint>
-
-#if defined(__AVX512F__) && defined(__AVX512VL__)
-// GCC 12 warns that the intrinsics' own "undefined" pass-through registers may be used
-// uninitialised (GCC bug 105593, fixed in 13); the state at the header's lines decides.
-#pragma GCC diagnostic push
-#pragma GCC diagnostic ignored "-Wmaybe-uninitialized"
-#include <immintrin.h>
-#pragma GCC diagnostic pop
-#define DEM_PAIR_GEOMETRY_AVX512 1
-#endif
 
 namespace dem::engine {
 
@@ -101,7 +92,7 @@ inline void pair_geometry_portable(const PairGeometryInputs& in, std::ptrdiff_t 
     }
 }
 
-#ifdef DEM_PAIR_GEOMETRY_AVX512
+#ifdef DEM_AVX512
 namespace detail {
 
 // Eight rows {a, b, c, 0, ...} (one sphere's vector each, in the low lanes) into three

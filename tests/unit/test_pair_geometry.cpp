@@ -63,7 +63,7 @@ void expect_same_bits(const Spheres& s, std::ptrdiff_t k0, std::ptrdiff_t len) {
 } // namespace
 
 TEST(PairGeometry, VectorPathHasThePortableBits) {
-#ifndef DEM_PAIR_GEOMETRY_AVX512
+#ifndef DEM_AVX512
     GTEST_SKIP() << "built without AVX-512: only the portable loop exists";
 #endif
     const Spheres s = random_pairs(200, 4 * pair_block_size, 7);
