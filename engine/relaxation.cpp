@@ -1,5 +1,6 @@
 #include "engine/relaxation.hpp"
 
+#include <algorithm>
 #include <chrono>
 
 namespace dem::engine {
@@ -101,7 +102,16 @@ RelaxationResult relax(Simulation& sim, const RunControls& controls,
         if ((sim.step_count() & 15) == 0 && elapsed() > controls.max_wall_seconds)
             return finish(StopReason::max_wall_seconds, "wall-clock cap reached");
 
-        sim.step();
+        // The steps up to the next one this loop must see (a check, a sample, the wall clock's
+        // test, the cap) in one call, which saves a pass over the spheres a step. The flags above
+        // are read at least every 16 steps.
+        const std::int64_t now = sim.step_count();
+        const auto next_multiple = [now](std::int64_t every) { return (now / every + 1) * every; };
+        std::int64_t until = std::min(controls.max_steps, next_multiple(16));
+        until = std::min(until, next_multiple(controls.sample_every));
+        if (stopping)
+            until = std::min(until, next_multiple(check_every));
+        sim.run_steps(until - now);
         const std::int64_t step = sim.step_count();
         const bool check = stopping && step % check_every == 0;
         const bool sampled = step % controls.sample_every == 0;

@@ -51,8 +51,9 @@ struct Sample {
 
 struct RelaxationCallbacks {
     std::function<void(const Sample&)> on_sample; // every sample_every steps and at the end
-    // At the end of every step, once its checks and samples are done: a consistent point for a
-    // checkpoint. `held`: consecutive checks that met the stop rule so far.
+    // After the steps of each pass of the loop (at most 16 steps apart, and at every check and
+    // sample step), once its checks and samples are done: a consistent point for a checkpoint.
+    // `held`: consecutive checks that met the stop rule so far.
     std::function<void(const Simulation&, double wall_seconds, std::int64_t held)> on_step;
 };
 

@@ -61,10 +61,11 @@ int Simulation::for_mobile_parts(Part&& part) {
     return any;
 }
 
-template <bool with_drift>
+template <int kicks, bool with_drift>
 bool Simulation::integrate(double half_dt) {
-    // A half kick of every mobile sphere, with the drift after it in the same pass when asked
-    // (each sphere's own arithmetic, as two passes would do it); the drift also checks whether a
+    // `kicks` half kicks of every mobile sphere (two: the last of one step and the first of the
+    // next, with the same forces), with the drift after them in the same pass when asked (each
+    // sphere's own arithmetic, as separate passes would do it); the drift also checks whether a
     // sphere moved more than half the skin since the last build.
     const double dt = cfg_.dt;
     const double skin = nl_.skin;
@@ -79,8 +80,10 @@ bool Simulation::integrate(double half_dt) {
     const std::uint8_t* fixed = p_.fixed.data();
     const bool mobile_first = mobile_first_;
     const auto advance = [&](std::size_t i) {
-        v[i] += (half_dt * inv_m[i]) * f[i];
-        w[i] += (half_dt * inv_i[i]) * t[i];
+        for (int k = 0; k < kicks; ++k) {
+            v[i] += (half_dt * inv_m[i]) * f[i];
+            w[i] += (half_dt * inv_i[i]) * t[i];
+        }
         if constexpr (with_drift) {
             x[i] += dt * v[i];
             return moved_beyond_half_skin(x[i], x0[i], skin);
@@ -102,30 +105,45 @@ bool Simulation::integrate(double half_dt) {
 }
 
 void Simulation::kick(double half_dt) {
-    integrate<false>(half_dt);
+    integrate<1, false>(half_dt);
 }
 
+template <int kicks>
 bool Simulation::kick_and_drift(double half_dt) {
     if (nl_.position_at_build.size() != p_.n_owned) { // before a first build
-        kick(half_dt);
+        for (int k = 0; k < kicks; ++k)
+            kick(half_dt);
         return true;
     }
-    return integrate<true>(half_dt);
+    return integrate<kicks, true>(half_dt);
 }
 
 void Simulation::step() {
-    const bool moved = kick_and_drift(0.5 * cfg_.dt);
-    if (force_rebuild_ || moved) {
-        rebuild_neighbours(p_, cfg_.domain, cfg_.walls, cfg_.neighbour, nl_);
-        find_mobile_end();
-        force_rebuild_ = false;
-    } else {
-        update_ghosts(p_);
+    run_steps(1);
+}
+
+void Simulation::run_steps(std::int64_t n) {
+    // Velocity Verlet. A step ends with a half kick by its forces and the next begins with one by
+    // the same forces: between two steps of this call both are made in the pass that drifts (one
+    // pass over the spheres instead of two, the same bits).
+    const double half_dt = 0.5 * cfg_.dt;
+    for (std::int64_t s = 0; s < n; ++s) {
+        const bool moved = s == 0 ? kick_and_drift<1>(half_dt) : kick_and_drift<2>(half_dt);
+        if (force_rebuild_ || moved) {
+            rebuild_neighbours(p_, cfg_.domain, cfg_.walls, cfg_.neighbour, nl_);
+            find_mobile_end();
+            force_rebuild_ = false;
+        } else {
+            update_ghosts(p_);
+        }
+        compute_forces();
+        ++step_;
+        time_ = static_cast<double>(step_) * cfg_.dt;
+        if (!blow_up_.empty()) // the caller stops at a blow-up: no step past it
+            break;
     }
-    compute_forces();
-    kick(0.5 * cfg_.dt);
-    ++step_;
-    time_ = static_cast<double>(step_) * cfg_.dt;
+    if (n > 0)
+        kick(half_dt);
 }
 
 namespace {

@@ -78,6 +78,9 @@ public:
     Simulation(Particles particles, SimulationConfig config);
 
     void step();
+    // n steps, as n calls of step() would make them (the same bits), with fewer passes over the
+    // spheres; stops early after a step that blew up (see blow_up()).
+    void run_steps(std::int64_t n);
     // Forces and torques at the current positions and velocities; advances the springs by one
     // dt (part of the step; public for tests).
     void compute_forces();
@@ -123,12 +126,14 @@ public:
 private:
     void kick(double half_dt);
     void find_mobile_end();
-    template <bool with_drift>
+    template <int kicks, bool with_drift>
     bool integrate(double half_dt);
     template <class Part>
     int for_mobile_parts(Part&& part);
     void plan_scatter(int ranges);
-    bool kick_and_drift(double half_dt); // true when the neighbour list must be rebuilt
+    // `kicks` half kicks, then the drift; true when the neighbour list must be rebuilt.
+    template <int kicks>
+    bool kick_and_drift(double half_dt);
 
     Particles p_;
     SimulationConfig cfg_;

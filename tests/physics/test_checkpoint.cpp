@@ -91,6 +91,49 @@ TEST(Checkpoint, EngineStateRestoresBitForBit) {
     EXPECT_GT(a.neighbours().builds, 10) << "the test must cross rebuilds";
 }
 
+TEST(Checkpoint, RunStepsHasTheBitsOfSingleSteps) {
+    // run_steps makes a step's last half kick and the next one's first in one pass: the state
+    // must be that of the same number of single steps, velocities and spins included.
+    proto::JobSpec spec = example_spec();
+    server::PreparedJob job = server::prepare_job(spec, example_dir, {}, 0);
+    engine::Simulation a(job.particles, job.config), b(job.particles, job.config);
+    for (int s = 0; s < 700; ++s)
+        a.step();
+    b.run_steps(1);
+    b.run_steps(0);
+    b.run_steps(699);
+    EXPECT_EQ(b.step_count(), 700);
+    EXPECT_EQ(a.time(), b.time());
+    const auto& pa = a.particles();
+    const auto& pb = b.particles();
+    for (std::size_t i = 0; i < pa.n_owned; ++i) {
+        ASSERT_EQ(pa.id[i], pb.id[i]);
+        for (int k = 0; k < 3; ++k) {
+            EXPECT_EQ(pa.position[i][k], pb.position[i][k]) << i;
+            EXPECT_EQ(pa.velocity[i][k], pb.velocity[i][k]) << i;
+            EXPECT_EQ(pa.angular_velocity[i][k], pb.angular_velocity[i][k]) << i;
+            EXPECT_EQ(pa.force[i][k], pb.force[i][k]) << i;
+        }
+    }
+    EXPECT_GT(a.neighbours().builds, 5) << "the test must cross rebuilds";
+}
+
+TEST(Checkpoint, RunStepsStopsAtABlowUp) {
+    // A time step far too large for the stiffness: the overlap runs away in the first steps, and
+    // run_steps returns after the step that found it rather than stepping on.
+    proto::JobSpec spec = example_spec();
+    server::PreparedJob job = server::prepare_job(spec, example_dir, {}, 0);
+    job.config.dt *= 200;
+    engine::Simulation a(job.particles, job.config);
+    a.run_steps(100000);
+    ASSERT_FALSE(a.blow_up().empty());
+    EXPECT_LT(a.step_count(), 100000);
+    engine::Simulation b(job.particles, job.config);
+    while (b.blow_up().empty())
+        b.step();
+    EXPECT_EQ(a.step_count(), b.step_count());
+}
+
 TEST(Checkpoint, CorruptStateIsRejected) {
     proto::JobSpec spec = example_spec();
     server::PreparedJob job = server::prepare_job(spec, example_dir, {}, 1);
