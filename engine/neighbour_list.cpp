@@ -200,7 +200,7 @@ public:
         s_.other.resize(n);
         const std::ptrdiff_t np = static_cast<std::ptrdiff_t>(n);
         const std::uint32_t* first = nl.first.data();
-#pragma omp parallel for schedule(static) if (np > parallel_threshold)
+#pragma omp parallel for schedule(dynamic, 4096) if (np > parallel_threshold)
         for (std::ptrdiff_t k = 0; k < np; ++k) {
             const auto a = static_cast<std::size_t>(p.id[first[k]]);
             if (k == 0 || first[k] != first[k - 1]) // each run's ends are written once
@@ -310,7 +310,7 @@ void rebuild_neighbours(Particles& p, const Domain& domain, const std::vector<Wa
     bin.radius.resize(n_all);
     bin.key.resize(n_all);
     const std::ptrdiff_t n_bin = static_cast<std::ptrdiff_t>(n_all);
-#pragma omp parallel for schedule(static) if (n_bin > parallel_threshold)
+#pragma omp parallel for schedule(dynamic, 4096) if (n_bin > parallel_threshold)
     for (std::ptrdiff_t s = 0; s < n_bin; ++s) {
         const std::uint32_t j = grid.items[static_cast<std::size_t>(s)];
         const std::size_t o = p.owner_of(j);
@@ -331,7 +331,7 @@ void rebuild_neighbours(Particles& p, const Domain& domain, const std::vector<Wa
     // Appends sphere i's partners to `out`, row by row of its 27 cells (engine/candidate_scan.hpp).
     const CandidateRows rows_of{bin.x.data(),      bin.y.data(),   bin.z.data(),
                                 bin.radius.data(), bin.key.data(), grid.items.data()};
-    auto add_partners = [&](std::size_t i, ThreadPairs& out) {
+    auto add_partners = [&](std::size_t i, PairChunk& out) {
         const Vec3 xi = p.position[i];
         const double reach = p.radius[i] + skin;
         const int cx = grid.coord(xi.x, 0), cy = grid.coord(xi.y, 1), cz = grid.coord(xi.z, 2);
@@ -369,47 +369,48 @@ void rebuild_neighbours(Particles& p, const Domain& domain, const std::vector<Wa
                   static_cast<std::uint32_t>(i));
         out.used = used;
     };
-    // One pass; each thread fills its own buffer for a contiguous range of spheres (up to the
-    // last mobile one: mobile spheres come first), and the buffers are joined in range order: the
+    // One pass, in chunks of consecutive spheres (up to the last mobile one: mobile spheres come
+    // first) handed to whichever thread is free (the two cores of a shared machine often run at
+    // different speeds), each into its own buffer; the buffers are joined in chunk order, so the
     // list is the same whatever the number of threads.
     std::size_t search_end = 0;
     for (std::size_t i = 0; i < n_owned; ++i)
         if (!p.fixed[i])
             search_end = i + 1;
-    const std::ptrdiff_t n = static_cast<std::ptrdiff_t>(search_end);
-    const int max_threads = n > parallel_threshold ? omp_get_max_threads() : 1;
-    if (nl.scratch.size() < static_cast<std::size_t>(max_threads))
-        nl.scratch.resize(static_cast<std::size_t>(max_threads));
-    int used_threads = 1;
-#pragma omp parallel num_threads(max_threads) if (max_threads > 1)
-    {
-        const int t = omp_get_thread_num(), nt = omp_get_num_threads();
-#pragma omp single
-        used_threads = nt;
-        ThreadPairs& buf = nl.scratch[static_cast<std::size_t>(t)];
+    const bool parallel = search_end > static_cast<std::size_t>(parallel_threshold);
+    const std::size_t chunk = parallel ? search_chunk : std::max<std::size_t>(search_end, 1);
+    const std::size_t n_chunks = (search_end + chunk - 1) / chunk;
+    if (nl.scratch.size() < n_chunks)
+        nl.scratch.resize(n_chunks);
+    const auto n_chunks_signed = static_cast<std::ptrdiff_t>(n_chunks);
+#pragma omp parallel for schedule(dynamic, 1) if (parallel)
+    for (std::ptrdiff_t c = 0; c < n_chunks_signed; ++c) {
+        PairChunk& buf = nl.scratch[static_cast<std::size_t>(c)];
         buf.used = 0;
-        const std::ptrdiff_t lo = n * t / nt, hi = n * (t + 1) / nt;
-        for (std::ptrdiff_t i = lo; i < hi; ++i)
+        const std::size_t lo = static_cast<std::size_t>(c) * chunk;
+        const std::size_t hi = std::min(search_end, lo + chunk);
+        for (std::size_t i = lo; i < hi; ++i)
             if (!p.fixed[i])
-                add_partners(static_cast<std::size_t>(i), buf);
+                add_partners(i, buf);
     }
-    std::size_t n_pairs = 0;
-    for (int t = 0; t < used_threads; ++t)
-        n_pairs += nl.scratch[static_cast<std::size_t>(t)].used;
+    std::vector<std::size_t> offset(n_chunks + 1, 0);
+    for (std::size_t c = 0; c < n_chunks; ++c)
+        offset[c + 1] = offset[c] + nl.scratch[c].used;
+    const std::size_t n_pairs = offset[n_chunks];
     nl.first.resize(n_pairs);
     nl.second.resize(n_pairs);
-    for (std::size_t t = 0, k = 0; t < static_cast<std::size_t>(used_threads); ++t) {
-        const ThreadPairs& buf = nl.scratch[t];
-        std::copy_n(buf.first.begin(), buf.used, nl.first.begin() + static_cast<std::ptrdiff_t>(k));
-        std::copy_n(buf.second.begin(), buf.used,
-                    nl.second.begin() + static_cast<std::ptrdiff_t>(k));
-        k += buf.used;
+#pragma omp parallel for schedule(dynamic, 1) if (parallel)
+    for (std::ptrdiff_t c = 0; c < n_chunks_signed; ++c) {
+        const PairChunk& buf = nl.scratch[static_cast<std::size_t>(c)];
+        const auto at = static_cast<std::ptrdiff_t>(offset[static_cast<std::size_t>(c)]);
+        std::copy_n(buf.first.begin(), buf.used, nl.first.begin() + at);
+        std::copy_n(buf.second.begin(), buf.used, nl.second.begin() + at);
     }
 
     for (auto* v : {&nl.shear_x, &nl.shear_y, &nl.shear_z})
         v->resize(n_pairs);
     const std::ptrdiff_t np = static_cast<std::ptrdiff_t>(n_pairs);
-#pragma omp parallel for schedule(static) if (np > parallel_threshold)
+#pragma omp parallel for schedule(dynamic, 4096) if (np > parallel_threshold)
     for (std::ptrdiff_t k = 0; k < np; ++k)
         nl.set_spring(static_cast<std::size_t>(k),
                       pair_history.find(p.id[nl.first[k]], p.id[nl.second[k]]));
@@ -431,7 +432,11 @@ void rebuild_neighbours(Particles& p, const Domain& domain, const std::vector<Wa
         }
     }
 
-    nl.position_at_build.assign(p.position.begin(), p.position.begin() + n_owned);
+    nl.position_at_build.resize(n_owned);
+    const auto n_copy = static_cast<std::ptrdiff_t>(n_owned);
+#pragma omp parallel for schedule(dynamic, 4096) if (n_copy > parallel_threshold)
+    for (std::ptrdiff_t i = 0; i < n_copy; ++i)
+        nl.position_at_build[static_cast<std::size_t>(i)] = p.position[static_cast<std::size_t>(i)];
     nl.skin = skin;
     ++nl.builds;
 }

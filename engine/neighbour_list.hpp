@@ -26,12 +26,15 @@ struct NeighbourSettings {
     int reorder_every = 8; // spatially reorder the spheres every this many rebuilds (0: never)
 };
 
-// Pairs found by one thread of the build: [0, used) are valid. One cache line each: the threads
-// update theirs all the time.
-struct alignas(64) ThreadPairs {
+// Pairs found for one chunk of spheres in the build: [0, used) are valid. One cache line each:
+// threads update theirs all the time.
+struct alignas(64) PairChunk {
     std::vector<std::uint32_t> first, second;
     std::size_t used = 0;
 };
+
+// Spheres per chunk of the parallel search (a chunk is the unit a free thread takes).
+constexpr std::size_t search_chunk = 512;
 
 struct NeighbourList {
     // Sphere pairs.
@@ -59,9 +62,9 @@ struct NeighbourList {
     double skin = 0.1;
     std::int64_t builds = 0;
 
-    // Scratch of the build, kept to spare allocations: per-thread pair buffers, and the
+    // Scratch of the build, kept to spare allocations: the chunks' pair buffers, and the
     // candidates in cell order.
-    std::vector<ThreadPairs> scratch;
+    std::vector<PairChunk> scratch;
     struct Binned {
         std::vector<double> x, y, z, radius;
         std::vector<std::int32_t> key; // the pair rule's (see rebuild_neighbours)
