@@ -6,6 +6,7 @@
 #include <omp.h>
 
 #include <algorithm>
+#include <bit>
 #include <cmath>
 #include <limits>
 #include <numeric>
@@ -37,16 +38,29 @@ struct CellGrid {
     }
 };
 
+// A counting sort of the spheres by cell. With several threads each takes a contiguous share of
+// the spheres (and of the cells for the prefix sums); the items of a cell come in index order
+// either way, so the grid is the same for any number of threads.
 CellGrid make_grid(const std::vector<Vec3>& x, std::size_t n, double cell) {
     CellGrid g;
-    Vec3 lo{std::numeric_limits<double>::max(), std::numeric_limits<double>::max(),
-            std::numeric_limits<double>::max()};
-    Vec3 hi = -lo;
-    for (std::size_t i = 0; i < n; ++i)
-        for (int a = 0; a < 3; ++a) {
-            lo[a] = std::min(lo[a], x[i][a]);
-            hi[a] = std::max(hi[a], x[i][a]);
-        }
+    const auto n_signed = static_cast<std::ptrdiff_t>(n);
+    const bool parallel = n_signed > parallel_threshold;
+    constexpr double huge = std::numeric_limits<double>::max();
+    double lx = huge, ly = huge, lz = huge, hx = -huge, hy = -huge, hz = -huge;
+#pragma omp parallel for schedule(static) if (parallel) reduction(min                              \
+                                                                  : lx, ly, lz)                    \
+    reduction(max                                                                                  \
+              : hx, hy, hz)
+    for (std::ptrdiff_t i = 0; i < n_signed; ++i) {
+        const Vec3& p = x[static_cast<std::size_t>(i)];
+        lx = std::min(lx, p.x);
+        ly = std::min(ly, p.y);
+        lz = std::min(lz, p.z);
+        hx = std::max(hx, p.x);
+        hy = std::max(hy, p.y);
+        hz = std::max(hz, p.z);
+    }
+    const Vec3 lo{lx, ly, lz}, hi{hx, hy, hz};
     // Keep the number of cells of the order of the number of spheres for sparse systems.
     double size = cell;
     for (;;) {
@@ -64,17 +78,51 @@ CellGrid make_grid(const std::vector<Vec3>& x, std::size_t n, double cell) {
     const std::size_t n_cells = static_cast<std::size_t>(g.dims[0]) *
                                 static_cast<std::size_t>(g.dims[1]) *
                                 static_cast<std::size_t>(g.dims[2]);
+    const int teams = parallel ? omp_get_max_threads() : 1;
+    // count[t * n_cells + c]: spheres of thread t's share in cell c; then where they go.
     std::vector<std::uint32_t> cell_of(n);
+    std::vector<std::uint32_t> count(static_cast<std::size_t>(teams) * n_cells, 0);
+    std::vector<std::uint32_t> cells_total(static_cast<std::size_t>(teams) + 1, 0);
     g.start.assign(n_cells + 1, 0);
-    for (std::size_t i = 0; i < n; ++i) {
-        cell_of[i] = static_cast<std::uint32_t>(g.cell_of(x[i]));
-        ++g.start[cell_of[i] + 1];
-    }
-    std::partial_sum(g.start.begin(), g.start.end(), g.start.begin());
     g.items.resize(n);
-    std::vector<std::uint32_t> fill(g.start.begin(), g.start.end() - 1);
-    for (std::size_t i = 0; i < n; ++i)
-        g.items[fill[cell_of[i]]++] = static_cast<std::uint32_t>(i);
+#pragma omp parallel num_threads(teams) if (teams > 1)
+    {
+        const auto t = static_cast<std::size_t>(omp_get_thread_num());
+        const auto nt = static_cast<std::size_t>(omp_get_num_threads());
+        const std::size_t lo_i = n * t / nt, hi_i = n * (t + 1) / nt;
+        std::uint32_t* mine = count.data() + t * n_cells;
+        for (std::size_t i = lo_i; i < hi_i; ++i) {
+            cell_of[i] = static_cast<std::uint32_t>(g.cell_of(x[i]));
+            ++mine[cell_of[i]];
+        }
+#pragma omp barrier
+        // Cells [lo_c, hi_c): their totals, then (after the totals of the lower shares are known)
+        // each cell's start and each thread's first slot in it.
+        const std::size_t lo_c = n_cells * t / nt, hi_c = n_cells * (t + 1) / nt;
+        std::uint32_t total = 0;
+        for (std::size_t c = lo_c; c < hi_c; ++c)
+            for (std::size_t u = 0; u < nt; ++u)
+                total += count[u * n_cells + c];
+        cells_total[t + 1] = total;
+#pragma omp barrier
+#pragma omp single
+        std::partial_sum(cells_total.begin(),
+                         cells_total.begin() + static_cast<std::ptrdiff_t>(nt) + 1,
+                         cells_total.begin());
+        std::uint32_t at = cells_total[t];
+        for (std::size_t c = lo_c; c < hi_c; ++c) {
+            g.start[c] = at;
+            for (std::size_t u = 0; u < nt; ++u) {
+                const std::uint32_t k = count[u * n_cells + c];
+                count[u * n_cells + c] = at;
+                at += k;
+            }
+        }
+#pragma omp barrier
+        for (std::size_t i = lo_i; i < hi_i; ++i)
+            g.items[mine[cell_of[i]]++] = static_cast<std::uint32_t>(i);
+    }
+    g.start[n_cells] = static_cast<std::uint32_t>(n);
     return g;
 }
 
@@ -89,24 +137,54 @@ std::uint64_t spread_bits(std::uint64_t v) {
     return v;
 }
 
+// A stable sort of sphere indices by key (an LSD radix sort, 11 bits a pass, over the bits the keys
+// use): the order std::stable_sort would give, in a few linear passes.
+std::vector<std::uint32_t> order_by_key(const std::vector<std::uint64_t>& key) {
+    const std::size_t n = key.size();
+    std::uint64_t all = 0;
+    for (const std::uint64_t k : key)
+        all |= k;
+    const int bits = 64 - std::countl_zero(all);
+    std::vector<std::uint32_t> order(n), next(n);
+    std::iota(order.begin(), order.end(), 0u);
+    constexpr int digit_bits = 11;
+    constexpr std::size_t digits = std::size_t{1} << digit_bits;
+    std::vector<std::uint32_t> start(digits + 1);
+    for (int shift = 0; shift < bits; shift += digit_bits) {
+        std::fill(start.begin(), start.end(), 0u);
+        for (std::size_t i = 0; i < n; ++i)
+            ++start[((key[i] >> shift) & (digits - 1)) + 1];
+        std::partial_sum(start.begin(), start.end(), start.begin());
+        for (const std::uint32_t i : order)
+            next[start[(key[i] >> shift) & (digits - 1)]++] = i;
+        order.swap(next);
+    }
+    return order;
+}
+
 void reorder_spatially(Particles& p, double cell) {
     const std::size_t n = p.n_owned;
     const CellGrid g = make_grid(p.position, n, cell);
     std::vector<std::uint64_t> key(n);
-    for (std::size_t i = 0; i < n; ++i) {
+    const auto n_signed = static_cast<std::ptrdiff_t>(n);
+    std::uint64_t morton_bits = 0;
+#pragma omp parallel for schedule(static) if (n_signed > parallel_threshold)                       \
+    reduction(|                                                                                    \
+              : morton_bits)
+    for (std::ptrdiff_t s = 0; s < n_signed; ++s) {
+        const auto i = static_cast<std::size_t>(s);
         const Vec3& x = p.position[i];
-        // Mobile spheres first (the integration loops then stop at the last mobile one), each
-        // kind in Morton order.
         key[i] = spread_bits(static_cast<std::uint64_t>(g.coord(x.x, 0))) |
                  spread_bits(static_cast<std::uint64_t>(g.coord(x.y, 1))) << 1 |
-                 spread_bits(static_cast<std::uint64_t>(g.coord(x.z, 2))) << 2 |
-                 static_cast<std::uint64_t>(p.fixed[i] != 0) << 63;
+                 spread_bits(static_cast<std::uint64_t>(g.coord(x.z, 2))) << 2;
+        morton_bits |= key[i];
     }
-    std::vector<std::uint32_t> order(n);
-    std::iota(order.begin(), order.end(), 0u);
-    std::stable_sort(order.begin(), order.end(),
-                     [&](std::uint32_t a, std::uint32_t b) { return key[a] < key[b]; });
-    p.permute_owned(order);
+    // Mobile spheres first (the integration loops then stop at the last mobile one), each kind in
+    // Morton order: the fixed flag is the bit above the codes' highest.
+    const int fixed_bit = 64 - std::countl_zero(morton_bits);
+    for (std::size_t i = 0; i < n; ++i)
+        key[i] |= static_cast<std::uint64_t>(p.fixed[i] != 0) << fixed_bit;
+    p.permute_owned(order_by_key(key));
 }
 
 void wrap_into_box(Particles& p, const Domain& d) {

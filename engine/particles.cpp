@@ -1,5 +1,7 @@
 #include "engine/particles.hpp"
 
+#include "engine/parallel.hpp"
+
 #include <cassert>
 #include <stdexcept>
 
@@ -69,8 +71,10 @@ void Particles::add_ghost(std::size_t owner, const Vec3& shift) {
 template <class T>
 static void apply_order(std::vector<T>& v, const std::vector<std::uint32_t>& order) {
     std::vector<T> out(order.size());
-    for (std::size_t k = 0; k < order.size(); ++k)
-        out[k] = v[order[k]];
+    const auto n = static_cast<std::ptrdiff_t>(order.size());
+#pragma omp parallel for schedule(static) if (n > parallel_threshold)
+    for (std::ptrdiff_t k = 0; k < n; ++k)
+        out[static_cast<std::size_t>(k)] = v[order[static_cast<std::size_t>(k)]];
     v.swap(out);
 }
 

@@ -5,6 +5,7 @@
 #include "engine/setup.hpp"
 
 #include <gtest/gtest.h>
+#include <omp.h>
 
 #include <cmath>
 #include <map>
@@ -152,6 +153,68 @@ TEST(NeighbourList, SpringsFollowTheirPairsThroughReordering) {
     }
     EXPECT_EQ(matched, expected.size());
     EXPECT_GT(turned, matched / 4) << "a reorder from random order turns about half the pairs";
+}
+
+TEST(NeighbourList, ParallelBuildIsTheSerialOne) {
+    // Large enough for every parallel part of the build (binning, the reorder's sort and
+    // permutation, the chunked search, the spring lookup), with periodic images: 1, 2 and 3
+    // threads must give the same order, ghosts and list.
+    const Particles start = random_spheres(40000, 33, 6, 0.2);
+    Domain d;
+    d.lo = {0, 0, 0};
+    d.hi = {33, 33, 33};
+    d.periodic = {true, true, false};
+    std::vector<Particles> ps;
+    std::vector<NeighbourList> lists;
+    const int threads_before = omp_get_max_threads();
+    for (int threads : {1, 2, 3}) {
+        omp_set_num_threads(threads);
+        Particles p = start;
+        NeighbourList nl;
+        rebuild_neighbours(p, d, {}, NeighbourSettings{}, nl);
+        for (std::size_t k = 0; k < nl.first.size(); k += 3) // springs for the second build
+            nl.set_spring(k, {1e-3 * static_cast<double>(k % 7), 0, -1e-4});
+        for (std::size_t i = 0; i < p.n_owned; ++i)
+            p.position[i].z += 0.01 * static_cast<double>(i % 5);
+        rebuild_neighbours(p, d, {}, NeighbourSettings{}, nl);
+        ps.push_back(std::move(p));
+        lists.push_back(std::move(nl));
+    }
+    omp_set_num_threads(threads_before);
+    ASSERT_GT(lists[0].first.size(), 100000u);
+    EXPECT_NE(ps[0].id, start.id) << "the first build was meant to reorder";
+    for (std::size_t t = 1; t < ps.size(); ++t) {
+        EXPECT_EQ(ps[t].id, ps[0].id);
+        EXPECT_EQ(ps[t].ghost_owner, ps[0].ghost_owner);
+        EXPECT_EQ(lists[t].first, lists[0].first);
+        EXPECT_EQ(lists[t].second, lists[0].second);
+        EXPECT_EQ(lists[t].shear_x, lists[0].shear_x);
+        EXPECT_EQ(lists[t].shear_z, lists[0].shear_z);
+    }
+    // And the serial list is the brute-force one for the spheres of the lowest ids.
+    std::set<std::pair<std::int64_t, std::int64_t>> listed;
+    for (const auto& [a, b] : listed_pairs(ps[0], lists[0]))
+        if (a < 300)
+            listed.insert({a, b});
+    std::set<std::pair<std::int64_t, std::int64_t>> brute;
+    const Particles& p = ps[0];
+    const Vec3 len = d.length();
+    for (std::size_t i = 0; i < p.n_owned; ++i) {
+        if (p.id[i] >= 300)
+            continue;
+        for (std::size_t j = 0; j < p.n_owned; ++j) {
+            if (j == i || (p.fixed[i] && p.fixed[j]) || p.id[j] < p.id[i])
+                continue;
+            Vec3 r = p.position[i] - p.position[j];
+            for (int a = 0; a < 2; ++a)
+                r[a] -= len[a] * std::round(r[a] / len[a]);
+            const double cut = p.radius[i] + p.radius[j] + NeighbourSettings{}.skin;
+            if (norm2(r) < cut * cut)
+                brute.insert({p.id[i], p.id[j]});
+        }
+    }
+    EXPECT_EQ(listed, brute);
+    EXPECT_GT(brute.size(), 500u);
 }
 
 TEST(NeighbourList, RebuildWhenASphereMovedHalfTheSkin) {
