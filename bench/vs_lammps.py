@@ -7,7 +7,8 @@ Sections (all by default; pick with --only):
               threads, A B A B alternation, --reps repetitions: wall s, steps/s, mobile
               particle-steps/s, ratio demd / LAMMPS (median and spread), peak memory
   scaling     demd on 2k, 36k and copies of one settled periodic cell (~4.5k, ~289k, ~1.16M
-              spheres): time per particle-step, memory per sphere, 2-thread efficiency
+              spheres): time per particle-step, memory per sphere, 2-thread efficiency and
+              its ceiling on this machine (two 1-thread runs at once)
   rest        the whole 36k relaxation to the kinetic-energy stop with tangential damping, both
               codes, same stop rule: wall s, steps, contact number, mean height
 """
@@ -96,6 +97,36 @@ def run_lammps(work, ranks, steps, warmup, skin, gamma_t=0.0, halt=0.0, dump="")
     shares = dict(re.findall(r"^(Pair|Neigh|Comm|Output|Modify|Other)\s*\|.*\|\s*([\d.]+)\s*$",
                              log, re.M))
     return seconds, nsteps, rss * ranks, shares, log
+
+
+def run_demd_pair(work, spec, warmup):
+    """Two 1-thread runs of spec at once, pinned to CPUs 0 and 1: the speed each core keeps while
+    the other is busy too (shared caches, memory, a host's other tenants). Returns the two
+    seconds for the steps after warm-up."""
+    import h5py
+    spec = dict(spec, run=dict(spec["run"], threads=1))
+    procs, outs = [], []
+    for cpu in (0, 1):
+        d = os.path.join(work, "cpu%d" % cpu)
+        os.makedirs(d, exist_ok=True)
+        path = os.path.join(d, "spec.json")
+        with open(path, "w") as f:
+            json.dump(spec, f)
+        out = os.path.join(d, "out")
+        shutil.rmtree(out, ignore_errors=True)
+        outs.append(out)
+        procs.append(subprocess.Popen(["taskset", "-c", str(cpu), WORKER, "--spec", path,
+                                       "--out", out, "--quiet"], stdout=subprocess.DEVNULL))
+    for p in procs:
+        if p.wait() not in (0, 3):
+            sys.exit("failed: two 1-thread runs at once (%s)" % work)
+    seconds = []
+    for out in outs:
+        with h5py.File(os.path.join(out, "result.h5")) as h:
+            steps = list(h["/series/step"][:])
+            wall = h["/series/wall_seconds"][:]
+            seconds.append(wall[-1] - wall[steps.index(warmup)])
+    return seconds
 
 
 def spread(v):
@@ -204,7 +235,7 @@ def replicate_cell(tmp, cell, nx, ny):
     return path, len(allp), cell_box(nx, ny)
 
 
-def section_scaling(tmp, steps, warmup, cells=(1, 8, 16), rounds=1):
+def section_scaling(tmp, steps, warmup, cells=(1, 8, 16), rounds=1, pair_max=400000):
     print("\n== scaling: demd, %d steps after %d warm-up, best of %d round(s)"
           % (steps, warmup, rounds))
     cases = [("2k cylinder", DATA2, 2500, {"type": "cylinder", "axis": "z", "center": [0, 0],
@@ -233,16 +264,34 @@ def section_scaling(tmp, steps, warmup, cells=(1, 8, 16), rounds=1):
                 peak = max(rss, best[key][2]) if key in best else rss  # the largest of the rounds
                 fastest = min(s, best[key][0]) if key in best else s
                 best[key] = (fastest, summary["mobile"], peak)
+            # The ceiling of the 2-thread efficiency on this machine: two 1-thread runs at once.
+            # Work split in proportion to the two cores' speeds then, 2 threads would take
+            # 1 / (1/t0 + 1/t1) and reach an efficiency of t_alone (1/t0 + 1/t1) / 2.
+            if n <= pair_max and os.cpu_count() >= 2 and shutil.which("taskset"):
+                t0, t1 = run_demd_pair(os.path.join(tmp, "scale-%d-pair" % n),
+                                       demd_spec(path, warmup + steps, 1, 0.1, container=box,
+                                                 fixed=shell, sample_every=warmup), warmup)
+                print("  round %d: %s, two 1-thread runs at once: %.2f s, %.2f s"
+                      % (rnd + 1, name, t0, t1), flush=True)
+                rate = 1 / t0 + 1 / t1  # the pair's speed: the round with the fastest counts
+                if (name, "pair") not in best or rate > best[(name, "pair")]:
+                    best[(name, "pair")] = rate
     print("| case | spheres | mobile | threads | s | ns per particle-step | ns per mobile "
-          "particle-step | memory per sphere (B) | 2-thread efficiency |")
-    print("|---|---|---|---|---|---|---|---|---|")
+          "particle-step | memory per sphere (B) | 2-thread efficiency | its ceiling here |")
+    print("|---|---|---|---|---|---|---|---|---|---|")
     for name, path, n, box, shell in cases:
         for threads in (1, 2):
             s, mobile, rss = best[(name, threads)]
             eff = "" if threads == 1 else "%.0f %%" % (100 * best[(name, 1)][0] / (2 * s))
-            print("| %s | %d | %d | %d | %.2f | %.1f | %.1f | %.0f | %s |" % (
+            ceiling = ""
+            if threads == 2 and (name, "pair") in best:
+                ceiling = "%.0f %%" % (100 * best[(name, 1)][0] * best[(name, "pair")] / 2)
+            print("| %s | %d | %d | %d | %.2f | %.1f | %.1f | %.0f | %s | %s |" % (
                 name, n, mobile, threads, s, 1e9 * s / (steps * n), 1e9 * s / (steps * mobile),
-                rss * 1024 / n, eff), flush=True)
+                rss * 1024 / n, eff, ceiling), flush=True)
+    print("(its ceiling here: the efficiency two 1-thread runs at once, pinned to CPUs 0 and 1, "
+          "would give if they were one program's two halves; the fastest round of each; cases "
+          "up to %d spheres)" % pair_max)
 
 
 def section_rest(tmp, skin, threads):
@@ -312,6 +361,9 @@ def main():
                          "spheres outgrow the caches)")
     ap.add_argument("--scaling-rounds", type=int, default=2,
                     help="runs of each scaling case, interleaved; the table takes the fastest")
+    ap.add_argument("--scaling-pair-max", type=int, default=400000,
+                    help="largest scaling case (spheres) that also runs as two 1-thread runs at "
+                         "once, for the machine's ceiling of the 2-thread efficiency")
     ap.add_argument("--rest-threads", type=int, default=2)
     ap.add_argument("--keep", action="store_true", help="keep the work folder")
     a = ap.parse_args()
@@ -328,7 +380,8 @@ def main():
         if "throughput" in a.only:
             section_throughput(tmp, a.steps, a.warmup, a.reps, a.skins)
         if "scaling" in a.only:
-            section_scaling(tmp, a.scaling_steps, 100, a.scaling_cells, a.scaling_rounds)
+            section_scaling(tmp, a.scaling_steps, 100, a.scaling_cells, a.scaling_rounds,
+                            a.scaling_pair_max)
         if "rest" in a.only:
             section_rest(tmp, 0.1, a.rest_threads)
     finally:
