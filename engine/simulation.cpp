@@ -465,17 +465,34 @@ void Simulation::compute_forces() {
     // Overlaps are compared with the smallest sum of radii (a bound; exact for monodisperse).
     worst /= 2 * min_radius_;
 
-    // 3. Walls (few contacts, near the boundary): in list order.
-    for (std::size_t k = 0; k < nl_.wall_sphere.size(); ++k) {
-        const std::uint32_t i = nl_.wall_sphere[k];
-        const WallContact c = wall_contact(cfg_, p_, nl_, k, dt, nl_.wall_shear[k]);
-        if (!(c.xi > 0)) {
-            nl_.wall_shear[k] = Vec3{};
-            continue;
+    // 3. Walls, after every pair term, each sphere's in list order. A bed on a floor has a wall
+    // pair for every sphere of its bottom layer (7 % of a 289k bed's spheres): then parts of the
+    // list run in parallel, each of whole runs of one sphere's pairs (the list is sorted by
+    // sphere), so that a sphere's walls are added by one thread, in order.
+    const std::uint32_t* wall_sphere = nl_.wall_sphere.data();
+    const auto n_walls = static_cast<std::ptrdiff_t>(nl_.wall_sphere.size());
+    const int wall_parts = n_walls > parallel_threshold / 4 ? 4 * omp_get_max_threads() : 1;
+    const auto run_start = [&](std::ptrdiff_t k) {
+        while (k > 0 && k < n_walls && wall_sphere[k] == wall_sphere[k - 1])
+            ++k;
+        return k;
+    };
+#pragma omp parallel for schedule(dynamic, 1) reduction(max : worst) if (wall_parts > 1)
+    for (int part = 0; part < wall_parts; ++part) {
+        const std::ptrdiff_t lo = run_start(n_walls * part / wall_parts);
+        const std::ptrdiff_t hi = run_start(n_walls * (part + 1) / wall_parts);
+        for (std::ptrdiff_t q = lo; q < hi; ++q) {
+            const auto k = static_cast<std::size_t>(q);
+            const std::uint32_t i = wall_sphere[k];
+            const WallContact c = wall_contact(cfg_, p_, nl_, k, dt, nl_.wall_shear[k]);
+            if (!(c.xi > 0)) {
+                nl_.wall_shear[k] = Vec3{};
+                continue;
+            }
+            worst = std::max(worst, c.xi / rad[i]);
+            f[i] += c.force.force;
+            t[i] -= rad[i] * c.force.n_x_ft;
         }
-        worst = std::max(worst, c.xi / rad[i]);
-        f[i] += c.force.force;
-        t[i] -= rad[i] * c.force.n_x_ft;
     }
 
     max_overlap_ = worst;

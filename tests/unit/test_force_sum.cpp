@@ -120,6 +120,45 @@ TEST(ForceSum, SameBitsForAnyNumberOfThreads) {
                 ASSERT_EQ(runs[0][i][a], runs[r][i][a]) << "sphere " << i << ", run " << r;
 }
 
+TEST(ForceSum, WallsOfABedSumInListOrderOnAnyNumberOfThreads) {
+    // A bed on a floor, against two side walls: a wall pair for every sphere of its bottom layer
+    // (enough for the wall loop to run in parts) and two or three for those along the edges,
+    // whose runs a part must not split.
+    std::vector<std::vector<Vec3>> runs;
+    for (int threads : {1, 2, 3, 7}) {
+        constexpr int n = 70;
+        std::mt19937_64 rng(11);
+        std::uniform_real_distribution<double> jitter(-0.004, 0.004);
+        Particles p;
+        std::int64_t id = 0;
+        for (int z = 0; z < 3; ++z)
+            for (int y = 0; y < n; ++y)
+                for (int x = 0; x < n; ++x)
+                    p.add(id++,
+                          {0.497 + 0.996 * x + jitter(rng), 0.497 + 0.996 * y + jitter(rng),
+                           0.497 + 0.996 * z + jitter(rng)},
+                          1.0, false);
+        SimulationConfig cfg;
+        cfg.threads = threads;
+        cfg.walls = {plane_wall({0, 0, 0}, {0, 0, 1}), plane_wall({0, 0, 0}, {1, 0, 0}),
+                     plane_wall({0, 0, 0}, {0, 1, 0})};
+        Simulation s(std::move(p), cfg);
+        ASSERT_GT(static_cast<std::ptrdiff_t>(s.neighbours().wall_sphere.size()),
+                  parallel_threshold / 4);
+        for (int k = 0; k < 30; ++k)
+            s.step();
+        ASSERT_TRUE(s.blow_up().empty()) << s.blow_up();
+        std::vector<Vec3> by_id(s.particles().n_owned);
+        for (std::size_t i = 0; i < s.particles().n_owned; ++i)
+            by_id[static_cast<std::size_t>(s.particles().id[i])] = s.particles().velocity[i];
+        runs.push_back(by_id);
+    }
+    for (std::size_t r = 1; r < runs.size(); ++r)
+        for (std::size_t i = 0; i < runs[0].size(); ++i)
+            for (int a = 0; a < 3; ++a)
+                ASSERT_EQ(runs[0][i][a], runs[r][i][a]) << "sphere " << i << ", run " << r;
+}
+
 TEST(ForceSum, ReleasingTheBuildBuffersChangesNothing) {
     // The job runner frees the build's scratch before its analysis; the evaluation of the contact
     // forces and any later step must not depend on it.
