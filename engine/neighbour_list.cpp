@@ -46,21 +46,30 @@ CellGrid make_grid(const std::vector<Vec3>& x, std::size_t n, double cell) {
     const auto n_signed = static_cast<std::ptrdiff_t>(n);
     const bool parallel = n_signed > parallel_threshold;
     constexpr double huge = std::numeric_limits<double>::max();
-    double lx = huge, ly = huge, lz = huge, hx = -huge, hy = -huge, hz = -huge;
-#pragma omp parallel for schedule(static) if (parallel) reduction(min                              \
-                                                                  : lx, ly, lz)                    \
-    reduction(max                                                                                  \
-              : hx, hy, hz)
-    for (std::ptrdiff_t i = 0; i < n_signed; ++i) {
-        const Vec3& p = x[static_cast<std::size_t>(i)];
-        lx = std::min(lx, p.x);
-        ly = std::min(ly, p.y);
-        lz = std::min(lz, p.z);
-        hx = std::max(hx, p.x);
-        hy = std::max(hy, p.y);
-        hz = std::max(hz, p.z);
+    Vec3 lo{huge, huge, huge}, hi{-huge, -huge, -huge};
+    const auto bound = [&](std::size_t lo_i, std::size_t hi_i, Vec3& l, Vec3& h) {
+        for (std::size_t i = lo_i; i < hi_i; ++i)
+            for (int a = 0; a < 3; ++a) {
+                l[a] = std::min(l[a], x[i][a]);
+                h[a] = std::max(h[a], x[i][a]);
+            }
+    };
+    if (parallel) {
+#pragma omp parallel
+        {
+            const auto t = static_cast<std::size_t>(omp_get_thread_num());
+            const auto nt = static_cast<std::size_t>(omp_get_num_threads());
+            Vec3 l = lo, h = hi;
+            bound(n * t / nt, n * (t + 1) / nt, l, h);
+#pragma omp critical
+            for (int a = 0; a < 3; ++a) { // min and max: the same in any order
+                lo[a] = std::min(lo[a], l[a]);
+                hi[a] = std::max(hi[a], h[a]);
+            }
+        }
+    } else {
+        bound(0, n, lo, hi);
     }
-    const Vec3 lo{lx, ly, lz}, hi{hx, hy, hz};
     // Keep the number of cells of the order of the number of spheres for sparse systems.
     double size = cell;
     for (;;) {
@@ -85,32 +94,26 @@ CellGrid make_grid(const std::vector<Vec3>& x, std::size_t n, double cell) {
     std::vector<std::uint32_t> cells_total(static_cast<std::size_t>(teams) + 1, 0);
     g.start.assign(n_cells + 1, 0);
     g.items.resize(n);
-#pragma omp parallel num_threads(teams) if (teams > 1)
-    {
-        const auto t = static_cast<std::size_t>(omp_get_thread_num());
-        const auto nt = static_cast<std::size_t>(omp_get_num_threads());
-        const std::size_t lo_i = n * t / nt, hi_i = n * (t + 1) / nt;
+    // Share t of nt: its spheres' cells and counts; its cells' totals; (after the totals of the
+    // lower shares are known) each of its cells' start and each thread's first slot in it; its
+    // spheres into their slots.
+    const auto count_share = [&](std::size_t t, std::size_t nt) {
         std::uint32_t* mine = count.data() + t * n_cells;
-        for (std::size_t i = lo_i; i < hi_i; ++i) {
+        for (std::size_t i = n * t / nt; i < n * (t + 1) / nt; ++i) {
             cell_of[i] = static_cast<std::uint32_t>(g.cell_of(x[i]));
             ++mine[cell_of[i]];
         }
-#pragma omp barrier
-        // Cells [lo_c, hi_c): their totals, then (after the totals of the lower shares are known)
-        // each cell's start and each thread's first slot in it.
-        const std::size_t lo_c = n_cells * t / nt, hi_c = n_cells * (t + 1) / nt;
+    };
+    const auto total_share = [&](std::size_t t, std::size_t nt) {
         std::uint32_t total = 0;
-        for (std::size_t c = lo_c; c < hi_c; ++c)
+        for (std::size_t c = n_cells * t / nt; c < n_cells * (t + 1) / nt; ++c)
             for (std::size_t u = 0; u < nt; ++u)
                 total += count[u * n_cells + c];
         cells_total[t + 1] = total;
-#pragma omp barrier
-#pragma omp single
-        std::partial_sum(cells_total.begin(),
-                         cells_total.begin() + static_cast<std::ptrdiff_t>(nt) + 1,
-                         cells_total.begin());
+    };
+    const auto start_share = [&](std::size_t t, std::size_t nt) {
         std::uint32_t at = cells_total[t];
-        for (std::size_t c = lo_c; c < hi_c; ++c) {
+        for (std::size_t c = n_cells * t / nt; c < n_cells * (t + 1) / nt; ++c) {
             g.start[c] = at;
             for (std::size_t u = 0; u < nt; ++u) {
                 const std::uint32_t k = count[u * n_cells + c];
@@ -118,9 +121,34 @@ CellGrid make_grid(const std::vector<Vec3>& x, std::size_t n, double cell) {
                 at += k;
             }
         }
+    };
+    const auto fill_share = [&](std::size_t t, std::size_t nt) {
+        std::uint32_t* slot = count.data() + t * n_cells;
+        for (std::size_t i = n * t / nt; i < n * (t + 1) / nt; ++i)
+            g.items[slot[cell_of[i]]++] = static_cast<std::uint32_t>(i);
+    };
+    if (teams > 1) {
+#pragma omp parallel num_threads(teams)
+        {
+            const auto t = static_cast<std::size_t>(omp_get_thread_num());
+            const auto nt = static_cast<std::size_t>(omp_get_num_threads());
+            count_share(t, nt);
 #pragma omp barrier
-        for (std::size_t i = lo_i; i < hi_i; ++i)
-            g.items[mine[cell_of[i]]++] = static_cast<std::uint32_t>(i);
+            total_share(t, nt);
+#pragma omp barrier
+#pragma omp single
+            std::partial_sum(cells_total.begin(),
+                             cells_total.begin() + static_cast<std::ptrdiff_t>(nt) + 1,
+                             cells_total.begin());
+            start_share(t, nt);
+#pragma omp barrier
+            fill_share(t, nt);
+        }
+    } else {
+        count_share(0, 1);
+        total_share(0, 1);
+        start_share(0, 1);
+        fill_share(0, 1);
     }
     g.start[n_cells] = static_cast<std::uint32_t>(n);
     return g;
@@ -167,18 +195,16 @@ void reorder_spatially(Particles& p, double cell) {
     const CellGrid g = make_grid(p.position, n, cell);
     std::vector<std::uint64_t> key(n);
     const auto n_signed = static_cast<std::ptrdiff_t>(n);
-    std::uint64_t morton_bits = 0;
-#pragma omp parallel for schedule(static) if (n_signed > parallel_threshold)                       \
-    reduction(|                                                                                    \
-              : morton_bits)
-    for (std::ptrdiff_t s = 0; s < n_signed; ++s) {
+    parallel_for_static(n_signed, n_signed > parallel_threshold, [&](std::ptrdiff_t s) {
         const auto i = static_cast<std::size_t>(s);
         const Vec3& x = p.position[i];
         key[i] = spread_bits(static_cast<std::uint64_t>(g.coord(x.x, 0))) |
                  spread_bits(static_cast<std::uint64_t>(g.coord(x.y, 1))) << 1 |
                  spread_bits(static_cast<std::uint64_t>(g.coord(x.z, 2))) << 2;
-        morton_bits |= key[i];
-    }
+    });
+    std::uint64_t morton_bits = 0;
+    for (const std::uint64_t k : key)
+        morton_bits |= k;
     // Mobile spheres first (the integration loops then stop at the last mobile one), each kind in
     // Morton order: the fixed flag is the bit above the codes' highest.
     const int fixed_bit = 64 - std::countl_zero(morton_bits);
@@ -278,15 +304,14 @@ public:
         s_.other.resize(n);
         const std::ptrdiff_t np = static_cast<std::ptrdiff_t>(n);
         const std::uint32_t* first = nl.first.data();
-#pragma omp parallel for schedule(dynamic, 4096) if (np > parallel_threshold)
-        for (std::ptrdiff_t k = 0; k < np; ++k) {
+        parallel_for(np, np > parallel_threshold, 4096, [&](std::ptrdiff_t k) {
             const auto a = static_cast<std::size_t>(p.id[first[k]]);
             if (k == 0 || first[k] != first[k - 1]) // each run's ends are written once
                 s_.run_begin[a] = static_cast<std::uint32_t>(k);
             if (k + 1 == np || first[k + 1] != first[k])
                 s_.run_end[a] = static_cast<std::uint32_t>(k + 1);
             s_.other[static_cast<std::size_t>(k)] = p.id[nl.second[static_cast<std::size_t>(k)]];
-        }
+        });
         std::swap(s_.x, nl.shear_x);
         std::swap(s_.y, nl.shear_y);
         std::swap(s_.z, nl.shear_z);
@@ -388,8 +413,7 @@ void rebuild_neighbours(Particles& p, const Domain& domain, const std::vector<Wa
     bin.radius.resize(n_all);
     bin.key.resize(n_all);
     const std::ptrdiff_t n_bin = static_cast<std::ptrdiff_t>(n_all);
-#pragma omp parallel for schedule(dynamic, 4096) if (n_bin > parallel_threshold)
-    for (std::ptrdiff_t s = 0; s < n_bin; ++s) {
+    parallel_for(n_bin, n_bin > parallel_threshold, 4096, [&](std::ptrdiff_t s) {
         const std::uint32_t j = grid.items[static_cast<std::size_t>(s)];
         const std::size_t o = p.owner_of(j);
         bin.x[s] = p.position[j].x;
@@ -397,7 +421,7 @@ void rebuild_neighbours(Particles& p, const Domain& domain, const std::vector<Wa
         bin.z[s] = p.position[j].z;
         bin.radius[s] = p.radius[j];
         bin.key[s] = p.fixed[o] ? -1 : static_cast<std::int32_t>(o);
-    }
+    });
 
     // Only mobile spheres search: a pair of two fixed spheres is never listed. A mobile-fixed
     // pair is listed by its mobile sphere, a mobile-mobile pair by the one later in the local
@@ -461,8 +485,7 @@ void rebuild_neighbours(Particles& p, const Domain& domain, const std::vector<Wa
     if (nl.scratch.size() < n_chunks)
         nl.scratch.resize(n_chunks);
     const auto n_chunks_signed = static_cast<std::ptrdiff_t>(n_chunks);
-#pragma omp parallel for schedule(dynamic, 1) if (parallel)
-    for (std::ptrdiff_t c = 0; c < n_chunks_signed; ++c) {
+    parallel_for(n_chunks_signed, parallel, 1, [&](std::ptrdiff_t c) {
         PairChunk& buf = nl.scratch[static_cast<std::size_t>(c)];
         buf.used = 0;
         const std::size_t lo = static_cast<std::size_t>(c) * chunk;
@@ -470,28 +493,27 @@ void rebuild_neighbours(Particles& p, const Domain& domain, const std::vector<Wa
         for (std::size_t i = lo; i < hi; ++i)
             if (!p.fixed[i])
                 add_partners(i, buf);
-    }
+    });
     std::vector<std::size_t> offset(n_chunks + 1, 0);
     for (std::size_t c = 0; c < n_chunks; ++c)
         offset[c + 1] = offset[c] + nl.scratch[c].used;
     const std::size_t n_pairs = offset[n_chunks];
     nl.first.resize(n_pairs);
     nl.second.resize(n_pairs);
-#pragma omp parallel for schedule(dynamic, 1) if (parallel)
-    for (std::ptrdiff_t c = 0; c < n_chunks_signed; ++c) {
+    parallel_for(n_chunks_signed, parallel, 1, [&](std::ptrdiff_t c) {
         const PairChunk& buf = nl.scratch[static_cast<std::size_t>(c)];
         const auto at = static_cast<std::ptrdiff_t>(offset[static_cast<std::size_t>(c)]);
         std::copy_n(buf.first.begin(), buf.used, nl.first.begin() + at);
         std::copy_n(buf.second.begin(), buf.used, nl.second.begin() + at);
-    }
+    });
 
     for (auto* v : {&nl.shear_x, &nl.shear_y, &nl.shear_z})
         v->resize(n_pairs);
     const std::ptrdiff_t np = static_cast<std::ptrdiff_t>(n_pairs);
-#pragma omp parallel for schedule(dynamic, 4096) if (np > parallel_threshold)
-    for (std::ptrdiff_t k = 0; k < np; ++k)
+    parallel_for(np, np > parallel_threshold, 4096, [&](std::ptrdiff_t k) {
         nl.set_spring(static_cast<std::size_t>(k),
                       pair_history.find(p.id[nl.first[k]], p.id[nl.second[k]]));
+    });
 
     // Sphere-wall pairs of mobile spheres.
     nl.wall_sphere.clear();
@@ -512,9 +534,9 @@ void rebuild_neighbours(Particles& p, const Domain& domain, const std::vector<Wa
 
     nl.position_at_build.resize(n_owned);
     const auto n_copy = static_cast<std::ptrdiff_t>(n_owned);
-#pragma omp parallel for schedule(dynamic, 4096) if (n_copy > parallel_threshold)
-    for (std::ptrdiff_t i = 0; i < n_copy; ++i)
+    parallel_for(n_copy, n_copy > parallel_threshold, 4096, [&](std::ptrdiff_t i) {
         nl.position_at_build[static_cast<std::size_t>(i)] = p.position[static_cast<std::size_t>(i)];
+    });
     nl.skin = skin;
     ++nl.builds;
 }

@@ -72,9 +72,9 @@ template <class T>
 static void apply_order(std::vector<T>& v, const std::vector<std::uint32_t>& order) {
     std::vector<T> out(order.size());
     const auto n = static_cast<std::ptrdiff_t>(order.size());
-#pragma omp parallel for schedule(static) if (n > parallel_threshold)
-    for (std::ptrdiff_t k = 0; k < n; ++k)
+    parallel_for_static(n, n > parallel_threshold, [&](std::ptrdiff_t k) {
         out[static_cast<std::size_t>(k)] = v[order[static_cast<std::size_t>(k)]];
+    });
     v.swap(out);
 }
 

@@ -313,8 +313,7 @@ void Simulation::plan_scatter(int ranges) {
     plan.first_range.assign(p_.n_owned, none);
     // Each range marks the spheres it touches; a sphere keeps the lowest mark (with one range
     // too: the marks also tell which spheres no pair touches).
-#pragma omp parallel for schedule(static, 1) if (ranges > 1)
-    for (int r = 0; r < ranges; ++r) {
+    const auto mark_range = [&](int r) {
         const auto mine = static_cast<std::uint16_t>(r);
         const auto mark = [&](std::size_t i) {
             std::atomic_ref<std::uint16_t> slot(plan.first_range[i]);
@@ -328,6 +327,13 @@ void Simulation::plan_scatter(int ranges) {
             mark(nl_.first[k]);
             mark(p_.owner_of(nl_.second[k]));
         }
+    };
+    if (ranges > 1) {
+#pragma omp parallel for schedule(static, 1)
+        for (int r = 0; r < ranges; ++r)
+            mark_range(r);
+    } else {
+        mark_range(0);
     }
     // Each range also sets gravity on its spheres (a mobile sphere of no pair: range 0), so that a
     // sphere's force lives in the cache of the thread that sums it. A fixed sphere of no pair
@@ -427,10 +433,10 @@ void Simulation::compute_forces() {
         p_.radius.data(),       plan_.m_eff.data(),     nl_.first.data(),
         nl_.second.data(),      nl_.shear_x.data(),     nl_.shear_y.data(),
         nl_.shear_z.data()};
-    double worst = 0;
-#pragma omp parallel for schedule(static, 1) reduction(max : worst) if (ranges > 1)
-    for (int r = 0; r < ranges; ++r) {
+    // Range r: gravity on its spheres, its pairs; returns its largest overlap.
+    const auto run_range = [&](int r) {
         const double started = omp_get_wtime();
+        double worst_here = 0;
         auto& queued = plan_.queued[static_cast<std::size_t>(r)].terms;
         queued.clear();
         for (std::uint32_t q = plan_.sphere_start[static_cast<std::size_t>(r)];
@@ -446,7 +452,7 @@ void Simulation::compute_forces() {
             const std::ptrdiff_t k1 = std::min(end, k0 + pair_block_size);
             const double wb = hertzian ? pair_block<true, true>(cp, dt, L, k0, k1, res)
                                        : pair_block<false, true>(cp, dt, L, k0, k1, res);
-            worst = std::max(worst, wb);
+            worst_here = std::max(worst_here, wb);
             if (ranges == 1)
                 scatter_block<true>(p_, nl_, plan_.first_range, 0, k0, k1, res, queued, f, t);
             else
@@ -454,6 +460,15 @@ void Simulation::compute_forces() {
                                      k1, res, queued, f, t);
         }
         plan_.queued[static_cast<std::size_t>(r)].busy += omp_get_wtime() - started;
+        return worst_here;
+    };
+    double worst = 0;
+    if (ranges > 1) {
+#pragma omp parallel for schedule(static, 1) reduction(max : worst)
+        for (int r = 0; r < ranges; ++r)
+            worst = std::max(worst, run_range(r));
+    } else {
+        worst = run_range(0);
     }
     // Terms of spheres shared with a lower range, in range order: the sum of every sphere has
     // the order of one thread's, so the forces have the same bits for any thread count.
@@ -477,10 +492,8 @@ void Simulation::compute_forces() {
             ++k;
         return k;
     };
-#pragma omp parallel for schedule(dynamic, 1) reduction(max : worst) if (wall_parts > 1)
-    for (int part = 0; part < wall_parts; ++part) {
-        const std::ptrdiff_t lo = run_start(n_walls * part / wall_parts);
-        const std::ptrdiff_t hi = run_start(n_walls * (part + 1) / wall_parts);
+    const auto wall_part = [&](std::ptrdiff_t lo, std::ptrdiff_t hi) {
+        double worst_here = 0;
         for (std::ptrdiff_t q = lo; q < hi; ++q) {
             const auto k = static_cast<std::size_t>(q);
             const std::uint32_t i = wall_sphere[k];
@@ -489,10 +502,19 @@ void Simulation::compute_forces() {
                 nl_.wall_shear[k] = Vec3{};
                 continue;
             }
-            worst = std::max(worst, c.xi / rad[i]);
+            worst_here = std::max(worst_here, c.xi / rad[i]);
             f[i] += c.force.force;
             t[i] -= rad[i] * c.force.n_x_ft;
         }
+        return worst_here;
+    };
+    if (wall_parts > 1) {
+#pragma omp parallel for schedule(dynamic, 1) reduction(max : worst)
+        for (int part = 0; part < wall_parts; ++part)
+            worst = std::max(worst, wall_part(run_start(n_walls * part / wall_parts),
+                                              run_start(n_walls * (part + 1) / wall_parts)));
+    } else {
+        worst = std::max(worst, wall_part(0, n_walls));
     }
 
     max_overlap_ = worst;
