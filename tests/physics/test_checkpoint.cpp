@@ -154,7 +154,7 @@ TEST(Checkpoint, WorkerKilledAndResumedGivesTheSameResult) {
     proto::JobSpec spec = example_spec();
     spec.packing.path = example_dir + "/cylinder-2k.txt";
     spec.run.stop.reset();
-    spec.run.max_steps = 12000;
+    spec.run.max_steps = 40000; // about a second: still running 0.2 s after the first checkpoint
     spec.run.checkpoint_every_seconds = 0.05;
     spec.run.threads = 1;
     const std::string spec_path = write_spec(root, spec);

@@ -78,7 +78,8 @@ TEST(Service, RpcSubmitPollWatchFetch) {
     EXPECT_FALSE(done.at("finished_at").is_null());
 
     // Watch a second, longer job: notifications, then its final state as the result.
-    const std::string id2 = submit(c, tiny_spec(30000, "watched")).at("id");
+    // 512 spheres: ~0.6 s of work, so that progress is sent before it ends.
+    const std::string id2 = submit(c, tiny_spec(30000, "watched", 8)).at("id");
     c.notifications.clear();
     const json w = c.call("job.watch", {{"id", id2}});
     ASSERT_TRUE(w.contains("result")) << w.dump();
@@ -731,15 +732,16 @@ std::vector<double> final_positions(const std::string& path) {
 
 TEST(Service, Kill9MidRunThenRestartResumesToTheSameResult) {
     const std::string ref = make_temp_dir("ref");
-    // About two seconds of work (64 spheres, one thread): long enough to be killed mid-run.
-    const json spec = tiny_spec(120'000, "resume");
+    // About two and a half seconds of work (512 spheres, one thread): long enough to be killed
+    // mid-run (64 spheres took 0.4 s, about the time to the first checkpoint).
+    const json spec = tiny_spec(120'000, "resume", 8);
     write_file(ref + "/spec.json", spec.dump());
     const pid_t w = spawn(
         {DEM_WORKER_BIN, "--spec", ref + "/spec.json", "--out", ref, "--threads", "1", "--quiet"},
         ref + "/out.txt", ref + "/err.txt");
     ASSERT_EQ(wait_exit(w, 120), 0) << read_file(ref + "/err.txt");
     const std::vector<double> expected = final_positions(ref + "/result.h5");
-    ASSERT_EQ(expected.size(), 64u * 3);
+    ASSERT_EQ(expected.size(), 512u * 3);
 
     Daemon d({"--workers", "1"});
     d.start();
@@ -832,7 +834,8 @@ TEST(Service, SigtermStopsGracefullyAndTheJobResumesAtTheNextStart) {
     std::string id;
     {
         RpcConn c(d.rpc_port);
-        id = submit(c, tiny_spec(60'000, "graceful")).at("id");
+        // 512 spheres, ~2.5 s of work: still running at the SIGTERM.
+        id = submit(c, tiny_spec(120'000, "graceful", 8)).at("id");
     }
     ASSERT_TRUE(wait_for(
         [&] {
