@@ -58,23 +58,32 @@ def demd_spec(packing, steps, threads, skin, gamma_t=0.0, damping="viscous", sto
     }
 
 
-def run_demd(work, spec, warmup):
-    """Returns (seconds for the steps after warm-up, summary, peak KiB, h5 path)."""
+def write_run(work, spec):
+    """Writes spec to work/spec.json and empties work/out; returns (spec path, out folder)."""
     os.makedirs(work, exist_ok=True)
     path = os.path.join(work, "spec.json")
     with open(path, "w") as f:
         json.dump(spec, f)
     out = os.path.join(work, "out")
     shutil.rmtree(out, ignore_errors=True)
+    return path, out
+
+
+def seconds_after(out, warmup):
+    """Wall seconds of a finished run's steps after the warm-up, from its series."""
+    import h5py
+    with h5py.File(os.path.join(out, "result.h5")) as h:
+        steps = list(h["/series/step"][:])
+        wall = h["/series/wall_seconds"][:]
+    return wall[-1] - wall[steps.index(warmup)]
+
+
+def run_demd(work, spec, warmup):
+    """Returns (seconds for the steps after warm-up, summary, peak KiB, h5 path)."""
+    path, out = write_run(work, spec)
     stdout, _, rss = timed([WORKER, "--spec", path, "--out", out, "--quiet"])
     summary = json.loads(stdout.strip().splitlines()[-1])["summary"]
-    seconds = summary["wall_seconds"]
-    if warmup:
-        import h5py
-        with h5py.File(os.path.join(out, "result.h5")) as h:
-            steps = list(h["/series/step"][:])
-            wall = h["/series/wall_seconds"][:]
-            seconds = wall[-1] - wall[steps.index(warmup)]
+    seconds = seconds_after(out, warmup) if warmup else summary["wall_seconds"]
     return seconds, summary, rss, os.path.join(out, "result.h5")
 
 
@@ -103,30 +112,17 @@ def run_demd_pair(work, spec, warmup):
     """Two 1-thread runs of spec at once, pinned to CPUs 0 and 1: the speed each core keeps while
     the other is busy too (shared caches, memory, a host's other tenants). Returns the two
     seconds for the steps after warm-up."""
-    import h5py
     spec = dict(spec, run=dict(spec["run"], threads=1))
     procs, outs = [], []
     for cpu in (0, 1):
-        d = os.path.join(work, "cpu%d" % cpu)
-        os.makedirs(d, exist_ok=True)
-        path = os.path.join(d, "spec.json")
-        with open(path, "w") as f:
-            json.dump(spec, f)
-        out = os.path.join(d, "out")
-        shutil.rmtree(out, ignore_errors=True)
+        path, out = write_run(os.path.join(work, "cpu%d" % cpu), spec)
         outs.append(out)
         procs.append(subprocess.Popen(["taskset", "-c", str(cpu), WORKER, "--spec", path,
                                        "--out", out, "--quiet"], stdout=subprocess.DEVNULL))
     for p in procs:
         if p.wait() not in (0, 3):
             sys.exit("failed: two 1-thread runs at once (%s)" % work)
-    seconds = []
-    for out in outs:
-        with h5py.File(os.path.join(out, "result.h5")) as h:
-            steps = list(h["/series/step"][:])
-            wall = h["/series/wall_seconds"][:]
-            seconds.append(wall[-1] - wall[steps.index(warmup)])
-    return seconds
+    return [seconds_after(out, warmup) for out in outs]
 
 
 def spread(v):
