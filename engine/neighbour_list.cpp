@@ -165,14 +165,11 @@ std::uint64_t spread_bits(std::uint64_t v) {
     return v;
 }
 
-// A stable sort of sphere indices by key (an LSD radix sort, 11 bits a pass, over the bits the keys
-// use): the order std::stable_sort would give, in a few linear passes.
-std::vector<std::uint32_t> order_by_key(const std::vector<std::uint64_t>& key) {
+// A stable sort of sphere indices by key (an LSD radix sort, 11 bits a pass, over the low `bits`
+// bits, the only ones the keys use): the order std::stable_sort would give, in a few linear
+// passes.
+std::vector<std::uint32_t> order_by_key(const std::vector<std::uint64_t>& key, int bits) {
     const std::size_t n = key.size();
-    std::uint64_t all = 0;
-    for (const std::uint64_t k : key)
-        all |= k;
-    const int bits = 64 - std::countl_zero(all);
     std::vector<std::uint32_t> order(n), next(n);
     std::iota(order.begin(), order.end(), 0u);
     constexpr int digit_bits = 11;
@@ -210,7 +207,7 @@ void reorder_spatially(Particles& p, double cell) {
     const int fixed_bit = 64 - std::countl_zero(morton_bits);
     for (std::size_t i = 0; i < n; ++i)
         key[i] |= static_cast<std::uint64_t>(p.fixed[i] != 0) << fixed_bit;
-    p.permute_owned(order_by_key(key));
+    p.permute_owned(order_by_key(key, fixed_bit + 1));
 }
 
 void wrap_into_box(Particles& p, const Domain& d) {
@@ -430,10 +427,11 @@ void rebuild_neighbours(Particles& p, const Domain& domain, const std::vector<Wa
     // second sphere of a mobile pair was read just before, by the force loop's pass over the
     // first spheres (at 300k spheres this made the step 30 % faster than orienting by global id,
     // whose partners lay ahead, anywhere in memory). The orientation changes only at a reorder.
-    // Appends sphere i's partners to `out`, row by row of its 27 cells (engine/candidate_scan.hpp).
+    // Appends sphere i's partners to `out`, row by row of its 27 cells (engine/candidate_scan.hpp);
+    // returns how many.
     const CandidateRows rows_of{bin.x.data(),      bin.y.data(),   bin.z.data(),
                                 bin.radius.data(), bin.key.data(), grid.items.data()};
-    auto add_partners = [&](std::size_t i, PairChunk& out) {
+    auto add_partners = [&](std::size_t i, PairChunk& out) -> std::uint32_t {
         const Vec3 xi = p.position[i];
         const double reach = p.radius[i] + skin;
         const int cx = grid.coord(xi.x, 0), cy = grid.coord(xi.y, 1), cz = grid.coord(xi.z, 2);
@@ -455,21 +453,16 @@ void rebuild_neighbours(Particles& p, const Domain& domain, const std::vector<Wa
                 candidates += row_end[rows] - row_begin[rows];
             }
         const std::size_t room = out.used + candidates + candidate_scan_slack;
-        if (room > out.second.size()) {
-            const std::size_t size = std::max(2 * out.second.size(), room);
-            out.first.resize(size);
-            out.second.resize(size);
-        }
-        const std::size_t start = out.used;
-        std::size_t used = start;
+        if (room > out.second.size())
+            out.second.resize(std::max(2 * out.second.size(), room));
+        std::size_t used = out.used;
         const auto key_i = static_cast<std::int32_t>(i);
         for (int r = 0; r < rows; ++r)
             used = scan_candidates(rows_of, row_begin[r], row_end[r], xi.x, xi.y, xi.z, reach,
                                    key_i, out.second.data(), used);
-        std::fill(out.first.begin() + static_cast<std::ptrdiff_t>(start),
-                  out.first.begin() + static_cast<std::ptrdiff_t>(used),
-                  static_cast<std::uint32_t>(i));
+        const auto listed = static_cast<std::uint32_t>(used - out.used);
         out.used = used;
+        return listed;
     };
     // One pass, in chunks of consecutive spheres (up to the last mobile one: mobile spheres come
     // first) handed to whichever thread is free (the two cores of a shared machine often run at
@@ -490,9 +483,10 @@ void rebuild_neighbours(Particles& p, const Domain& domain, const std::vector<Wa
         buf.used = 0;
         const std::size_t lo = static_cast<std::size_t>(c) * chunk;
         const std::size_t hi = std::min(search_end, lo + chunk);
+        buf.partners.assign(hi - lo, 0);
         for (std::size_t i = lo; i < hi; ++i)
             if (!p.fixed[i])
-                add_partners(i, buf);
+                buf.partners[i - lo] = add_partners(i, buf);
     });
     std::vector<std::size_t> offset(n_chunks + 1, 0);
     for (std::size_t c = 0; c < n_chunks; ++c)
@@ -502,9 +496,13 @@ void rebuild_neighbours(Particles& p, const Domain& domain, const std::vector<Wa
     nl.second.resize(n_pairs);
     parallel_for(n_chunks_signed, parallel, 1, [&](std::ptrdiff_t c) {
         const PairChunk& buf = nl.scratch[static_cast<std::size_t>(c)];
-        const auto at = static_cast<std::ptrdiff_t>(offset[static_cast<std::size_t>(c)]);
-        std::copy_n(buf.first.begin(), buf.used, nl.first.begin() + at);
+        auto at = static_cast<std::ptrdiff_t>(offset[static_cast<std::size_t>(c)]);
         std::copy_n(buf.second.begin(), buf.used, nl.second.begin() + at);
+        const auto lo = static_cast<std::uint32_t>(static_cast<std::size_t>(c) * chunk);
+        for (std::size_t s = 0; s < buf.partners.size(); ++s) {
+            std::fill_n(nl.first.begin() + at, buf.partners[s], lo + static_cast<std::uint32_t>(s));
+            at += buf.partners[s];
+        }
     });
 
     for (auto* v : {&nl.shear_x, &nl.shear_y, &nl.shear_z})

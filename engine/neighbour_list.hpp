@@ -26,10 +26,12 @@ struct NeighbourSettings {
     int reorder_every = 8; // spatially reorder the spheres every this many rebuilds (0: never)
 };
 
-// Pairs found for one chunk of spheres in the build: [0, used) are valid. One cache line each:
-// threads update theirs all the time.
+// Pairs found for one chunk of spheres in the build: the second spheres [0, used), and how many
+// pairs each sphere of the chunk lists (its first sphere, written when the chunks are joined).
+// One cache line each: threads update theirs all the time.
 struct alignas(64) PairChunk {
-    std::vector<std::uint32_t> first, second;
+    std::vector<std::uint32_t> second;
+    std::vector<std::uint32_t> partners;
     std::size_t used = 0;
 };
 

@@ -25,6 +25,9 @@ const char* to_string(StopReason r) {
 
 namespace {
 
+// Steps between two reads of the wall clock (and of the cancel and suspend flags).
+constexpr std::int64_t wall_clock_every = 16;
+
 bool criteria_hold(const StopCriteria& c, const Observables& o) {
     if (c.kinetic_energy_per_sphere &&
         !(o.kinetic_energy_per_sphere < *c.kinetic_energy_per_sphere))
@@ -99,15 +102,15 @@ RelaxationResult relax(Simulation& sim, const RunControls& controls,
             return finish(StopReason::max_steps, stopping
                                                      ? "step cap reached before the stop criterion"
                                                      : "ran the requested number of steps");
-        if ((sim.step_count() & 15) == 0 && elapsed() > controls.max_wall_seconds)
+        if (sim.step_count() % wall_clock_every == 0 && elapsed() > controls.max_wall_seconds)
             return finish(StopReason::max_wall_seconds, "wall-clock cap reached");
 
         // The steps up to the next one this loop must see (a check, a sample, the wall clock's
         // test, the cap) in one call, which saves a pass over the spheres a step. The flags above
-        // are read at least every 16 steps.
+        // are read at least every wall_clock_every steps.
         const std::int64_t now = sim.step_count();
         const auto next_multiple = [now](std::int64_t every) { return (now / every + 1) * every; };
-        std::int64_t until = std::min(controls.max_steps, next_multiple(16));
+        std::int64_t until = std::min(controls.max_steps, next_multiple(wall_clock_every));
         until = std::min(until, next_multiple(controls.sample_every));
         if (stopping)
             until = std::min(until, next_multiple(check_every));

@@ -152,13 +152,7 @@ namespace {
 // (which stores the springs back) and const double for an evaluation (which only reads them).
 template <class Spring>
 struct PairLoop {
-    const double* x; // positions, 3 per sphere
-    const double* v; // velocities
-    const double* w; // angular velocities
-    const double* rad;
-    const double* m_eff; // per pair (hertzian damping only)
-    const std::uint32_t* first;
-    const std::uint32_t* second;
+    PairGeometryInputs in; // the spheres' data and the pairs' indices (engine/pair_geometry.hpp)
     Spring *sx, *sy, *sz;
 };
 
@@ -190,7 +184,7 @@ double pair_block(const ContactParams& params, double dt,
     // Split, each loop keeps its values in registers (one loop would spill).
     PairGeometry geo;
     const std::ptrdiff_t len = k1 - k0;
-    pair_geometry<hertzian>({L.x, L.v, L.w, L.rad, L.m_eff, L.first, L.second}, k0, len, geo);
+    pair_geometry<hertzian>(L.in, k0, len, geo);
 
     {
         const double* __restrict gnx = geo.nx;
@@ -428,11 +422,12 @@ void Simulation::compute_forces() {
         plan_scatter(ranges);
     if (hertzian && plan_.m_eff.size() != nl_.first.size())
         plan_.m_eff = pair_effective_masses(p_, nl_); // they change only with the list
-    const PairLoop<double> L{
-        &p_.position.data()->x, &p_.velocity.data()->x, &p_.angular_velocity.data()->x,
-        p_.radius.data(),       plan_.m_eff.data(),     nl_.first.data(),
-        nl_.second.data(),      nl_.shear_x.data(),     nl_.shear_y.data(),
-        nl_.shear_z.data()};
+    const PairLoop<double> L{{&p_.position.data()->x, &p_.velocity.data()->x,
+                              &p_.angular_velocity.data()->x, p_.radius.data(), plan_.m_eff.data(),
+                              nl_.first.data(), nl_.second.data()},
+                             nl_.shear_x.data(),
+                             nl_.shear_y.data(),
+                             nl_.shear_z.data()};
     // Range r: gravity on its spheres, its pairs; returns its largest overlap.
     const auto run_range = [&](int r) {
         const double started = omp_get_wtime();
@@ -538,13 +533,9 @@ ContactForceList Simulation::evaluate_contact_forces() const {
         own_m_eff = pair_effective_masses(p_, nl_);
         m_eff = own_m_eff.data();
     }
-    const PairLoop<const double> L{&p_.position.data()->x,
-                                   &p_.velocity.data()->x,
-                                   &p_.angular_velocity.data()->x,
-                                   p_.radius.data(),
-                                   m_eff,
-                                   nl_.first.data(),
-                                   nl_.second.data(),
+    const PairLoop<const double> L{{&p_.position.data()->x, &p_.velocity.data()->x,
+                                    &p_.angular_velocity.data()->x, p_.radius.data(), m_eff,
+                                    nl_.first.data(), nl_.second.data()},
                                    nl_.shear_x.data(),
                                    nl_.shear_y.data(),
                                    nl_.shear_z.data()};

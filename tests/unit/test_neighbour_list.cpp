@@ -189,6 +189,7 @@ TEST(NeighbourList, ParallelBuildIsTheSerialOne) {
         EXPECT_EQ(lists[t].first, lists[0].first);
         EXPECT_EQ(lists[t].second, lists[0].second);
         EXPECT_EQ(lists[t].shear_x, lists[0].shear_x);
+        EXPECT_EQ(lists[t].shear_y, lists[0].shear_y);
         EXPECT_EQ(lists[t].shear_z, lists[0].shear_z);
     }
     // And the serial list is the brute-force one for the spheres of the lowest ids.
