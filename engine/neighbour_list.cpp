@@ -363,9 +363,8 @@ bool needs_rebuild(const Particles& p, const NeighbourList& nl) {
     return moved != 0;
 }
 
-void update_ghosts(Particles& p) {
-    const std::size_t ng = p.n_ghosts();
-    for (std::size_t k = 0; k < ng; ++k) {
+void update_ghosts(Particles& p, const std::vector<std::uint32_t>& ghosts) {
+    for (const std::uint32_t k : ghosts) {
         const std::size_t g = p.n_owned + k;
         const std::size_t o = p.ghost_owner[k];
         p.position[g] = p.position[o] + p.ghost_shift[k];

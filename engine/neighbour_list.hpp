@@ -100,8 +100,9 @@ bool needs_rebuild(const Particles& p, const NeighbourList& nl);
 void rebuild_neighbours(Particles& p, const Domain& domain, const std::vector<Wall>& walls,
                         const NeighbourSettings& settings, NeighbourList& nl);
 
-// Copies owners' positions and velocities to their ghosts (after every drift).
-void update_ghosts(Particles& p);
+// Copies the owners' positions and velocities to the listed ghosts (numbered from 0, the first
+// ghost after the owned spheres), after every drift.
+void update_ghosts(Particles& p, const std::vector<std::uint32_t>& ghosts);
 
 // The largest interaction distance between two spheres' centres for this packing.
 double interaction_range(const Particles& p, double skin);

@@ -133,10 +133,8 @@ void Simulation::run_steps(std::int64_t n) {
             rebuild_neighbours(p_, cfg_.domain, cfg_.walls, cfg_.neighbour, nl_);
             find_mobile_end();
             force_rebuild_ = false;
-        } else {
-            update_ghosts(p_);
         }
-        compute_forces();
+        compute_forces(); // updates the ghosts first
         ++step_;
         time_ = static_cast<double>(step_) * cfg_.dt;
         if (!blow_up_.empty()) // the caller stops at a blow-up: no step past it
@@ -303,6 +301,14 @@ void Simulation::plan_scatter(int ranges) {
             std::min(static_cast<double>(n_pairs), cumulative * static_cast<double>(n_pairs)));
     }
     plan.range_start[n_ranges] = static_cast<std::uint32_t>(n_pairs);
+    // Where the ranges' first spheres start: the split of kick and drift.
+    plan.sphere_split.assign(n_ranges + 1, mobile_end_);
+    plan.sphere_split[0] = 0;
+    for (std::size_t r = 1; r < n_ranges; ++r)
+        plan.sphere_split[r] =
+            std::max(plan.sphere_split[r - 1], plan.range_start[r] < n_pairs
+                                                   ? std::size_t{nl_.first[plan.range_start[r]]}
+                                                   : mobile_end_);
     constexpr std::uint16_t none = std::numeric_limits<std::uint16_t>::max();
     plan.first_range.assign(p_.n_owned, none);
     // Each range marks the spheres it touches; a sphere keeps the lowest mark (with one range
@@ -316,18 +322,49 @@ void Simulation::plan_scatter(int ranges) {
                    !slot.compare_exchange_weak(seen, mine, std::memory_order_relaxed)) {
             }
         };
-        for (std::uint32_t k = plan.range_start[static_cast<std::size_t>(r)];
-             k < plan.range_start[static_cast<std::size_t>(r) + 1]; ++k) {
+        const auto part = static_cast<std::size_t>(r);
+        std::vector<std::uint32_t>& remote = plan.remote[part];
+        std::vector<std::uint32_t>& ghosts = plan.own_ghosts[part];
+        remote.clear();
+        ghosts.clear();
+        for (std::uint32_t k = plan.range_start[part]; k < plan.range_start[part + 1]; ++k) {
+            const std::uint32_t b = nl_.second[k];
             mark(nl_.first[k]);
-            mark(p_.owner_of(nl_.second[k]));
+            mark(p_.owner_of(b));
+            if (b >= p_.n_owned)
+                ghosts.push_back(b - static_cast<std::uint32_t>(p_.n_owned));
+            else if (ranges > 1 && !p_.fixed[b] &&
+                     (b < plan.sphere_split[part] || b >= plan.sphere_split[part + 1]))
+                remote.push_back(b);
+        }
+        for (std::vector<std::uint32_t>* v : {&remote, &ghosts}) {
+            std::sort(v->begin(), v->end());
+            v->erase(std::unique(v->begin(), v->end()), v->end());
         }
     };
+    plan.remote.resize(n_ranges);
+    plan.own_ghosts.resize(n_ranges);
     if (ranges > 1) {
 #pragma omp parallel for schedule(static, 1)
         for (int r = 0; r < ranges; ++r)
             mark_range(r);
     } else {
         mark_range(0);
+    }
+    // A ghost read by one range is updated by it; the rest before the ranges start.
+    const std::size_t n_ghosts = p_.n_ghosts();
+    plan.other_ghosts.clear();
+    if (n_ghosts > 0) {
+        constexpr std::uint16_t several = none - 1;
+        std::vector<std::uint16_t> reader(n_ghosts, none);
+        for (std::size_t r = 0; r < n_ranges; ++r)
+            for (const std::uint32_t k : plan.own_ghosts[r])
+                reader[k] = reader[k] == none ? static_cast<std::uint16_t>(r) : several;
+        for (std::size_t r = 0; r < n_ranges; ++r)
+            std::erase_if(plan.own_ghosts[r], [&](std::uint32_t k) { return reader[k] != r; });
+        for (std::size_t k = 0; k < n_ghosts; ++k)
+            if (reader[k] >= several)
+                plan.other_ghosts.push_back(static_cast<std::uint32_t>(k));
     }
     // Each range also sets gravity on its spheres (a mobile sphere of no pair: range 0), so that a
     // sphere's force lives in the cache of the thread that sums it. A fixed sphere of no pair
@@ -351,14 +388,6 @@ void Simulation::plan_scatter(int ranges) {
     for (std::size_t i = 0; i < p_.n_owned; ++i)
         if (plan.first_range[i] != none)
             plan.spheres[fill[plan.first_range[i]]++] = static_cast<std::uint32_t>(i);
-    // Where the ranges' first spheres start: the split of kick and drift.
-    plan.sphere_split.assign(n_ranges + 1, mobile_end_);
-    plan.sphere_split[0] = 0;
-    for (std::size_t r = 1; r < n_ranges; ++r)
-        plan.sphere_split[r] =
-            std::max(plan.sphere_split[r - 1], plan.range_start[r] < n_pairs
-                                                   ? std::size_t{nl_.first[plan.range_start[r]]}
-                                                   : mobile_end_);
     plan.queued.resize(n_ranges);
     for (ScatterPlan::Queue& q : plan.queued)
         q.busy = 0;
@@ -401,6 +430,18 @@ void scatter_block(const Particles& p, const NeighbourList& nl,
 
 } // namespace
 
+// Reads a word of each listed sphere's position, velocity and spin: independent loads, many in
+// flight at once, that bring the lines into this core's cache before the pair loop needs them.
+void Simulation::read_ahead(const std::vector<std::uint32_t>& spheres) const {
+    const Vec3* x = p_.position.data();
+    const Vec3* v = p_.velocity.data();
+    const Vec3* w = p_.angular_velocity.data();
+    double sum = 0;
+    for (const std::uint32_t i : spheres)
+        sum += x[i].x + v[i].x + w[i].x;
+    asm volatile("" : : "g"(sum)); // the loads must happen; their sum is not used
+}
+
 void Simulation::compute_forces() {
     const ContactParams cp = cfg_.contact;
     const double dt = cfg_.dt;
@@ -434,6 +475,8 @@ void Simulation::compute_forces() {
         double worst_here = 0;
         auto& queued = plan_.queued[static_cast<std::size_t>(r)].terms;
         queued.clear();
+        update_ghosts(p_, plan_.own_ghosts[static_cast<std::size_t>(r)]);
+        read_ahead(plan_.remote[static_cast<std::size_t>(r)]);
         for (std::uint32_t q = plan_.sphere_start[static_cast<std::size_t>(r)];
              q < plan_.sphere_start[static_cast<std::size_t>(r) + 1]; ++q) {
             const std::uint32_t i = plan_.spheres[q];
@@ -457,6 +500,7 @@ void Simulation::compute_forces() {
         plan_.queued[static_cast<std::size_t>(r)].busy += omp_get_wtime() - started;
         return worst_here;
     };
+    update_ghosts(p_, plan_.other_ghosts);
     double worst = 0;
     if (ranges > 1) {
 #pragma omp parallel for schedule(static, 1) reduction(max : worst)

@@ -54,8 +54,17 @@ struct ScatterPlan {
     // that is slower or busier gets less). The bits do not depend on the split.
     std::vector<double> share;
     std::vector<std::size_t> sphere_split; // kick and drift: part r is [split[r], split[r + 1])
-    std::vector<double> m_eff;             // per pair, for hertzian tangential damping
-    std::int64_t builds = -1;              // neighbour build the plan was made for
+    // Per range, the mobile spheres of other parts it reads (their last writer is another
+    // thread). The range reads them once before its pairs, so that their cache lines, each held
+    // by the other core, come over many at a time instead of one miss at a time in the pair loop.
+    std::vector<std::vector<std::uint32_t>> remote;
+    // Ghosts (numbered from 0) that only range r reads, updated by it before its pairs, so that
+    // they are written in the cache that reads them; the others (read by several ranges or by
+    // none) are updated before the ranges start.
+    std::vector<std::vector<std::uint32_t>> own_ghosts;
+    std::vector<std::uint32_t> other_ghosts;
+    std::vector<double> m_eff; // per pair, for hertzian tangential damping
+    std::int64_t builds = -1;  // neighbour build the plan was made for
 };
 
 // Contact forces of a state, for the results (the step does not keep them per pair).
@@ -131,6 +140,7 @@ private:
     template <class Part>
     int for_mobile_parts(Part&& part);
     void plan_scatter(int ranges);
+    void read_ahead(const std::vector<std::uint32_t>& spheres) const;
     // `kicks` half kicks, then the drift; true when the neighbour list must be rebuilt.
     template <int kicks>
     bool kick_and_drift(double half_dt);

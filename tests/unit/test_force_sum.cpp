@@ -37,6 +37,22 @@ Particles lattice() {
     return p;
 }
 
+// A per-sphere quantity in global id order (the local order is the run's own).
+std::vector<Vec3> by_id(const Particles& p, const std::vector<Vec3>& quantity) {
+    std::vector<Vec3> out(p.n_owned);
+    for (std::size_t i = 0; i < p.n_owned; ++i)
+        out[static_cast<std::size_t>(p.id[i])] = quantity[i];
+    return out;
+}
+
+// Every run's values equal the first run's, bit for bit.
+void expect_same_bits(const std::vector<std::vector<Vec3>>& runs) {
+    for (std::size_t r = 1; r < runs.size(); ++r)
+        for (std::size_t i = 0; i < runs[0].size(); ++i)
+            for (int a = 0; a < 3; ++a)
+                ASSERT_EQ(runs[0][i][a], runs[r][i][a]) << "sphere " << i << ", run " << r;
+}
+
 Simulation make_sim(int threads) {
     SimulationConfig cfg;
     cfg.contact.tangential_damping = TangentialDamping::hertzian;
@@ -107,17 +123,11 @@ TEST(ForceSum, SameBitsForAnyNumberOfThreads) {
         for (int k = 0; k < 40; ++k)
             s.step();
         ASSERT_TRUE(s.blow_up().empty()) << s.blow_up();
-        std::vector<Vec3> by_id(s.particles().n_owned);
-        for (std::size_t i = 0; i < s.particles().n_owned; ++i) {
-            by_id[static_cast<std::size_t>(s.particles().id[i])] = s.particles().position[i];
+        for (std::size_t i = 0; i < s.particles().n_owned; ++i)
             ASSERT_TRUE(is_finite(s.particles().force[i]));
-        }
-        runs.push_back(by_id);
+        runs.push_back(by_id(s.particles(), s.particles().position));
     }
-    for (std::size_t r = 1; r < runs.size(); ++r)
-        for (std::size_t i = 0; i < runs[0].size(); ++i)
-            for (int a = 0; a < 3; ++a)
-                ASSERT_EQ(runs[0][i][a], runs[r][i][a]) << "sphere " << i << ", run " << r;
+    expect_same_bits(runs);
 }
 
 TEST(ForceSum, WallsOfABedSumInListOrderOnAnyNumberOfThreads) {
@@ -148,15 +158,9 @@ TEST(ForceSum, WallsOfABedSumInListOrderOnAnyNumberOfThreads) {
         for (int k = 0; k < 30; ++k)
             s.step();
         ASSERT_TRUE(s.blow_up().empty()) << s.blow_up();
-        std::vector<Vec3> by_id(s.particles().n_owned);
-        for (std::size_t i = 0; i < s.particles().n_owned; ++i)
-            by_id[static_cast<std::size_t>(s.particles().id[i])] = s.particles().velocity[i];
-        runs.push_back(by_id);
+        runs.push_back(by_id(s.particles(), s.particles().velocity));
     }
-    for (std::size_t r = 1; r < runs.size(); ++r)
-        for (std::size_t i = 0; i < runs[0].size(); ++i)
-            for (int a = 0; a < 3; ++a)
-                ASSERT_EQ(runs[0][i][a], runs[r][i][a]) << "sphere " << i << ", run " << r;
+    expect_same_bits(runs);
 }
 
 TEST(ForceSum, ReleasingTheBuildBuffersChangesNothing) {
@@ -183,4 +187,35 @@ TEST(ForceSum, ReleasingTheBuildBuffersChangesNothing) {
     for (std::size_t i = 0; i < a.particles().n_owned; ++i)
         for (int d = 0; d < 3; ++d)
             ASSERT_EQ(a.particles().position[i][d], b.particles().position[i][d]) << "sphere " << i;
+}
+
+TEST(ForceSum, GhostsFollowTheirOwnersOnAnyNumberOfThreads) {
+    // A lattice periodic along x and y: every ghost read by a pair is updated by the range that
+    // reads it, the rest before the ranges start; after each step every ghost sits at its
+    // owner's position plus its shift, and the run has the same bits on any number of threads.
+    std::vector<std::vector<Vec3>> runs;
+    for (int threads : {1, 2, 3, 7}) {
+        Particles p = lattice();
+        SimulationConfig cfg;
+        cfg.threads = threads;
+        cfg.gravity = {};
+        cfg.domain.lo = {-0.4975, -0.4975, -10};
+        cfg.domain.hi = {-0.4975 + 22 * 0.995, -0.4975 + 22 * 0.995, 40};
+        cfg.domain.periodic = {true, true, false};
+        Simulation s(std::move(p), cfg);
+        ASSERT_GT(s.particles().n_ghosts(), 1000u);
+        ASSERT_GT(static_cast<std::ptrdiff_t>(s.neighbours().first.size()), parallel_threshold);
+        for (int k = 0; k < 40; ++k) {
+            s.step();
+            ASSERT_TRUE(s.blow_up().empty()) << s.blow_up();
+            const Particles& q = s.particles();
+            for (std::size_t g = 0; g < q.n_ghosts(); ++g)
+                for (int a = 0; a < 3; ++a)
+                    ASSERT_EQ(q.position[q.n_owned + g][a],
+                              q.position[q.ghost_owner[g]][a] + q.ghost_shift[g][a])
+                        << "ghost " << g << ", step " << k << ", " << threads << " threads";
+        }
+        runs.push_back(by_id(s.particles(), s.particles().velocity));
+    }
+    expect_same_bits(runs);
 }
