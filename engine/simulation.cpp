@@ -312,30 +312,52 @@ void Simulation::plan_scatter(int ranges) {
     constexpr std::uint16_t none = std::numeric_limits<std::uint16_t>::max();
     plan.first_range.assign(p_.n_owned, none);
     // Each range marks the spheres it touches; a sphere keeps the lowest mark (with one range
-    // too: the marks also tell which spheres no pair touches).
+    // too: the marks also tell which spheres no pair touches). A range's first spheres are its own
+    // part, and so are most of its second spheres (a mobile-mobile pair is listed by the later
+    // sphere): those it marks with plain stores, as no other range marks them in this loop.
+    // Fixed spheres, which any range may touch, take an atomic minimum. The spheres of another
+    // part (a few per cent near the split; ghosts' owners too) are listed and marked after the
+    // loop, range by range. (One atomic per mark cost as much on 2 threads as on 1: the marks of
+    // the two cores shared cache lines.)
+    std::vector<std::vector<std::uint32_t>> owners_elsewhere(n_ranges);
     const auto mark_range = [&](int r) {
         const auto mine = static_cast<std::uint16_t>(r);
-        const auto mark = [&](std::size_t i) {
-            std::atomic_ref<std::uint16_t> slot(plan.first_range[i]);
+        const auto part = static_cast<std::size_t>(r);
+        const std::size_t lo = plan.sphere_split[part], hi = plan.sphere_split[part + 1];
+        std::uint16_t* marks = plan.first_range.data();
+        const auto mark_fixed = [&](std::size_t i) {
+            std::atomic_ref<std::uint16_t> slot(marks[i]);
             std::uint16_t seen = slot.load(std::memory_order_relaxed);
             while (mine < seen &&
                    !slot.compare_exchange_weak(seen, mine, std::memory_order_relaxed)) {
             }
         };
-        const auto part = static_cast<std::size_t>(r);
+        const auto own = [&](std::size_t i) { return i >= lo && i < hi; };
         std::vector<std::uint32_t>& remote = plan.remote[part];
         std::vector<std::uint32_t>& ghosts = plan.own_ghosts[part];
+        std::vector<std::uint32_t>& owners = owners_elsewhere[part];
         remote.clear();
         ghosts.clear();
         for (std::uint32_t k = plan.range_start[part]; k < plan.range_start[part + 1]; ++k) {
-            const std::uint32_t b = nl_.second[k];
-            mark(nl_.first[k]);
-            mark(p_.owner_of(b));
-            if (b >= p_.n_owned)
+            const std::uint32_t a = nl_.first[k], b = nl_.second[k];
+            if (own(a))
+                marks[a] = mine; // else the first sphere of the next part, whose run starts here
+            if (b >= p_.n_owned) {
                 ghosts.push_back(b - static_cast<std::uint32_t>(p_.n_owned));
-            else if (ranges > 1 && !p_.fixed[b] &&
-                     (b < plan.sphere_split[part] || b >= plan.sphere_split[part + 1]))
+                const std::uint32_t o = p_.ghost_owner[b - p_.n_owned];
+                if (p_.fixed[o])
+                    mark_fixed(o);
+                else if (own(o))
+                    marks[o] = mine;
+                else
+                    owners.push_back(o);
+            } else if (p_.fixed[b]) {
+                mark_fixed(b);
+            } else if (own(b)) {
+                marks[b] = mine;
+            } else {
                 remote.push_back(b);
+            }
         }
         for (std::vector<std::uint32_t>* v : {&remote, &ghosts}) {
             std::sort(v->begin(), v->end());
@@ -350,6 +372,17 @@ void Simulation::plan_scatter(int ranges) {
             mark_range(r);
     } else {
         mark_range(0);
+    }
+    for (std::size_t r = 0; r < n_ranges; ++r) {
+        const auto lower = [&](std::size_t i) {
+            plan.first_range[i] = std::min(plan.first_range[i], static_cast<std::uint16_t>(r));
+        };
+        for (const std::uint32_t i : plan.remote[r])
+            lower(i);
+        for (const std::uint32_t i : owners_elsewhere[r])
+            lower(i);
+        if (plan.range_start[r] < plan.range_start[r + 1]) // a run that goes on in the next part
+            lower(nl_.first[plan.range_start[r + 1] - 1]);
     }
     // A ghost read by one range is updated by it; the rest before the ranges start.
     const std::size_t n_ghosts = p_.n_ghosts();
