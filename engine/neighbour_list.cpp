@@ -301,7 +301,7 @@ public:
         s_.other.resize(n);
         const std::ptrdiff_t np = static_cast<std::ptrdiff_t>(n);
         const std::uint32_t* first = nl.first.data();
-        parallel_for(np, np > parallel_threshold, 4096, [&](std::ptrdiff_t k) {
+        parallel_for_shares(np, np > parallel_threshold, 4096, [&](std::ptrdiff_t k) {
             const auto a = static_cast<std::size_t>(p.id[first[k]]);
             if (k == 0 || first[k] != first[k - 1]) // each run's ends are written once
                 s_.run_begin[a] = static_cast<std::uint32_t>(k);
@@ -464,9 +464,9 @@ void rebuild_neighbours(Particles& p, const Domain& domain, const std::vector<Wa
         return listed;
     };
     // One pass, in chunks of consecutive spheres (up to the last mobile one: mobile spheres come
-    // first) handed to whichever thread is free (the two cores of a shared machine often run at
-    // different speeds), each into its own buffer; the buffers are joined in chunk order, so the
-    // list is the same whatever the number of threads.
+    // first), each thread's share first and then help with the other's (the two cores of a shared
+    // machine often run at different speeds), each chunk into its own buffer; the buffers are
+    // joined in chunk order, so the list is the same whatever the number of threads.
     std::size_t search_end = 0;
     for (std::size_t i = 0; i < n_owned; ++i)
         if (!p.fixed[i])
@@ -477,7 +477,7 @@ void rebuild_neighbours(Particles& p, const Domain& domain, const std::vector<Wa
     if (nl.scratch.size() < n_chunks)
         nl.scratch.resize(n_chunks);
     const auto n_chunks_signed = static_cast<std::ptrdiff_t>(n_chunks);
-    parallel_for(n_chunks_signed, parallel, 1, [&](std::ptrdiff_t c) {
+    parallel_for_shares(n_chunks_signed, parallel, 1, [&](std::ptrdiff_t c) {
         PairChunk& buf = nl.scratch[static_cast<std::size_t>(c)];
         buf.used = 0;
         const std::size_t lo = static_cast<std::size_t>(c) * chunk;
@@ -493,7 +493,7 @@ void rebuild_neighbours(Particles& p, const Domain& domain, const std::vector<Wa
     const std::size_t n_pairs = offset[n_chunks];
     nl.first.resize(n_pairs);
     nl.second.resize(n_pairs);
-    parallel_for(n_chunks_signed, parallel, 1, [&](std::ptrdiff_t c) {
+    parallel_for_shares(n_chunks_signed, parallel, 1, [&](std::ptrdiff_t c) {
         const PairChunk& buf = nl.scratch[static_cast<std::size_t>(c)];
         auto at = static_cast<std::ptrdiff_t>(offset[static_cast<std::size_t>(c)]);
         std::copy_n(buf.second.begin(), buf.used, nl.second.begin() + at);
@@ -507,7 +507,7 @@ void rebuild_neighbours(Particles& p, const Domain& domain, const std::vector<Wa
     for (auto* v : {&nl.shear_x, &nl.shear_y, &nl.shear_z})
         v->resize(n_pairs);
     const std::ptrdiff_t np = static_cast<std::ptrdiff_t>(n_pairs);
-    parallel_for(np, np > parallel_threshold, 4096, [&](std::ptrdiff_t k) {
+    parallel_for_shares(np, np > parallel_threshold, 4096, [&](std::ptrdiff_t k) {
         nl.set_spring(static_cast<std::size_t>(k),
                       pair_history.find(p.id[nl.first[k]], p.id[nl.second[k]]));
     });
@@ -531,7 +531,7 @@ void rebuild_neighbours(Particles& p, const Domain& domain, const std::vector<Wa
 
     nl.position_at_build.resize(n_owned);
     const auto n_copy = static_cast<std::ptrdiff_t>(n_owned);
-    parallel_for(n_copy, n_copy > parallel_threshold, 4096, [&](std::ptrdiff_t i) {
+    parallel_for_shares(n_copy, n_copy > parallel_threshold, 4096, [&](std::ptrdiff_t i) {
         nl.position_at_build[static_cast<std::size_t>(i)] = p.position[static_cast<std::size_t>(i)];
     });
     nl.skin = skin;

@@ -7,35 +7,75 @@
 // makes a step in ~25 us, with a dozen such loops in each of its frequent neighbour builds.
 #pragma once
 
+#include <omp.h>
+
+#include <algorithm>
+#include <atomic>
 #include <cstddef>
+#include <vector>
 
 namespace dem::engine {
 
 inline constexpr std::ptrdiff_t parallel_threshold = 16384;
 
+// body(i) for i in [0, n), in order, on this thread.
+template <class Body>
+void run_in_order(std::ptrdiff_t n, Body&& body) {
+    for (std::ptrdiff_t i = 0; i < n; ++i)
+        body(i);
+}
+
 // body(i) for i in [0, n): on the team in chunks of `chunk` taken by free threads when
 // `parallel`, else in order on this thread.
 template <class Body>
 void parallel_for(std::ptrdiff_t n, bool parallel, std::ptrdiff_t chunk, Body&& body) {
-    if (!parallel) {
-        for (std::ptrdiff_t i = 0; i < n; ++i)
-            body(i);
-        return;
-    }
+    if (!parallel)
+        return run_in_order(n, body);
 #pragma omp parallel for schedule(dynamic, chunk)
     for (std::ptrdiff_t i = 0; i < n; ++i)
         body(i);
+}
+
+// body(i) for i in [0, n): when `parallel`, each thread of the team runs the chunks of its own
+// equal contiguous share first, in order, then helps with the others' shares from their next
+// untaken chunk; else in order on this thread. What a share writes stays in its thread's cache,
+// as in a static split (the two cores here share no cache; a rebuild's loops took 10 % less time
+// with equal shares than with chunks handed out in turn), and a slower core still gets help.
+template <class Body>
+void parallel_for_shares(std::ptrdiff_t n, bool parallel, std::ptrdiff_t chunk, Body&& body) {
+    if (!parallel)
+        return run_in_order(n, body);
+    struct alignas(64) Share { // one cache line each: the threads take chunks concurrently
+        std::atomic<std::ptrdiff_t> next{0};
+        std::ptrdiff_t end = 0;
+    };
+    std::vector<Share> shares(static_cast<std::size_t>(omp_get_max_threads()));
+#pragma omp parallel
+    {
+        const int team = omp_get_num_threads(), me = omp_get_thread_num();
+        Share& mine = shares[static_cast<std::size_t>(me)];
+        mine.next.store(n * me / team, std::memory_order_relaxed);
+        mine.end = n * (me + 1) / team;
+#pragma omp barrier
+        for (int k = 0; k < team; ++k) {
+            Share& share = shares[static_cast<std::size_t>((me + k) % team)];
+            for (;;) {
+                const std::ptrdiff_t lo = share.next.fetch_add(chunk, std::memory_order_relaxed);
+                if (lo >= share.end)
+                    break;
+                for (std::ptrdiff_t i = lo, hi = std::min(share.end, lo + chunk); i < hi; ++i)
+                    body(i);
+            }
+        }
+    }
 }
 
 // body(i) for i in [0, n): on the team in equal contiguous shares when `parallel` (for loops whose
 // shares should meet the same data as another loop's), else in order on this thread.
 template <class Body>
 void parallel_for_static(std::ptrdiff_t n, bool parallel, Body&& body) {
-    if (!parallel) {
-        for (std::ptrdiff_t i = 0; i < n; ++i)
-            body(i);
-        return;
-    }
+    if (!parallel)
+        return run_in_order(n, body);
 #pragma omp parallel for schedule(static)
     for (std::ptrdiff_t i = 0; i < n; ++i)
         body(i);
