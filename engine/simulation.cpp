@@ -334,9 +334,10 @@ void Simulation::plan_scatter(int ranges) {
         };
         const auto own = [&](std::size_t i) { return i >= lo && i < hi; };
         std::vector<std::uint32_t>& remote = plan.remote[part];
+        std::vector<std::uint32_t>& remote_pair = plan.remote_first_pair[part];
         std::vector<std::uint32_t>& ghosts = plan.own_ghosts[part];
         std::vector<std::uint32_t>& owners = owners_elsewhere[part];
-        remote.clear();
+        std::vector<std::pair<std::uint32_t, std::uint32_t>> seen; // (sphere, pair)
         ghosts.clear();
         for (std::uint32_t k = plan.range_start[part]; k < plan.range_start[part + 1]; ++k) {
             const std::uint32_t a = nl_.first[k], b = nl_.second[k];
@@ -356,15 +357,27 @@ void Simulation::plan_scatter(int ranges) {
             } else if (own(b)) {
                 marks[b] = mine;
             } else {
-                remote.push_back(b);
+                seen.emplace_back(b, k);
             }
         }
-        for (std::vector<std::uint32_t>* v : {&remote, &ghosts}) {
-            std::sort(v->begin(), v->end());
-            v->erase(std::unique(v->begin(), v->end()), v->end());
+        std::sort(ghosts.begin(), ghosts.end());
+        ghosts.erase(std::unique(ghosts.begin(), ghosts.end()), ghosts.end());
+        // Each sphere once, at its first pair (sorted by sphere, then pair), in pair order.
+        std::sort(seen.begin(), seen.end());
+        seen.erase(std::unique(seen.begin(), seen.end(),
+                               [](const auto& x, const auto& y) { return x.first == y.first; }),
+                   seen.end());
+        std::sort(seen.begin(), seen.end(),
+                  [](const auto& x, const auto& y) { return x.second < y.second; });
+        remote.resize(seen.size());
+        remote_pair.resize(seen.size());
+        for (std::size_t q = 0; q < seen.size(); ++q) {
+            remote[q] = seen[q].first;
+            remote_pair[q] = seen[q].second;
         }
     };
     plan.remote.resize(n_ranges);
+    plan.remote_first_pair.resize(n_ranges);
     plan.own_ghosts.resize(n_ranges);
     if (ranges > 1) {
 #pragma omp parallel for schedule(static, 1)
@@ -465,7 +478,7 @@ void scatter_block(const Particles& p, const NeighbourList& nl,
 
 // Reads a word of each listed sphere's position, velocity and spin: independent loads, many in
 // flight at once, that bring the lines into this core's cache before the pair loop needs them.
-void Simulation::read_ahead(const std::vector<std::uint32_t>& spheres) const {
+void Simulation::read_ahead(std::span<const std::uint32_t> spheres) const {
     const Vec3* x = p_.position.data();
     const Vec3* v = p_.velocity.data();
     const Vec3* w = p_.angular_velocity.data();
@@ -509,7 +522,10 @@ void Simulation::compute_forces() {
         auto& queued = plan_.queued[static_cast<std::size_t>(r)].terms;
         queued.clear();
         update_ghosts(p_, plan_.own_ghosts[static_cast<std::size_t>(r)]);
-        read_ahead(plan_.remote[static_cast<std::size_t>(r)]);
+        const std::vector<std::uint32_t>& remote = plan_.remote[static_cast<std::size_t>(r)];
+        const std::vector<std::uint32_t>& remote_pair =
+            plan_.remote_first_pair[static_cast<std::size_t>(r)];
+        std::size_t read = 0; // remote spheres read ahead so far
         for (std::uint32_t q = plan_.sphere_start[static_cast<std::size_t>(r)];
              q < plan_.sphere_start[static_cast<std::size_t>(r) + 1]; ++q) {
             const std::uint32_t i = plan_.spheres[q];
@@ -521,6 +537,13 @@ void Simulation::compute_forces() {
         for (std::ptrdiff_t k0 = plan_.range_start[static_cast<std::size_t>(r)]; k0 < end;
              k0 += pair_block_size) {
             const std::ptrdiff_t k1 = std::min(end, k0 + pair_block_size);
+            // The other parts' spheres of this block and the next (this block's are late only in
+            // the first): a block ahead, so that they are still in cache when they are used.
+            std::size_t upto = read;
+            while (upto < remote.size() && remote_pair[upto] < k1 + pair_block_size)
+                ++upto;
+            read_ahead(std::span(remote).subspan(read, upto - read));
+            read = upto;
             const double wb = hertzian ? pair_block<true, true>(cp, dt, L, k0, k1, res)
                                        : pair_block<false, true>(cp, dt, L, k0, k1, res);
             worst_here = std::max(worst_here, wb);
