@@ -101,7 +101,7 @@ void rebuild_neighbours(Particles& p, const Domain& domain, const std::vector<Wa
                         const NeighbourSettings& settings, NeighbourList& nl);
 
 // Copies the owners' positions and velocities to the listed ghosts (numbered from 0, the first
-// ghost after the owned spheres), after every drift.
+// ghost after the owned spheres); the force computation calls it for every ghost before the pairs.
 void update_ghosts(Particles& p, const std::vector<std::uint32_t>& ghosts);
 
 // The largest interaction distance between two spheres' centres for this packing.

@@ -39,8 +39,8 @@ void parallel_for(std::ptrdiff_t n, bool parallel, std::ptrdiff_t chunk, Body&& 
 // body(i) for i in [0, n): when `parallel`, each thread of the team runs the chunks of its own
 // equal contiguous share first, in order, then helps with the others' shares from their next
 // untaken chunk; else in order on this thread. What a share writes stays in its thread's cache,
-// as in a static split (the two cores here share no cache; a rebuild's loops took 10 % less time
-// with equal shares than with chunks handed out in turn), and a slower core still gets help.
+// as in a static split (the two cores here share no cache; a 36k build and the step after it took
+// 8 % less time than with chunks handed out in turn), and a slower core still gets help.
 template <class Body>
 void parallel_for_shares(std::ptrdiff_t n, bool parallel, std::ptrdiff_t chunk, Body&& body) {
     if (!parallel)

@@ -333,51 +333,40 @@ void Simulation::plan_scatter(int ranges) {
             }
         };
         const auto own = [&](std::size_t i) { return i >= lo && i < hi; };
-        std::vector<std::uint32_t>& remote = plan.remote[part];
-        std::vector<std::uint32_t>& remote_pair = plan.remote_first_pair[part];
+        std::vector<ScatterPlan::RemoteSphere>& remote = plan.remote[part];
         std::vector<std::uint32_t>& ghosts = plan.own_ghosts[part];
         std::vector<std::uint32_t>& owners = owners_elsewhere[part];
-        std::vector<std::pair<std::uint32_t, std::uint32_t>> seen; // (sphere, pair)
+        remote.clear();
         ghosts.clear();
         for (std::uint32_t k = plan.range_start[part]; k < plan.range_start[part + 1]; ++k) {
             const std::uint32_t a = nl_.first[k], b = nl_.second[k];
             if (own(a))
                 marks[a] = mine; // else the first sphere of the next part, whose run starts here
-            if (b >= p_.n_owned) {
+            const bool ghost = b >= p_.n_owned;
+            const auto o = static_cast<std::uint32_t>(p_.owner_of(b));
+            if (ghost)
                 ghosts.push_back(b - static_cast<std::uint32_t>(p_.n_owned));
-                const std::uint32_t o = p_.ghost_owner[b - p_.n_owned];
-                if (p_.fixed[o])
-                    mark_fixed(o);
-                else if (own(o))
-                    marks[o] = mine;
-                else
-                    owners.push_back(o);
-            } else if (p_.fixed[b]) {
-                mark_fixed(b);
-            } else if (own(b)) {
-                marks[b] = mine;
-            } else {
-                seen.emplace_back(b, k);
-            }
+            if (p_.fixed[o])
+                mark_fixed(o);
+            else if (own(o))
+                marks[o] = mine;
+            else if (ghost) // the range reads the ghost, which it updates itself
+                owners.push_back(o);
+            else
+                remote.push_back({b, k});
         }
         std::sort(ghosts.begin(), ghosts.end());
         ghosts.erase(std::unique(ghosts.begin(), ghosts.end()), ghosts.end());
-        // Each sphere once, at its first pair (sorted by sphere, then pair), in pair order.
-        std::sort(seen.begin(), seen.end());
-        seen.erase(std::unique(seen.begin(), seen.end(),
-                               [](const auto& x, const auto& y) { return x.first == y.first; }),
-                   seen.end());
-        std::sort(seen.begin(), seen.end(),
-                  [](const auto& x, const auto& y) { return x.second < y.second; });
-        remote.resize(seen.size());
-        remote_pair.resize(seen.size());
-        for (std::size_t q = 0; q < seen.size(); ++q) {
-            remote[q] = seen[q].first;
-            remote_pair[q] = seen[q].second;
-        }
+        // Each sphere once, at its first pair (stable: pair order within a sphere), in pair order.
+        std::stable_sort(remote.begin(), remote.end(),
+                         [](const auto& x, const auto& y) { return x.sphere < y.sphere; });
+        remote.erase(std::unique(remote.begin(), remote.end(),
+                                 [](const auto& x, const auto& y) { return x.sphere == y.sphere; }),
+                     remote.end());
+        std::sort(remote.begin(), remote.end(),
+                  [](const auto& x, const auto& y) { return x.first_pair < y.first_pair; });
     };
     plan.remote.resize(n_ranges);
-    plan.remote_first_pair.resize(n_ranges);
     plan.own_ghosts.resize(n_ranges);
     if (ranges > 1) {
 #pragma omp parallel for schedule(static, 1)
@@ -390,8 +379,8 @@ void Simulation::plan_scatter(int ranges) {
         const auto lower = [&](std::size_t i) {
             plan.first_range[i] = std::min(plan.first_range[i], static_cast<std::uint16_t>(r));
         };
-        for (const std::uint32_t i : plan.remote[r])
-            lower(i);
+        for (const ScatterPlan::RemoteSphere& i : plan.remote[r])
+            lower(i.sphere);
         for (const std::uint32_t i : owners_elsewhere[r])
             lower(i);
         if (plan.range_start[r] < plan.range_start[r + 1]) // a run that goes on in the next part
@@ -478,13 +467,13 @@ void scatter_block(const Particles& p, const NeighbourList& nl,
 
 // Reads a word of each listed sphere's position, velocity and spin: independent loads, many in
 // flight at once, that bring the lines into this core's cache before the pair loop needs them.
-void Simulation::read_ahead(std::span<const std::uint32_t> spheres) const {
+void Simulation::read_ahead(std::span<const ScatterPlan::RemoteSphere> spheres) const {
     const Vec3* x = p_.position.data();
     const Vec3* v = p_.velocity.data();
     const Vec3* w = p_.angular_velocity.data();
     double sum = 0;
-    for (const std::uint32_t i : spheres)
-        sum += x[i].x + v[i].x + w[i].x;
+    for (const ScatterPlan::RemoteSphere& s : spheres)
+        sum += x[s.sphere].x + v[s.sphere].x + w[s.sphere].x;
     asm volatile("" : : "g"(sum)); // the loads must happen; their sum is not used
 }
 
@@ -522,9 +511,8 @@ void Simulation::compute_forces() {
         auto& queued = plan_.queued[static_cast<std::size_t>(r)].terms;
         queued.clear();
         update_ghosts(p_, plan_.own_ghosts[static_cast<std::size_t>(r)]);
-        const std::vector<std::uint32_t>& remote = plan_.remote[static_cast<std::size_t>(r)];
-        const std::vector<std::uint32_t>& remote_pair =
-            plan_.remote_first_pair[static_cast<std::size_t>(r)];
+        const std::vector<ScatterPlan::RemoteSphere>& remote =
+            plan_.remote[static_cast<std::size_t>(r)];
         std::size_t read = 0; // remote spheres read ahead so far
         for (std::uint32_t q = plan_.sphere_start[static_cast<std::size_t>(r)];
              q < plan_.sphere_start[static_cast<std::size_t>(r) + 1]; ++q) {
@@ -540,7 +528,7 @@ void Simulation::compute_forces() {
             // The other parts' spheres of this block and the next (this block's are late only in
             // the first): a block ahead, so that they are still in cache when they are used.
             std::size_t upto = read;
-            while (upto < remote.size() && remote_pair[upto] < k1 + pair_block_size)
+            while (upto < remote.size() && remote[upto].first_pair < k1 + pair_block_size)
                 ++upto;
             read_ahead(std::span(remote).subspan(read, upto - read));
             read = upto;

@@ -56,10 +56,13 @@ struct ScatterPlan {
     std::vector<double> share;
     std::vector<std::size_t> sphere_split; // kick and drift: part r is [split[r], split[r + 1])
     // Per range, the mobile spheres of other parts it reads (their last writer is another
-    // thread), in the order of their first pair, and that pair. Before each block of pairs the
-    // range reads those the next block needs, so that their cache lines, each held by the other
-    // core, come over many at a time instead of one miss at a time in the pair loop.
-    std::vector<std::vector<std::uint32_t>> remote, remote_first_pair;
+    // thread), each with its first pair, in pair order. Before each block of pairs the range reads
+    // those the next block needs, so that their cache lines, each held by the other core, come
+    // over many at a time instead of one miss at a time in the pair loop.
+    struct RemoteSphere {
+        std::uint32_t sphere, first_pair;
+    };
+    std::vector<std::vector<RemoteSphere>> remote;
     // Ghosts (numbered from 0) that only range r reads, updated by it before its pairs, so that
     // they are written in the cache that reads them; the others (read by several ranges or by
     // none) are updated before the ranges start.
@@ -142,7 +145,7 @@ private:
     template <class Part>
     int for_mobile_parts(Part&& part);
     void plan_scatter(int ranges);
-    void read_ahead(std::span<const std::uint32_t> spheres) const;
+    void read_ahead(std::span<const ScatterPlan::RemoteSphere> spheres) const;
     // `kicks` half kicks, then the drift; true when the neighbour list must be rebuilt.
     template <int kicks>
     bool kick_and_drift(double half_dt);
