@@ -320,6 +320,9 @@ void Simulation::plan_scatter(int ranges) {
     // loop, range by range. (One atomic per mark cost as much on 2 threads as on 1: the marks of
     // the two cores shared cache lines.)
     std::vector<std::vector<std::uint32_t>> owners_elsewhere(n_ranges);
+    // Per range, the pairs that may have a queued end (a fixed sphere, another part's sphere, or
+    // the part's first sphere, whose run may begin in the range before); the others cannot.
+    std::vector<std::vector<std::uint32_t>> may_queue(n_ranges);
     const auto mark_range = [&](int r) {
         const auto mine = static_cast<std::uint16_t>(r);
         const auto part = static_cast<std::size_t>(r);
@@ -336,6 +339,7 @@ void Simulation::plan_scatter(int ranges) {
         std::vector<ScatterPlan::RemoteSphere>& remote = plan.remote[part];
         std::vector<std::uint32_t>& ghosts = plan.own_ghosts[part];
         std::vector<std::uint32_t>& owners = owners_elsewhere[part];
+        std::vector<std::uint32_t>& maybe = may_queue[part];
         remote.clear();
         ghosts.clear();
         for (std::uint32_t k = plan.range_start[part]; k < plan.range_start[part + 1]; ++k) {
@@ -354,6 +358,8 @@ void Simulation::plan_scatter(int ranges) {
                 owners.push_back(o);
             else
                 remote.push_back({b, k});
+            if (r > 0 && (p_.fixed[o] || !own(o) || o == lo || a == lo))
+                maybe.push_back(k);
         }
         std::sort(ghosts.begin(), ghosts.end());
         ghosts.erase(std::unique(ghosts.begin(), ghosts.end()), ghosts.end());
@@ -385,6 +391,31 @@ void Simulation::plan_scatter(int ranges) {
             lower(i);
         if (plan.range_start[r] < plan.range_start[r + 1]) // a run that goes on in the next part
             lower(nl_.first[plan.range_start[r + 1] - 1]);
+    }
+    // The pairs of each range with a queued end, now that every sphere has its lowest range (range
+    // 0 has none: it is the lowest range of every sphere it touches).
+    plan.queued_ends.resize(n_ranges);
+    const auto list_queued_ends = [&](int r) {
+        const auto part = static_cast<std::size_t>(r);
+        std::vector<ScatterPlan::QueuedEnds>& ends = plan.queued_ends[part];
+        ends.clear();
+        if (r == 0)
+            return;
+        const auto mine = static_cast<std::uint16_t>(r);
+        for (const std::uint32_t k : may_queue[part]) {
+            const bool first = plan.first_range[nl_.first[k]] != mine;
+            const bool second = plan.first_range[p_.owner_of(nl_.second[k])] != mine;
+            if (first || second)
+                ends.push_back({k, first, second});
+        }
+    };
+    if (ranges > 2) {
+#pragma omp parallel for schedule(static, 1)
+        for (int r = 0; r < ranges; ++r)
+            list_queued_ends(r);
+    } else {
+        for (int r = 0; r < ranges; ++r)
+            list_queued_ends(r);
     }
     // A ghost read by one range is updated by it; the rest before the ranges start.
     const std::size_t n_ghosts = p_.n_ghosts();
@@ -432,35 +463,57 @@ void Simulation::plan_scatter(int ranges) {
 
 namespace {
 
-// Adds the results of pairs [k0, k1) of range r to both spheres, or, with several ranges, queues
-// the term of a sphere that a lower range also touches. Fixed spheres get their sums too (they
-// are not integrated, but the results report the forces on them), which also keeps the loop free
-// of a branch on fixed or mobile that no predictor could guess.
-template <bool one_range>
+// Adds the results of pairs [k0, k1) to both spheres of each pair, in pair order, except the ends
+// listed in `ends` (pairs of [k0, k1), in order), whose terms are queued: a lower range touches
+// those spheres and adds to them directly, so their terms must come after (the order of one
+// thread's sum). Fixed spheres get their sums too (they are not integrated, but the results report
+// the forces on them), which also keeps the loop free of a branch on fixed or mobile that no
+// predictor could guess.
 void scatter_block(const Particles& p, const NeighbourList& nl,
-                   const std::vector<std::uint16_t>& first_range, std::uint16_t r,
-                   std::ptrdiff_t k0, std::ptrdiff_t k1, const BlockResults& res,
-                   std::vector<QueuedTerm>& queued, Vec3* __restrict f, Vec3* __restrict t) {
+                   std::span<const ScatterPlan::QueuedEnds> ends, std::ptrdiff_t k0,
+                   std::ptrdiff_t k1, const BlockResults& res, std::vector<QueuedTerm>& queued,
+                   Vec3* __restrict f, Vec3* __restrict t) {
     const std::size_t n_owned = p.n_owned;
-    for (std::ptrdiff_t k = k0; k < k1; ++k) {
+    const auto owner = [&](std::uint32_t b) {
+        return b < n_owned ? b : p.ghost_owner[b - n_owned];
+    };
+    const auto add_directly = [&](std::ptrdiff_t lo, std::ptrdiff_t hi) {
+        for (std::ptrdiff_t k = lo; k < hi; ++k) {
+            const std::ptrdiff_t q = k - k0;
+            const Vec3 fk{res.fx[q], res.fy[q], res.fz[q]};
+            const Vec3 nk{res.tx[q], res.ty[q], res.tz[q]};
+            const std::uint32_t a = nl.first[k], b = nl.second[k];
+            const std::uint32_t o = owner(b);
+            f[a] += fk;
+            t[a] -= p.radius[a] * nk;
+            f[o] -= fk;
+            t[o] -= p.radius[b] * nk;
+        }
+    };
+    std::ptrdiff_t k = k0;
+    for (const ScatterPlan::QueuedEnds& e : ends) {
+        add_directly(k, e.pair);
+        k = e.pair;
         const std::ptrdiff_t q = k - k0;
         const Vec3 fk{res.fx[q], res.fy[q], res.fz[q]};
         const Vec3 nk{res.tx[q], res.ty[q], res.tz[q]};
         const std::uint32_t a = nl.first[k], b = nl.second[k];
-        const std::uint32_t o = b < n_owned ? b : p.ghost_owner[b - n_owned];
-        if (one_range || first_range[a] == r) {
+        const std::uint32_t o = owner(b);
+        if (e.first) {
+            queued.push_back({a, fk, -(p.radius[a] * nk)});
+        } else {
             f[a] += fk;
             t[a] -= p.radius[a] * nk;
-        } else {
-            queued.push_back({a, fk, -(p.radius[a] * nk)});
         }
-        if (one_range || first_range[o] == r) {
+        if (e.second) {
+            queued.push_back({o, -fk, -(p.radius[b] * nk)});
+        } else {
             f[o] -= fk;
             t[o] -= p.radius[b] * nk;
-        } else {
-            queued.push_back({o, -fk, -(p.radius[b] * nk)});
         }
+        ++k;
     }
+    add_directly(k, k1);
 }
 
 } // namespace
@@ -514,6 +567,9 @@ void Simulation::compute_forces() {
         const std::vector<ScatterPlan::RemoteSphere>& remote =
             plan_.remote[static_cast<std::size_t>(r)];
         std::size_t read = 0; // remote spheres read ahead so far
+        const std::vector<ScatterPlan::QueuedEnds>& ends =
+            plan_.queued_ends[static_cast<std::size_t>(r)];
+        std::size_t ends_done = 0; // queued ends of the blocks before this one
         for (std::uint32_t q = plan_.sphere_start[static_cast<std::size_t>(r)];
              q < plan_.sphere_start[static_cast<std::size_t>(r) + 1]; ++q) {
             const std::uint32_t i = plan_.spheres[q];
@@ -535,11 +591,12 @@ void Simulation::compute_forces() {
             const double wb = hertzian ? pair_block<true, true>(cp, dt, L, k0, k1, res)
                                        : pair_block<false, true>(cp, dt, L, k0, k1, res);
             worst_here = std::max(worst_here, wb);
-            if (ranges == 1)
-                scatter_block<true>(p_, nl_, plan_.first_range, 0, k0, k1, res, queued, f, t);
-            else
-                scatter_block<false>(p_, nl_, plan_.first_range, static_cast<std::uint16_t>(r), k0,
-                                     k1, res, queued, f, t);
+            std::size_t ends_upto = ends_done;
+            while (ends_upto < ends.size() && ends[ends_upto].pair < k1)
+                ++ends_upto;
+            scatter_block(p_, nl_, std::span(ends).subspan(ends_done, ends_upto - ends_done), k0,
+                          k1, res, queued, f, t);
+            ends_done = ends_upto;
         }
         plan_.queued[static_cast<std::size_t>(r)].busy += omp_get_wtime() - started;
         return worst_here;

@@ -51,6 +51,15 @@ struct ScatterPlan {
         double busy = 0; // seconds the range took since the plan was made
     };
     std::vector<Queue> queued; // per range, the terms for lower ranges' spheres
+    // Per range, in pair order, its pairs with an end whose term is queued (a lower range touches
+    // that sphere): the scatter adds the terms of every other pair directly, without looking up
+    // either sphere's range (that lookup and its branch made the scatter on 2 threads 1.5-2x
+    // slower a pair than on 1). Range 0 has none.
+    struct QueuedEnds {
+        std::uint32_t pair;
+        bool first, second; // which ends are queued
+    };
+    std::vector<std::vector<QueuedEnds>> queued_ends;
     // Fraction of the pairs each range gets, balanced by the measured speed of the ranges (a core
     // that is slower or busier gets less). The bits do not depend on the split.
     std::vector<double> share;
