@@ -3,13 +3,23 @@
 // processes, and prints the time per pass of each. Two SMT siblings of one physical core (as
 // cloud "2 vCPU" machines often are) slow each other down when both run; two cores do not. This
 // decides what a 2-thread speed-up can be on the machine, for any code.
+//
+// Then the time a cache line takes from one CPU to the other: two threads pinned to CPUs 0 and 1
+// pass one atomic counter back and forth. Cores that share a cache pass it in tens of
+// nanoseconds; on the 2-vCPU machines here it has been 50 ns one way on some days and 250 ns on
+// others (the host places the vCPUs), and every line a program's two threads both write costs
+// that much, so its 2-thread efficiency varies with it.
+#include <pthread.h>
 #include <sched.h>
 #include <sys/wait.h>
 #include <unistd.h>
 
+#include <algorithm>
+#include <atomic>
 #include <chrono>
 #include <cstdio>
 #include <cstdlib>
+#include <thread>
 #include <vector>
 
 namespace {
@@ -58,6 +68,46 @@ double finish(pid_t pid, int fd[2]) {
     return t;
 }
 
+bool pin_this_thread(int cpu) {
+    cpu_set_t set;
+    CPU_ZERO(&set);
+    CPU_SET(cpu, &set);
+    return pthread_setaffinity_np(pthread_self(), sizeof set, &set) == 0;
+}
+
+// Nanoseconds a cache line takes from CPU 0 to CPU 1 or back: half a round trip of one atomic
+// counter that each thread increments when it sees the other's value. Best of three rounds.
+double line_transfer_ns() {
+    constexpr int trips = 100000;
+    double best = -1;
+    for (int round = 0; round < 3; ++round) {
+        std::atomic<int> counter{0};
+        bool pinned = true;
+        std::thread other([&] {
+            pinned = pin_this_thread(1) && pinned;
+            for (int i = 0; i < trips; ++i) {
+                while (counter.load(std::memory_order_acquire) != 2 * i + 1) {
+                }
+                counter.store(2 * i + 2, std::memory_order_release);
+            }
+        });
+        pinned = pin_this_thread(0) && pinned;
+        const auto t0 = std::chrono::steady_clock::now();
+        for (int i = 0; i < trips; ++i) {
+            counter.store(2 * i + 1, std::memory_order_release);
+            while (counter.load(std::memory_order_acquire) != 2 * i + 2) {
+            }
+        }
+        const auto t1 = std::chrono::steady_clock::now();
+        other.join();
+        if (!pinned)
+            return -1;
+        const double ns = std::chrono::duration<double, std::nano>(t1 - t0).count() / trips / 2;
+        best = best < 0 ? ns : std::min(best, ns);
+    }
+    return best;
+}
+
 } // namespace
 
 int main() {
@@ -81,5 +131,6 @@ int main() {
     }
     std::printf(" both at once / alone: %.2f (1: independent cores; about 2: one core shared)\n",
                 both / alone);
+    std::printf("core probe, a cache line from CPU 0 to CPU 1: %.0f ns\n", line_transfer_ns());
     return 0;
 }
