@@ -471,7 +471,7 @@ namespace {
 // predictor could guess.
 void scatter_block(const Particles& p, const NeighbourList& nl,
                    std::span<const ScatterPlan::QueuedEnds> ends, std::ptrdiff_t k0,
-                   std::ptrdiff_t k1, const BlockResults& res, std::vector<QueuedTerm>& queued,
+                   std::ptrdiff_t k1, const BlockResults& res, TermQueue& queued,
                    Vec3* __restrict f, Vec3* __restrict t) {
     const std::size_t n_owned = p.n_owned;
     const auto owner = [&](std::uint32_t b) {
@@ -500,13 +500,13 @@ void scatter_block(const Particles& p, const NeighbourList& nl,
         const std::uint32_t a = nl.first[k], b = nl.second[k];
         const std::uint32_t o = owner(b);
         if (e.first) {
-            queued.push_back({a, fk, -(p.radius[a] * nk)});
+            queued.push(a, fk, -(p.radius[a] * nk));
         } else {
             f[a] += fk;
             t[a] -= p.radius[a] * nk;
         }
         if (e.second) {
-            queued.push_back({o, -fk, -(p.radius[b] * nk)});
+            queued.push(o, -fk, -(p.radius[b] * nk));
         } else {
             f[o] -= fk;
             t[o] -= p.radius[b] * nk;
@@ -598,6 +598,7 @@ void Simulation::compute_forces() {
                           k1, res, queued, f, t);
             ends_done = ends_upto;
         }
+        queued.publish();
         plan_.queued[static_cast<std::size_t>(r)].busy += omp_get_wtime() - started;
         return worst_here;
     };
@@ -613,7 +614,7 @@ void Simulation::compute_forces() {
     // Terms of spheres shared with a lower range, in range order: the sum of every sphere has
     // the order of one thread's, so the forces have the same bits for any thread count.
     for (int r = 1; r < ranges; ++r)
-        for (const QueuedTerm& q : plan_.queued[static_cast<std::size_t>(r)].terms) {
+        for (const QueuedTerm& q : plan_.queued[static_cast<std::size_t>(r)].terms.terms()) {
             f[q.sphere] += q.force;
             t[q.sphere] += q.torque;
         }

@@ -11,6 +11,7 @@
 #include "engine/contact_law.hpp"
 #include "engine/neighbour_list.hpp"
 #include "engine/particles.hpp"
+#include "engine/term_queue.hpp"
 
 #include <cstdint>
 #include <istream>
@@ -33,12 +34,6 @@ struct SimulationConfig {
     int threads = 0; // 0: OpenMP's default (all cores)
 };
 
-// A force and torque term of a sphere, added after the pair loop (see Simulation::compute_forces).
-struct QueuedTerm {
-    std::uint32_t sphere;
-    Vec3 force, torque;
-};
-
 // How the force loop splits the pair list over threads: contiguous ranges of pairs, and for each
 // owned sphere the lowest range with a pair on it (that range adds to the sphere directly).
 struct ScatterPlan {
@@ -47,7 +42,7 @@ struct ScatterPlan {
     std::vector<std::uint32_t> sphere_start,
         spheres;               // range r's spheres: [sphere_start[r], ..[r+1])
     struct alignas(64) Queue { // one cache line each: the ranges append to theirs concurrently
-        std::vector<QueuedTerm> terms;
+        TermQueue terms;
         double busy = 0; // seconds the range took since the plan was made
     };
     std::vector<Queue> queued; // per range, the terms for lower ranges' spheres
