@@ -310,7 +310,25 @@ void Simulation::plan_scatter(int ranges) {
                                                    ? std::size_t{nl_.first[plan.range_start[r]]}
                                                    : mobile_end_);
     constexpr std::uint16_t none = std::numeric_limits<std::uint16_t>::max();
-    plan.first_range.assign(p_.n_owned, none);
+    // Unmarked at first: the fixed spheres here, each part's mobile spheres by its own range below
+    // (the lines of its marks are then in its thread's cache); everything here when fixed spheres
+    // lie among the mobile ones (no reorder yet).
+    plan.first_range.resize(p_.n_owned);
+    const bool parts_mobile_only = mobile_first_;
+    std::fill(plan.first_range.begin() +
+                  static_cast<std::ptrdiff_t>(parts_mobile_only ? mobile_end_ : 0),
+              plan.first_range.end(), none);
+    // Each range lists another part's sphere or a ghost once, at its first pair: a sphere is listed
+    // when its entry in the range's `listed` is not this plan's number.
+    if (++plan.epoch == 0) { // wrapped: forget every earlier plan's numbers
+        for (std::vector<std::uint32_t>& l : plan.listed)
+            std::fill(l.begin(), l.end(), 0u);
+        plan.epoch = 1;
+    }
+    plan.listed.resize(n_ranges);
+    for (std::vector<std::uint32_t>& l : plan.listed)
+        l.resize(p_.size(), 0u);
+    const std::uint32_t epoch = plan.epoch;
     // Each range marks the spheres it touches; a sphere keeps the lowest mark (with one range
     // too: the marks also tell which spheres no pair touches). A range's first spheres are its own
     // part, and so are most of its second spheres (a mobile-mobile pair is listed by the later
@@ -340,15 +358,23 @@ void Simulation::plan_scatter(int ranges) {
         std::vector<std::uint32_t>& ghosts = plan.own_ghosts[part];
         std::vector<std::uint32_t>& owners = owners_elsewhere[part];
         std::vector<std::uint32_t>& maybe = may_queue[part];
+        std::uint32_t* listed = plan.listed[part].data();
+        const auto first_time = [&](std::uint32_t i) {
+            const bool first = listed[i] != epoch;
+            listed[i] = epoch;
+            return first;
+        };
         remote.clear();
         ghosts.clear();
+        if (parts_mobile_only)
+            std::fill(marks + lo, marks + hi, none);
         for (std::uint32_t k = plan.range_start[part]; k < plan.range_start[part + 1]; ++k) {
             const std::uint32_t a = nl_.first[k], b = nl_.second[k];
             if (own(a))
                 marks[a] = mine; // else the first sphere of the next part, whose run starts here
             const bool ghost = b >= p_.n_owned;
             const auto o = static_cast<std::uint32_t>(p_.owner_of(b));
-            if (ghost)
+            if (ghost && first_time(b))
                 ghosts.push_back(b - static_cast<std::uint32_t>(p_.n_owned));
             if (p_.fixed[o])
                 mark_fixed(o);
@@ -356,21 +382,11 @@ void Simulation::plan_scatter(int ranges) {
                 marks[o] = mine;
             else if (ghost) // the range reads the ghost, which it updates itself
                 owners.push_back(o);
-            else
+            else if (first_time(b))
                 remote.push_back({b, k});
             if (r > 0 && (p_.fixed[o] || !own(o) || o == lo || a == lo))
                 maybe.push_back(k);
         }
-        std::sort(ghosts.begin(), ghosts.end());
-        ghosts.erase(std::unique(ghosts.begin(), ghosts.end()), ghosts.end());
-        // Each sphere once, at its first pair (stable: pair order within a sphere), in pair order.
-        std::stable_sort(remote.begin(), remote.end(),
-                         [](const auto& x, const auto& y) { return x.sphere < y.sphere; });
-        remote.erase(std::unique(remote.begin(), remote.end(),
-                                 [](const auto& x, const auto& y) { return x.sphere == y.sphere; }),
-                     remote.end());
-        std::sort(remote.begin(), remote.end(),
-                  [](const auto& x, const auto& y) { return x.first_pair < y.first_pair; });
     };
     plan.remote.resize(n_ranges);
     plan.own_ghosts.resize(n_ranges);

@@ -67,6 +67,10 @@ struct ScatterPlan {
         std::uint32_t sphere, first_pair;
     };
     std::vector<std::vector<RemoteSphere>> remote;
+    // Per range and local index, the number of the last plan that listed that sphere or ghost for
+    // the range (in `remote` or `own_ghosts`), so that each is listed once without a sort.
+    std::vector<std::vector<std::uint32_t>> listed;
+    std::uint32_t epoch = 0;
     // Ghosts (numbered from 0) that only range r reads, updated by it before its pairs, so that
     // they are written in the cache that reads them; the others (read by several ranges or by
     // none) are updated before the ranges start.
