@@ -400,7 +400,10 @@ void rebuild_neighbours(Particles& p, const Domain& domain, const std::vector<Wa
     const CellGrid grid = make_grid(p.position, p.size(), range);
 
     // The candidates in cell order, so that a row of cells is read contiguously: position,
-    // radius, and the key of the pair rule below.
+    // radius, and the key of the pair rule below. Each thread copies its own share of the cells
+    // first: the cells low in the grid's order hold mostly the spheres low in the Morton order,
+    // which that thread then searches (at 36k on 2 threads the search took 0.035 instead of
+    // 0.041 s with chunks handed out in turn, 46 builds).
     const std::size_t n_all = p.size();
     auto& bin = nl.binned;
     bin.x.resize(n_all);
@@ -409,7 +412,7 @@ void rebuild_neighbours(Particles& p, const Domain& domain, const std::vector<Wa
     bin.radius.resize(n_all);
     bin.key.resize(n_all);
     const std::ptrdiff_t n_bin = static_cast<std::ptrdiff_t>(n_all);
-    parallel_for(n_bin, n_bin > parallel_threshold, 4096, [&](std::ptrdiff_t s) {
+    parallel_for_shares(n_bin, n_bin > parallel_threshold, 4096, [&](std::ptrdiff_t s) {
         const std::uint32_t j = grid.items[static_cast<std::size_t>(s)];
         const std::size_t o = p.owner_of(j);
         bin.x[s] = p.position[j].x;
