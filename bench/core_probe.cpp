@@ -19,6 +19,7 @@
 #include <chrono>
 #include <cstdio>
 #include <cstdlib>
+#include <string_view>
 #include <thread>
 #include <vector>
 
@@ -110,9 +111,13 @@ double line_transfer_ns() {
 
 } // namespace
 
-int main() {
+int main(int argc, char** argv) {
     if (sysconf(_SC_NPROCESSORS_ONLN) < 2) {
         std::printf("core probe: one CPU only\n");
+        return 0;
+    }
+    if (argc > 1 && std::string_view(argv[1]) == "--line") { // the transfer time only, in ns
+        std::printf("%.0f\n", line_transfer_ns());
         return 0;
     }
     // Three rounds: the speed of a virtual CPU can change from one second to the next.

@@ -231,6 +231,20 @@ def replicate_cell(tmp, cell, nx, ny):
     return path, len(allp), cell_box(nx, ny)
 
 
+PROBE = os.path.join(ROOT, "build", "bench", "core-probe")
+
+
+def line_transfer_ns():
+    """core-probe's time for a cache line from CPU 0 to CPU 1 (ns), or None."""
+    if not os.path.exists(PROBE) or os.cpu_count() < 2:
+        return None
+    out = subprocess.run([PROBE, "--line"], capture_output=True, text=True).stdout.strip()
+    try:
+        return float(out)
+    except ValueError:
+        return None
+
+
 def section_scaling(tmp, steps, warmup, cells=(1, 8, 16), rounds=1, pair_max=400000):
     print("\n== scaling: demd, %d steps after %d warm-up, best of %d round(s)"
           % (steps, warmup, rounds))
@@ -247,7 +261,15 @@ def section_scaling(tmp, steps, warmup, cells=(1, 8, 16), rounds=1, pair_max=400
     # every case rather than all rounds of one; the table takes each case's fastest round (the
     # cost of the work itself; the spells only add).
     best = {}
+    per_round = []  # (line transfer ns, {case: (1-thread s, 2-thread s)})
     for rnd in range(rounds):
+        # The 2-thread efficiency depends on how long a cache line takes between the two CPUs,
+        # which the host can change from one minute to the next: read it with each round.
+        line = line_transfer_ns()
+        print("  round %d: a cache line from CPU 0 to CPU 1: %s ns"
+              % (rnd + 1, "%.0f" % line if line is not None else "?"), flush=True)
+        times = {}
+        per_round.append((line, times))
         for name, path, n, box, shell in cases:
             for threads in (1, 2):
                 s, summary, rss, _ = run_demd(os.path.join(tmp, "scale-%d-%d" % (n, threads)),
@@ -256,6 +278,7 @@ def section_scaling(tmp, steps, warmup, cells=(1, 8, 16), rounds=1, pair_max=400
                                                         sample_every=warmup), warmup)
                 print("  round %d: %s, %d thread(s): %.2f s" % (rnd + 1, name, threads, s),
                       flush=True)
+                times.setdefault(name, {})[threads] = s
                 key = (name, threads)
                 peak = max(rss, best[key][2]) if key in best else rss  # the largest of the rounds
                 fastest = min(s, best[key][0]) if key in best else s
@@ -288,6 +311,15 @@ def section_scaling(tmp, steps, warmup, cells=(1, 8, 16), rounds=1, pair_max=400
     print("(its ceiling here: the efficiency two 1-thread runs at once, pinned to CPUs 0 and 1, "
           "would give if they were one program's two halves; the fastest round of each; cases "
           "up to %d spheres)" % pair_max)
+    print("\n2-thread efficiency of each round (its own 1- and 2-thread runs) with the line "
+          "transfer time read before it:")
+    print("| round | line CPU 0 -> 1 (ns) | " + " | ".join(c[0] for c in cases) + " |")
+    print("|---|---|" + "---|" * len(cases))
+    for rnd, (line, times) in enumerate(per_round):
+        effs = ["%.0f %%" % (100 * times[c[0]][1] / (2 * times[c[0]][2]))
+                if c[0] in times and 2 in times[c[0]] else "" for c in cases]
+        print("| %d | %s | %s |" % (rnd + 1, "%.0f" % line if line is not None else "?",
+                                    " | ".join(effs)), flush=True)
 
 
 def section_rest(tmp, skin, threads):
@@ -366,9 +398,8 @@ def main():
     print("machine: %s, %d cores; %s" % (os.uname().machine, os.cpu_count(),
           subprocess.run(["lmp", "-h"], capture_output=True, text=True).stdout.splitlines()[1]
           if shutil.which("lmp") else "no LAMMPS"))
-    probe = os.path.join(ROOT, "build", "bench", "core-probe")
-    if os.path.exists(probe):
-        print(subprocess.run([probe], capture_output=True, text=True).stdout.strip())
+    if os.path.exists(PROBE):
+        print(subprocess.run([PROBE], capture_output=True, text=True).stdout.strip())
     tmp = tempfile.mkdtemp(prefix="dem-bench-")
     try:
         if "check" in a.only:
