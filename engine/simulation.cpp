@@ -425,7 +425,7 @@ void Simulation::plan_scatter(int ranges) {
                 ends.push_back({k, first, second});
         }
     };
-    if (ranges > 2) {
+    if (ranges > 2) { // with two, only range 1 has any
 #pragma omp parallel for schedule(static, 1)
         for (int r = 0; r < ranges; ++r)
             list_queued_ends(r);
@@ -630,7 +630,7 @@ void Simulation::compute_forces() {
     // Terms of spheres shared with a lower range, in range order: the sum of every sphere has
     // the order of one thread's, so the forces have the same bits for any thread count.
     for (int r = 1; r < ranges; ++r)
-        for (const QueuedTerm& q : plan_.queued[static_cast<std::size_t>(r)].terms.terms()) {
+        for (const QueuedTerm& q : plan_.queued[static_cast<std::size_t>(r)].terms) {
             f[q.sphere] += q.force;
             t[q.sphere] += q.torque;
         }

@@ -15,7 +15,6 @@
 #include <cstddef>
 #include <cstdint>
 #include <memory>
-#include <span>
 
 #if defined(__SSE2__)
 #include <emmintrin.h>
@@ -56,8 +55,11 @@ public:
 #endif
     }
 
-    std::span<const QueuedTerm> terms() const noexcept {
-        return {data_.get(), size_};
+    const QueuedTerm* begin() const noexcept {
+        return data_.get();
+    }
+    const QueuedTerm* end() const noexcept {
+        return data_.get() + size_;
     }
 
 private:

@@ -5,6 +5,7 @@ dem_test(test_neighbour_list unit SOURCES test_neighbour_list.cpp LIBS dem::engi
 dem_test(test_contact_law unit SOURCES test_contact_law.cpp LIBS dem::engine)
 dem_test(test_force_sum unit SOURCES test_force_sum.cpp LIBS dem::engine)
 dem_test(test_parallel unit SOURCES test_parallel.cpp LIBS dem::engine)
+dem_test(test_term_queue unit SOURCES test_term_queue.cpp LIBS dem::engine)
 dem_test(test_pair_geometry unit SOURCES test_pair_geometry.cpp LIBS dem::engine)
 dem_test(test_candidate_scan unit SOURCES test_candidate_scan.cpp LIBS dem::engine)
 dem_test(test_worker_cli unit SOURCES test_worker_cli.cpp LIBS nlohmann_json::nlohmann_json)
