@@ -25,13 +25,17 @@
 
 namespace {
 
-// Microseconds per pass of the loop, pinned to `cpu`. Scalar on purpose: one instruction stream
-// that leaves most of a core idle, as most codes do.
-__attribute__((optimize("no-tree-vectorize"))) double pass_time(int cpu) {
+bool pin_this_thread(int cpu) {
     cpu_set_t set;
     CPU_ZERO(&set);
     CPU_SET(cpu, &set);
-    if (sched_setaffinity(0, sizeof set, &set) != 0)
+    return pthread_setaffinity_np(pthread_self(), sizeof set, &set) == 0;
+}
+
+// Microseconds per pass of the loop, pinned to `cpu`. Scalar on purpose: one instruction stream
+// that leaves most of a core idle, as most codes do.
+__attribute__((optimize("no-tree-vectorize"))) double pass_time(int cpu) {
+    if (!pin_this_thread(cpu))
         return -1;
     std::vector<double> a(40000, 1.0); // 320 KB
     constexpr int reps = 20000;
@@ -67,13 +71,6 @@ double finish(pid_t pid, int fd[2]) {
     close(fd[0]);
     close(fd[1]);
     return t;
-}
-
-bool pin_this_thread(int cpu) {
-    cpu_set_t set;
-    CPU_ZERO(&set);
-    CPU_SET(cpu, &set);
-    return pthread_setaffinity_np(pthread_self(), sizeof set, &set) == 0;
 }
 
 // Nanoseconds a cache line takes from CPU 0 to CPU 1 or back: half a round trip of one atomic

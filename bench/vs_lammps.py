@@ -245,6 +245,11 @@ def line_transfer_ns():
         return None
 
 
+def efficiency(t1, t2):
+    """2-thread efficiency t1 / (2 t2), in per cent."""
+    return 100 * t1 / (2 * t2)
+
+
 def section_scaling(tmp, steps, warmup, cells=(1, 8, 16), rounds=1, pair_max=400000):
     print("\n== scaling: demd, %d steps after %d warm-up, best of %d round(s)"
           % (steps, warmup, rounds))
@@ -301,7 +306,7 @@ def section_scaling(tmp, steps, warmup, cells=(1, 8, 16), rounds=1, pair_max=400
     for name, path, n, box, shell in cases:
         for threads in (1, 2):
             s, mobile, rss = best[(name, threads)]
-            eff = "" if threads == 1 else "%.0f %%" % (100 * best[(name, 1)][0] / (2 * s))
+            eff = "" if threads == 1 else "%.0f %%" % efficiency(best[(name, 1)][0], s)
             ceiling = ""
             if threads == 2 and (name, "pair") in best:
                 ceiling = "%.0f %%" % (100 * best[(name, 1)][0] * best[(name, "pair")] / 2)
@@ -316,7 +321,7 @@ def section_scaling(tmp, steps, warmup, cells=(1, 8, 16), rounds=1, pair_max=400
     print("| round | line CPU 0 -> 1 (ns) | " + " | ".join(c[0] for c in cases) + " |")
     print("|---|---|" + "---|" * len(cases))
     for rnd, (line, times) in enumerate(per_round):
-        effs = ["%.0f %%" % (100 * times[c[0]][1] / (2 * times[c[0]][2]))
+        effs = ["%.0f %%" % efficiency(times[c[0]][1], times[c[0]][2])
                 if c[0] in times and 2 in times[c[0]] else "" for c in cases]
         print("| %d | %s | %s |" % (rnd + 1, "%.0f" % line if line is not None else "?",
                                     " | ".join(effs)), flush=True)

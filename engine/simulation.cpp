@@ -314,9 +314,8 @@ void Simulation::plan_scatter(int ranges) {
     // (the lines of its marks are then in its thread's cache); everything here when fixed spheres
     // lie among the mobile ones (no reorder yet).
     plan.first_range.resize(p_.n_owned);
-    const bool parts_mobile_only = mobile_first_;
     std::fill(plan.first_range.begin() +
-                  static_cast<std::ptrdiff_t>(parts_mobile_only ? mobile_end_ : 0),
+                  static_cast<std::ptrdiff_t>(mobile_first_ ? mobile_end_ : 0),
               plan.first_range.end(), none);
     // Each range lists another part's sphere or a ghost once, at its first pair: a sphere is listed
     // when its entry in the range's `listed` is not this plan's number.
@@ -366,7 +365,7 @@ void Simulation::plan_scatter(int ranges) {
         };
         remote.clear();
         ghosts.clear();
-        if (parts_mobile_only)
+        if (mobile_first_)
             std::fill(marks + lo, marks + hi, none);
         for (std::uint32_t k = plan.range_start[part]; k < plan.range_start[part + 1]; ++k) {
             const std::uint32_t a = nl_.first[k], b = nl_.second[k];
@@ -425,14 +424,8 @@ void Simulation::plan_scatter(int ranges) {
                 ends.push_back({k, first, second});
         }
     };
-    if (ranges > 2) { // with two, only range 1 has any
-#pragma omp parallel for schedule(static, 1)
-        for (int r = 0; r < ranges; ++r)
-            list_queued_ends(r);
-    } else {
-        for (int r = 0; r < ranges; ++r)
-            list_queued_ends(r);
-    }
+    parallel_for_static(ranges, ranges > 2, // with two ranges only range 1 has any
+                        [&](std::ptrdiff_t r) { list_queued_ends(static_cast<int>(r)); });
     // A ghost read by one range is updated by it; the rest before the ranges start.
     const std::size_t n_ghosts = p_.n_ghosts();
     plan.other_ghosts.clear();
@@ -490,46 +483,32 @@ void scatter_block(const Particles& p, const NeighbourList& nl,
                    std::ptrdiff_t k1, const BlockResults& res, TermQueue& queued,
                    Vec3* __restrict f, Vec3* __restrict t) {
     const std::size_t n_owned = p.n_owned;
-    const auto owner = [&](std::uint32_t b) {
-        return b < n_owned ? b : p.ghost_owner[b - n_owned];
-    };
-    const auto add_directly = [&](std::ptrdiff_t lo, std::ptrdiff_t hi) {
-        for (std::ptrdiff_t k = lo; k < hi; ++k) {
-            const std::ptrdiff_t q = k - k0;
-            const Vec3 fk{res.fx[q], res.fy[q], res.fz[q]};
-            const Vec3 nk{res.tx[q], res.ty[q], res.tz[q]};
-            const std::uint32_t a = nl.first[k], b = nl.second[k];
-            const std::uint32_t o = owner(b);
-            f[a] += fk;
-            t[a] -= p.radius[a] * nk;
-            f[o] -= fk;
-            t[o] -= p.radius[b] * nk;
-        }
-    };
-    std::ptrdiff_t k = k0;
-    for (const ScatterPlan::QueuedEnds& e : ends) {
-        add_directly(k, e.pair);
-        k = e.pair;
+    // Pair k's terms on both spheres, each added or queued (t - x and t + -x have the same bits).
+    const auto scatter_pair = [&](std::ptrdiff_t k, bool queue_first, bool queue_second) {
         const std::ptrdiff_t q = k - k0;
         const Vec3 fk{res.fx[q], res.fy[q], res.fz[q]};
         const Vec3 nk{res.tx[q], res.ty[q], res.tz[q]};
         const std::uint32_t a = nl.first[k], b = nl.second[k];
-        const std::uint32_t o = owner(b);
-        if (e.first) {
-            queued.push(a, fk, -(p.radius[a] * nk));
-        } else {
-            f[a] += fk;
-            t[a] -= p.radius[a] * nk;
-        }
-        if (e.second) {
-            queued.push(o, -fk, -(p.radius[b] * nk));
-        } else {
-            f[o] -= fk;
-            t[o] -= p.radius[b] * nk;
-        }
-        ++k;
+        const std::uint32_t o = b < n_owned ? b : p.ghost_owner[b - n_owned];
+        const auto add = [&](std::uint32_t i, const Vec3& force, const Vec3& torque, bool queue) {
+            if (queue) {
+                queued.push(i, force, torque);
+            } else {
+                f[i] += force;
+                t[i] += torque;
+            }
+        };
+        add(a, fk, -(p.radius[a] * nk), queue_first);
+        add(o, -fk, -(p.radius[b] * nk), queue_second);
+    };
+    std::ptrdiff_t k = k0;
+    for (const ScatterPlan::QueuedEnds& e : ends) {
+        for (; k < e.pair; ++k)
+            scatter_pair(k, false, false);
+        scatter_pair(k++, e.first, e.second);
     }
-    add_directly(k, k1);
+    for (; k < k1; ++k)
+        scatter_pair(k, false, false);
 }
 
 } // namespace
