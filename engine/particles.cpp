@@ -2,6 +2,7 @@
 
 #include "engine/parallel.hpp"
 
+#include <algorithm>
 #include <cassert>
 #include <stdexcept>
 
@@ -32,8 +33,10 @@ static void truncate(std::vector<T>& v, std::size_t n) {
     v.resize(n);
 }
 
-void Particles::clear_ghosts() {
-    const std::size_t n = n_owned;
+void Particles::keep_ghosts(std::size_t ghosts) {
+    if (ghosts > n_ghosts())
+        throw std::logic_error("Particles::keep_ghosts: more ghosts than there are");
+    const std::size_t n = n_owned + ghosts;
     truncate(id, n);
     truncate(position, n);
     truncate(velocity, n);
@@ -46,8 +49,36 @@ void Particles::clear_ghosts() {
     truncate(inv_inertia, n);
     truncate(fixed, n);
     truncate(wrap_offset, n);
-    ghost_owner.clear();
-    ghost_shift.clear();
+    truncate(ghost_owner, ghosts);
+    truncate(ghost_shift, ghosts);
+}
+
+template <class T>
+static void set_capacity_of(std::vector<T>& v, std::size_t n) {
+    n = std::max(n, v.size());
+    if (v.capacity() == n)
+        return;
+    std::vector<T> room;
+    room.reserve(n);
+    room.assign(v.begin(), v.end());
+    v.swap(room);
+}
+
+void Particles::set_capacity(std::size_t n) {
+    set_capacity_of(id, n);
+    set_capacity_of(position, n);
+    set_capacity_of(velocity, n);
+    set_capacity_of(angular_velocity, n);
+    set_capacity_of(force, n);
+    set_capacity_of(torque, n);
+    set_capacity_of(radius, n);
+    set_capacity_of(mass, n);
+    set_capacity_of(inv_mass, n);
+    set_capacity_of(inv_inertia, n);
+    set_capacity_of(fixed, n);
+    set_capacity_of(wrap_offset, n);
+    set_capacity_of(ghost_owner, n - std::min(n, n_owned));
+    set_capacity_of(ghost_shift, n - std::min(n, n_owned));
 }
 
 void Particles::add_ghost(std::size_t owner, const Vec3& shift) {
@@ -68,9 +99,45 @@ void Particles::add_ghost(std::size_t owner, const Vec3& shift) {
     ghost_shift.push_back(shift);
 }
 
+// Appends v[owner] for each owner.
+template <class T>
+static void append_of(std::vector<T>& v, std::span<const std::uint32_t> owners) {
+    const std::size_t at = v.size();
+    v.resize(at + owners.size());
+    for (std::size_t k = 0; k < owners.size(); ++k)
+        v[at + k] = v[owners[k]];
+}
+
+void Particles::add_ghosts(std::span<const std::uint32_t> owners, const Vec3& shift) {
+    for (const std::uint32_t o : owners)
+        if (o >= n_owned)
+            throw std::logic_error("Particles::add_ghosts: owner is not an owned sphere");
+    const std::size_t at = size();
+    append_of(id, owners);
+    append_of(position, owners);
+    for (std::size_t k = at; k < size(); ++k)
+        position[k] += shift;
+    append_of(velocity, owners);
+    append_of(angular_velocity, owners);
+    force.resize(at + owners.size());
+    torque.resize(at + owners.size());
+    append_of(radius, owners);
+    append_of(mass, owners);
+    append_of(inv_mass, owners);
+    append_of(inv_inertia, owners);
+    append_of(fixed, owners);
+    append_of(wrap_offset, owners);
+    ghost_owner.insert(ghost_owner.end(), owners.begin(), owners.end());
+    ghost_shift.resize(ghost_shift.size() + owners.size(), shift);
+}
+
 template <class T>
 static void apply_order(std::vector<T>& v, const std::vector<std::uint32_t>& order) {
-    std::vector<T> out(order.size());
+    // With the capacity kept: the ghosts appended after a reorder would otherwise move every
+    // array of the spheres again (14 ms at 36k, twice its size, in fresh pages).
+    std::vector<T> out;
+    out.reserve(v.capacity());
+    out.resize(order.size());
     const auto n = static_cast<std::ptrdiff_t>(order.size());
     parallel_for_static(n, n > parallel_threshold, [&](std::ptrdiff_t k) {
         out[static_cast<std::size_t>(k)] = v[order[static_cast<std::size_t>(k)]];

@@ -8,6 +8,7 @@
 
 #include <cstddef>
 #include <cstdint>
+#include <span>
 #include <vector>
 
 namespace dem::engine {
@@ -44,9 +45,17 @@ struct Particles {
     // Appends an owned sphere at rest (only before ghosts exist).
     void add(std::int64_t global_id, const Vec3& x, double diameter, bool is_fixed);
     // Drops all ghosts (before they are rebuilt).
-    void clear_ghosts();
+    void clear_ghosts() { keep_ghosts(0); }
+    // Drops the ghosts after the first `n`.
+    void keep_ghosts(std::size_t n);
+    // Room for exactly n spheres and ghosts in every array (or their number, if more): appends up
+    // to n move nothing, and no array keeps room it will not use (a large array's spare room is
+    // mapped on its own, in pages each reorder faults in afresh).
+    void set_capacity(std::size_t n);
     // Appends a ghost image of owned sphere `owner` shifted by `shift`.
     void add_ghost(std::size_t owner, const Vec3& shift);
+    // Appends a ghost of each owned sphere of `owners`, all shifted by `shift` (one pass an array).
+    void add_ghosts(std::span<const std::uint32_t> owners, const Vec3& shift);
     // Reorders the owned spheres: new index k holds old index order[k]. No ghosts may exist.
     void permute_owned(const std::vector<std::uint32_t>& order);
 };

@@ -12,15 +12,24 @@
 #include <limits>
 #include <numeric>
 #include <sstream>
+#include <stdexcept>
 #include <type_traits>
 #include <utility>
 
 namespace dem::engine {
 
+namespace {
+// The top bit of an entry of a range's `listed`: the entry holds a halo copy's index, not a plan
+// number (the plan numbers stay below it).
+constexpr std::uint32_t halo_mark = std::uint32_t{1} << 31;
+} // namespace
+
 Simulation::Simulation(Particles particles, SimulationConfig config)
     : p_(std::move(particles)), cfg_(std::move(config)) {
     if (cfg_.threads > 0)
         omp_set_num_threads(cfg_.threads);
+    // Room for the halo copies (a few per cent at most), not the appends' twice the spheres.
+    p_.set_capacity(p_.size() + p_.size() / 32);
     for (std::size_t i = 0; i < p_.n_owned; ++i)
         if (p_.fixed[i]) {
             p_.velocity[i] = {};
@@ -53,12 +62,32 @@ int Simulation::for_mobile_parts(Part&& part) {
     const std::vector<std::size_t>& split = plan_.sphere_split;
     const int parts = static_cast<int>(split.size()) - 1;
     if (parts <= 1 || split.back() != mobile_end_)
-        return part(std::size_t{0}, mobile_end_);
+        return part(all_parts, std::size_t{0}, mobile_end_);
     int any = 0;
 #pragma omp parallel for schedule(static, 1) reduction(| : any)
     for (int r = 0; r < parts; ++r)
-        any |= part(split[static_cast<std::size_t>(r)], split[static_cast<std::size_t>(r) + 1]);
+        any |= part(r, split[static_cast<std::size_t>(r)], split[static_cast<std::size_t>(r) + 1]);
     return any;
+}
+
+void Simulation::write_halo(int part) {
+    Vec3* x = p_.position.data();
+    Vec3* v = p_.velocity.data();
+    Vec3* w = p_.angular_velocity.data();
+    const auto write = [&](const std::vector<ScatterPlan::HaloCopy>& copies) {
+        for (const ScatterPlan::HaloCopy& c : copies) {
+            x[c.copy] = x[c.owner];
+            v[c.copy] = v[c.owner];
+            w[c.copy] = w[c.owner];
+        }
+    };
+    if (part != all_parts) {
+        if (static_cast<std::size_t>(part) < plan_.halo_copies.size())
+            write(plan_.halo_copies[static_cast<std::size_t>(part)]);
+        return;
+    }
+    for (const std::vector<ScatterPlan::HaloCopy>& copies : plan_.halo_copies)
+        write(copies);
 }
 
 template <int kicks, bool with_drift>
@@ -90,18 +119,24 @@ bool Simulation::integrate(double half_dt) {
         }
         return false;
     };
-    return for_mobile_parts([&](std::size_t lo, std::size_t hi) {
-               int moved = 0;
-               if (mobile_first) { // no fixed sphere below mobile_end_: no test, and it vectorises
-                   for (std::size_t i = lo; i < hi; ++i)
-                       moved |= advance(i);
-                   return moved;
-               }
-               for (std::size_t i = lo; i < hi; ++i)
-                   if (!fixed[i])
-                       moved |= advance(i);
-               return moved;
-           }) != 0;
+    const bool moved =
+        for_mobile_parts([&](int part, std::size_t lo, std::size_t hi) {
+            int moved_here = 0;
+            if (mobile_first) { // no fixed sphere below mobile_end_: no test, and it vectorises
+                for (std::size_t i = lo; i < hi; ++i)
+                    moved_here |= advance(i);
+            } else {
+                for (std::size_t i = lo; i < hi; ++i)
+                    if (!fixed[i])
+                        moved_here |= advance(i);
+            }
+            if constexpr (with_drift) // the part's halo copies, from its thread's cache
+                write_halo(part);
+            return moved_here;
+        }) != 0;
+    if constexpr (with_drift)
+        plan_.halo_written = true;
+    return moved;
 }
 
 void Simulation::kick(double half_dt) {
@@ -270,6 +305,7 @@ void Simulation::plan_scatter(int ranges) {
     const std::size_t n_pairs = nl_.first.size();
     ScatterPlan& plan = plan_;
     const auto n_ranges = static_cast<std::size_t>(ranges);
+    p_.keep_ghosts(ghosts_without_halo()); // the last plan's copies (a build has dropped them)
     // Shares: equal at first, then moved halfway towards what would have balanced the time of
     // the ranges since the last plan.
     const bool measured = plan.share.size() == n_ranges && plan.queued.size() == n_ranges &&
@@ -319,7 +355,7 @@ void Simulation::plan_scatter(int ranges) {
               plan.first_range.end(), none);
     // Each range lists another part's sphere or a ghost once, at its first pair: a sphere is listed
     // when its entry in the range's `listed` is not this plan's number.
-    if (++plan.epoch == 0) { // wrapped: forget every earlier plan's numbers
+    if (++plan.epoch == halo_mark) { // wrapped: forget every earlier plan's numbers
         for (std::vector<std::uint32_t>& l : plan.listed)
             std::fill(l.begin(), l.end(), 0u);
         plan.epoch = 1;
@@ -340,6 +376,10 @@ void Simulation::plan_scatter(int ranges) {
     // Per range, the pairs that may have a queued end (a fixed sphere, another part's sphere, or
     // the part's first sphere, whose run may begin in the range before); the others cannot.
     std::vector<std::vector<std::uint32_t>> may_queue(n_ranges);
+    // With halo copies (see ScatterPlan), each range lists the pairs whose second sphere is
+    // another part's, to point them at the copies.
+    const bool halo = ranges > 1 && mobile_first_;
+    std::vector<std::vector<std::uint32_t>> other_part_pairs(n_ranges);
     const auto mark_range = [&](int r) {
         const auto mine = static_cast<std::uint16_t>(r);
         const auto part = static_cast<std::size_t>(r);
@@ -367,6 +407,7 @@ void Simulation::plan_scatter(int ranges) {
         ghosts.clear();
         if (mobile_first_)
             std::fill(marks + lo, marks + hi, none);
+        std::vector<std::uint32_t>& other_pairs = other_part_pairs[part];
         for (std::uint32_t k = plan.range_start[part]; k < plan.range_start[part + 1]; ++k) {
             const std::uint32_t a = nl_.first[k], b = nl_.second[k];
             if (own(a))
@@ -381,8 +422,12 @@ void Simulation::plan_scatter(int ranges) {
                 marks[o] = mine;
             else if (ghost) // the range reads the ghost, which it updates itself
                 owners.push_back(o);
-            else if (first_time(b))
-                remote.push_back({b, k});
+            else {
+                if (first_time(b))
+                    remote.push_back({b, k});
+                if (halo)
+                    other_pairs.push_back(k);
+            }
             if (r > 0 && (p_.fixed[o] || !own(o) || o == lo || a == lo))
                 maybe.push_back(k);
         }
@@ -467,7 +512,83 @@ void Simulation::plan_scatter(int ranges) {
     for (ScatterPlan::Queue& q : plan.queued)
         q.busy = 0;
     plan.m_eff.clear(); // recomputed for the new list when the law needs it
+    plan_halo(other_part_pairs);
     plan.builds = nl_.builds;
+}
+
+std::size_t Simulation::ghosts_without_halo() const noexcept {
+    const std::size_t ghosts = p_.n_ghosts();
+    return plan_.builds == nl_.builds ? std::min(plan_.halo_begin, ghosts) : ghosts;
+}
+
+void Simulation::plan_halo(const std::vector<std::vector<std::uint32_t>>& other_part_pairs) {
+    ScatterPlan& plan = plan_;
+    const std::size_t n_ranges = plan.range_start.size() - 1;
+    plan.halo_begin = p_.n_ghosts();
+    plan.halo_written = false;
+    plan.halo_copies.resize(n_ranges);
+    for (std::vector<ScatterPlan::HaloCopy>& c : plan.halo_copies)
+        c.clear();
+    const bool halo = n_ranges > 1 && mobile_first_; // as the marking decided
+    plan.halo_second.resize(n_ranges);
+    for (std::vector<std::uint32_t>& s : plan.halo_second)
+        s.clear(); // a range without copies reads the pair list itself
+    if (!halo)
+        return;
+    // The copies, range by range, each range's in the order it reads them; each part's list in
+    // copy order. Room for them with a little to spare, so that the arrays are not moved again for
+    // a few more at the next plan (nor grown to twice their size by the appends, which moves large
+    // arrays into fresh pages: 14 ms at 36k).
+    const std::vector<std::size_t>& split = plan.sphere_split;
+    std::size_t copies = 0;
+    for (const std::vector<ScatterPlan::RemoteSphere>& remote : plan.remote)
+        copies += remote.size();
+    const std::size_t needed = p_.size() + copies;
+    if (needed > p_.position.capacity())
+        p_.set_capacity(needed + needed / 32);
+    std::vector<std::uint32_t> first_copy(n_ranges), owners;
+    owners.reserve(copies);
+    for (std::size_t r = 0; r < n_ranges; ++r) {
+        first_copy[r] = static_cast<std::uint32_t>(p_.size() + owners.size());
+        for (const ScatterPlan::RemoteSphere& s : plan.remote[r]) {
+            const auto part = static_cast<std::size_t>(
+                std::upper_bound(split.begin(), split.end(), std::size_t{s.sphere}) -
+                split.begin() - 1);
+            plan.halo_copies[part].push_back(
+                {s.sphere, static_cast<std::uint32_t>(p_.size() + owners.size())});
+            owners.push_back(s.sphere);
+        }
+    }
+    p_.add_ghosts(owners, Vec3{});
+    // Each range points its pairs with another part's sphere at the copies, by its own thread.
+    // Its `listed` marks, which this plan no longer needs, hold each owner's copy with the top bit
+    // set, which no plan number has.
+    const std::uint32_t* second = nl_.second.data();
+    std::vector<char> missing(n_ranges, 0); // a pair without a copy: thrown outside the team
+    const auto point_at_copies = [&](std::ptrdiff_t rr) {
+        const auto r = static_cast<std::size_t>(rr);
+        std::vector<ScatterPlan::RemoteSphere>& remote = plan.remote[r];
+        if (remote.empty())
+            return;
+        std::uint32_t* copy_of = plan.listed[r].data();
+        for (std::size_t j = 0; j < remote.size(); ++j) {
+            const auto copy = first_copy[r] + static_cast<std::uint32_t>(j);
+            copy_of[remote[j].sphere] = copy | halo_mark;
+            remote[j].sphere = copy; // read ahead the copy
+        }
+        const std::uint32_t k0 = plan.range_start[r], k1 = plan.range_start[r + 1];
+        std::vector<std::uint32_t>& own_second = plan.halo_second[r];
+        own_second.assign(second + k0, second + k1);
+        std::uint32_t* seconds = own_second.data();
+        for (const std::uint32_t k : other_part_pairs[r]) {
+            const std::uint32_t mark = copy_of[second[k]];
+            missing[r] |= static_cast<char>((mark & halo_mark) == 0);
+            seconds[k - k0] = mark & ~halo_mark;
+        }
+    };
+    parallel_for_static(static_cast<std::ptrdiff_t>(n_ranges), true, point_at_copies);
+    if (std::find(missing.begin(), missing.end(), 1) != missing.end())
+        throw std::logic_error("scatter plan: another part's sphere without a halo copy");
 }
 
 namespace {
@@ -526,6 +647,12 @@ void Simulation::read_ahead(std::span<const ScatterPlan::RemoteSphere> spheres) 
 }
 
 void Simulation::compute_forces() {
+    // The plan first: its halo copies are appended to the spheres' arrays, which may move them.
+    const std::ptrdiff_t n_pairs = static_cast<std::ptrdiff_t>(nl_.first.size());
+    const int ranges = n_pairs > parallel_threshold ? std::min(omp_get_max_threads(), 4096) : 1;
+    if (plan_.builds != nl_.builds ||
+        plan_.range_start.size() != static_cast<std::size_t>(ranges) + 1)
+        plan_scatter(ranges);
     const ContactParams cp = cfg_.contact;
     const double dt = cfg_.dt;
     static_assert(sizeof(Vec3) == 3 * sizeof(double));
@@ -539,13 +666,11 @@ void Simulation::compute_forces() {
     // spheres, then the contact law in vectorised blocks, and each pair's force and torque added to
     // both spheres in pair order.
     const Vec3 g = cfg_.gravity;
-    const std::ptrdiff_t n_pairs = static_cast<std::ptrdiff_t>(nl_.first.size());
-    const int ranges = n_pairs > parallel_threshold ? std::min(omp_get_max_threads(), 4096) : 1;
-    if (plan_.builds != nl_.builds ||
-        plan_.range_start.size() != static_cast<std::size_t>(ranges) + 1)
-        plan_scatter(ranges);
     if (hertzian && plan_.m_eff.size() != nl_.first.size())
         plan_.m_eff = pair_effective_masses(p_, nl_); // they change only with the list
+    if (!plan_.halo_written) // no drift since the last forces (or a new plan): copy them here
+        write_halo(all_parts);
+    plan_.halo_written = false;
     const PairLoop<double> L{{&p_.position.data()->x, &p_.velocity.data()->x,
                               &p_.angular_velocity.data()->x, p_.radius.data(), plan_.m_eff.data(),
                               nl_.first.data(), nl_.second.data()},
@@ -555,6 +680,22 @@ void Simulation::compute_forces() {
     // Range r: gravity on its spheres, its pairs; returns its largest overlap.
     const auto run_range = [&](int r) {
         const double started = omp_get_wtime();
+        // The range's view of the pairs when it reads halo copies: numbered from its first pair,
+        // with its own second spheres.
+        const std::vector<std::uint32_t>& halo_second =
+            plan_.halo_second[static_cast<std::size_t>(r)];
+        PairLoop<double> view = L;
+        std::ptrdiff_t base = 0;
+        if (!halo_second.empty()) {
+            base = plan_.range_start[static_cast<std::size_t>(r)];
+            view.in.first += base;
+            view.in.second = halo_second.data();
+            if (view.in.m_eff != nullptr)
+                view.in.m_eff += base;
+            view.sx += base;
+            view.sy += base;
+            view.sz += base;
+        }
         double worst_here = 0;
         auto& queued = plan_.queued[static_cast<std::size_t>(r)].terms;
         queued.clear();
@@ -583,8 +724,9 @@ void Simulation::compute_forces() {
                 ++upto;
             read_ahead(std::span(remote).subspan(read, upto - read));
             read = upto;
-            const double wb = hertzian ? pair_block<true, true>(cp, dt, L, k0, k1, res)
-                                       : pair_block<false, true>(cp, dt, L, k0, k1, res);
+            const double wb =
+                hertzian ? pair_block<true, true>(cp, dt, view, k0 - base, k1 - base, res)
+                         : pair_block<false, true>(cp, dt, view, k0 - base, k1 - base, res);
             worst_here = std::max(worst_here, wb);
             std::size_t ends_upto = ends_done;
             while (ends_upto < ends.size() && ends[ends_upto].pair < k1)
@@ -769,21 +911,23 @@ void Simulation::save_state(std::ostream& out) const {
     put(out, state_magic);
     put(out, step_);
     put(out, time_);
+    // Without the halo copies, which the plan remakes.
+    const std::size_t ghosts = ghosts_without_halo(), n = p_.n_owned + ghosts;
     put(out, static_cast<std::uint64_t>(p_.n_owned));
-    put_vec(out, p_.id);
-    put_vec(out, p_.position);
-    put_vec(out, p_.velocity);
-    put_vec(out, p_.angular_velocity);
-    put_vec(out, p_.force);
-    put_vec(out, p_.torque);
-    put_vec(out, p_.radius);
-    put_vec(out, p_.mass);
-    put_vec(out, p_.inv_mass);
-    put_vec(out, p_.inv_inertia);
-    put_vec(out, p_.fixed);
-    put_vec(out, p_.wrap_offset);
-    put_vec(out, p_.ghost_owner);
-    put_vec(out, p_.ghost_shift);
+    put_prefix(out, p_.id, n);
+    put_prefix(out, p_.position, n);
+    put_prefix(out, p_.velocity, n);
+    put_prefix(out, p_.angular_velocity, n);
+    put_prefix(out, p_.force, n);
+    put_prefix(out, p_.torque, n);
+    put_prefix(out, p_.radius, n);
+    put_prefix(out, p_.mass, n);
+    put_prefix(out, p_.inv_mass, n);
+    put_prefix(out, p_.inv_inertia, n);
+    put_prefix(out, p_.fixed, n);
+    put_prefix(out, p_.wrap_offset, n);
+    put_prefix(out, p_.ghost_owner, ghosts);
+    put_prefix(out, p_.ghost_shift, ghosts);
     put_vec(out, nl_.first);
     put_vec(out, nl_.second);
     put_vec(out, nl_.shear_x);

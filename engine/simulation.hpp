@@ -62,11 +62,27 @@ struct ScatterPlan {
     // Per range, the mobile spheres of other parts it reads (their last writer is another
     // thread), each with its first pair, in pair order. Before each block of pairs the range reads
     // those the next block needs, so that their cache lines, each held by the other core, come
-    // over many at a time instead of one miss at a time in the pair loop.
+    // over many at a time instead of one miss at a time in the pair loop. `sphere` is the owned
+    // sphere, or its halo copy once the plan has made one.
     struct RemoteSphere {
         std::uint32_t sphere, first_pair;
     };
     std::vector<std::vector<RemoteSphere>> remote;
+    // Halo copies: when the mobile spheres come first, each range reads the other parts' spheres
+    // from copies of their position, velocity and spin, ghosts with a zero shift (no periodic image
+    // has one) after the periodic ones, which the owner's thread writes after its drift. Without
+    // them the drift's stores to those spheres' lines (some 2,000 scattered lines a step at 36k,
+    // each last read by the other core) had to take each line back first; the copies are packed
+    // in the order the range reads them. The pair geometry of such a range reads `halo_second`,
+    // its pairs' second spheres with the copies in place of the owners (the scatter, the results
+    // and the next build keep the owners of nl.second).
+    struct HaloCopy {
+        std::uint32_t owner, copy;
+    };
+    std::vector<std::vector<HaloCopy>> halo_copies;      // per part, in copy order
+    std::vector<std::vector<std::uint32_t>> halo_second; // per range: pairs [range_start[r], ..)
+    std::size_t halo_begin = 0; // the ghost number of the first copy (the ghosts before: images)
+    bool halo_written = false;  // the drift wrote the copies since the last force computation
     // Per range and local index, the number of the last plan that listed that sphere or ghost for
     // the range (in `remote` or `own_ghosts`), so that each is listed once without a sort.
     std::vector<std::vector<std::uint32_t>> listed;
@@ -150,9 +166,19 @@ private:
     void find_mobile_end();
     template <int kicks, bool with_drift>
     bool integrate(double half_dt);
+    // part(r, lo, hi) for each part r of the mobile spheres, on its thread; part(all_parts, 0,
+    // mobile_end_) when they are not split.
     template <class Part>
     int for_mobile_parts(Part&& part);
+    static constexpr int all_parts = -1;
+    // Writes the halo copies of part `part`'s spheres (all_parts: of every part).
+    void write_halo(int part);
+    // The number of ghosts before the halo copies (all of them when there are none).
+    std::size_t ghosts_without_halo() const noexcept;
     void plan_scatter(int ranges);
+    // The halo copies of a new plan (other_part_pairs: per range, its pairs whose second sphere is
+    // another part's).
+    void plan_halo(const std::vector<std::vector<std::uint32_t>>& other_part_pairs);
     void read_ahead(std::span<const ScatterPlan::RemoteSphere> spheres) const;
     // `kicks` half kicks, then the drift; true when the neighbour list must be rebuilt.
     template <int kicks>

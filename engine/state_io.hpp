@@ -2,6 +2,7 @@
 // lengths as uint64. A checkpoint is read back by the same build on the same machine kind.
 #pragma once
 
+#include <cstddef>
 #include <cstdint>
 #include <istream>
 #include <ostream>
@@ -31,6 +32,17 @@ void put_vec(std::ostream& o, const std::vector<T>& v) {
     if (!v.empty())
         o.write(reinterpret_cast<const char*>(v.data()),
                 static_cast<std::streamsize>(v.size() * sizeof(T)));
+}
+
+// The first n elements of v, read back by get_vec as a vector of n.
+template <class T>
+void put_prefix(std::ostream& o, const std::vector<T>& v, std::size_t n) {
+    if (n > v.size())
+        throw std::logic_error("put_prefix: more elements than the vector has");
+    put(o, static_cast<std::uint64_t>(n));
+    if (n > 0)
+        o.write(reinterpret_cast<const char*>(v.data()),
+                static_cast<std::streamsize>(n * sizeof(T)));
 }
 
 template <class T>

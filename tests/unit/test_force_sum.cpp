@@ -9,6 +9,7 @@
 
 #include <cmath>
 #include <random>
+#include <sstream>
 
 using namespace dem::engine;
 
@@ -218,4 +219,37 @@ TEST(ForceSum, GhostsFollowTheirOwnersOnAnyNumberOfThreads) {
         runs.push_back(by_id(s.particles(), s.particles().velocity));
     }
     expect_same_bits(runs);
+}
+
+TEST(ForceSum, HaloCopiesFollowTheirOwnersAndStayOutOfCheckpoints) {
+    // On 2 threads each range reads the other part's spheres from halo copies: ghosts with a zero
+    // shift, written by the owner's thread after its drift. After each step they sit at their
+    // owners' positions; a checkpoint leaves them out, and a run resumed from it on 1 thread has
+    // the bits of the uninterrupted 2-thread run.
+    Simulation a = make_sim(2);
+    std::stringstream saved;
+    for (int k = 0; k < 30; ++k) {
+        if (k == 12)
+            a.force_rebuild_next_step(); // a new plan mid-run, with new copies
+        a.step();
+        ASSERT_TRUE(a.blow_up().empty()) << a.blow_up();
+        const Particles& p = a.particles();
+        ASSERT_GT(p.n_ghosts(), 20u) << "no halo copies: the lattice has no periodic images";
+        for (std::size_t g = 0; g < p.n_ghosts(); ++g)
+            for (int d = 0; d < 3; ++d) {
+                ASSERT_EQ(p.ghost_shift[g][d], 0.0);
+                ASSERT_EQ(p.position[p.n_owned + g][d], p.position[p.ghost_owner[g]][d])
+                    << "copy " << g << ", step " << k;
+            }
+        if (k == 19)
+            a.save_state(saved);
+    }
+    Simulation b = make_sim(1);
+    b.restore_state(saved);
+    EXPECT_EQ(b.particles().n_ghosts(), 0u) << "the checkpoint kept the halo copies";
+    for (int k = 20; k < 30; ++k)
+        b.step();
+    const std::vector<Vec3> xa = by_id(a.particles(), a.particles().position);
+    const std::vector<Vec3> xb = by_id(b.particles(), b.particles().position);
+    expect_same_bits({xa, xb});
 }
