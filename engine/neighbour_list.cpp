@@ -187,7 +187,7 @@ std::vector<std::uint32_t> order_by_key(const std::vector<std::uint64_t>& key, i
     return order;
 }
 
-void reorder_spatially(Particles& p, double cell) {
+void reorder_spatially(Particles& p, double cell, std::vector<std::byte>& buffer) {
     const std::size_t n = p.n_owned;
     const CellGrid g = make_grid(p.position, n, cell);
     std::vector<std::uint64_t> key(n);
@@ -207,7 +207,7 @@ void reorder_spatially(Particles& p, double cell) {
     const int fixed_bit = 64 - std::countl_zero(morton_bits);
     for (std::size_t i = 0; i < n; ++i)
         key[i] |= static_cast<std::uint64_t>(p.fixed[i] != 0) << fixed_bit;
-    p.permute_owned(order_by_key(key, fixed_bit + 1));
+    p.permute_owned(order_by_key(key, fixed_bit + 1), buffer);
 }
 
 void wrap_into_box(Particles& p, const Domain& d) {
@@ -393,7 +393,7 @@ void rebuild_neighbours(Particles& p, const Domain& domain, const std::vector<Wa
     p.clear_ghosts();
     wrap_into_box(p, domain);
     if (settings.reorder_every > 0 && nl.builds % settings.reorder_every == 0)
-        reorder_spatially(p, range);
+        reorder_spatially(p, range, nl.reorder_buffer);
     make_ghosts(p, domain, range);
 
     const std::size_t n_owned = p.n_owned;

@@ -16,6 +16,7 @@
 #include "engine/boundaries.hpp"
 #include "engine/particles.hpp"
 
+#include <cstddef>
 #include <cstdint>
 #include <vector>
 
@@ -64,9 +65,10 @@ struct NeighbourList {
     double skin = 0.1;
     std::int64_t builds = 0;
 
-    // Scratch of the build, kept to spare allocations: the chunks' pair buffers, and the
-    // candidates in cell order.
+    // Scratch of the build, kept to spare allocations: the chunks' pair buffers, the candidates
+    // in cell order, and the reorder's buffer (one array of the spheres).
     std::vector<PairChunk> scratch;
+    std::vector<std::byte> reorder_buffer;
     struct Binned {
         std::vector<double> x, y, z, radius;
         std::vector<std::int32_t> key; // the pair rule's (see rebuild_neighbours)
@@ -80,6 +82,7 @@ struct NeighbourList {
     // Frees the build's scratch (the next build allocates it again).
     void release_scratch() noexcept {
         scratch = {};
+        reorder_buffer = {};
         binned = {};
         history = {};
     }

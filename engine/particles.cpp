@@ -4,7 +4,9 @@
 
 #include <algorithm>
 #include <cassert>
+#include <cstring>
 #include <stdexcept>
+#include <type_traits>
 
 namespace dem::engine {
 
@@ -131,35 +133,52 @@ void Particles::add_ghosts(std::span<const std::uint32_t> owners, const Vec3& sh
     ghost_shift.resize(ghost_shift.size() + owners.size(), shift);
 }
 
+// v[k] = v[order[k]] for every k, through `buffer` (bytes, grown when too small and kept): the
+// arrays stay where they are, with their capacity (room for the ghosts and halo copies that follow
+// a reorder), and no fresh pages are faulted in. A new array for each of the 12 took 3 ms a
+// reorder at 36k on some days, in its pages' first touches alone.
 template <class T>
-static void apply_order(std::vector<T>& v, const std::vector<std::uint32_t>& order) {
-    // With the capacity kept: the ghosts appended after a reorder would otherwise move every
-    // array of the spheres again (14 ms at 36k, twice its size, in fresh pages).
-    std::vector<T> out;
-    out.reserve(v.capacity());
-    out.resize(order.size());
-    const auto n = static_cast<std::ptrdiff_t>(order.size());
-    parallel_for_static(n, n > parallel_threshold, [&](std::ptrdiff_t k) {
-        out[static_cast<std::size_t>(k)] = v[order[static_cast<std::size_t>(k)]];
+static void apply_order(std::vector<T>& v, const std::vector<std::uint32_t>& order,
+                        std::vector<std::byte>& buffer) {
+    static_assert(std::is_trivially_copyable_v<T>);
+    const std::size_t n = order.size();
+    if (buffer.size() < n * sizeof(T))
+        buffer.resize(n * sizeof(T));
+    std::byte* out = buffer.data();
+    const T* in = v.data();
+    const auto n_signed = static_cast<std::ptrdiff_t>(n);
+    const bool parallel = n_signed > parallel_threshold;
+    parallel_for_static(n_signed, parallel, [&](std::ptrdiff_t k) {
+        std::memcpy(out + static_cast<std::size_t>(k) * sizeof(T),
+                    in + order[static_cast<std::size_t>(k)], sizeof(T));
     });
-    v.swap(out);
+    // Back in blocks, each thread the block it gathered.
+    constexpr std::ptrdiff_t block = 4096;
+    const std::ptrdiff_t blocks = (n_signed + block - 1) / block;
+    T* back = v.data();
+    parallel_for_static(blocks, parallel, [&](std::ptrdiff_t b) {
+        const auto lo = static_cast<std::size_t>(b * block);
+        const std::size_t count = std::min<std::size_t>(n - lo, block);
+        std::memcpy(back + lo, out + lo * sizeof(T), count * sizeof(T));
+    });
 }
 
-void Particles::permute_owned(const std::vector<std::uint32_t>& order) {
+void Particles::permute_owned(const std::vector<std::uint32_t>& order,
+                              std::vector<std::byte>& buffer) {
     if (n_ghosts() != 0 || order.size() != n_owned)
         throw std::logic_error("Particles::permute_owned needs owned spheres only");
-    apply_order(id, order);
-    apply_order(position, order);
-    apply_order(velocity, order);
-    apply_order(angular_velocity, order);
-    apply_order(force, order);
-    apply_order(torque, order);
-    apply_order(radius, order);
-    apply_order(mass, order);
-    apply_order(inv_mass, order);
-    apply_order(inv_inertia, order);
-    apply_order(fixed, order);
-    apply_order(wrap_offset, order);
+    apply_order(id, order, buffer);
+    apply_order(position, order, buffer);
+    apply_order(velocity, order, buffer);
+    apply_order(angular_velocity, order, buffer);
+    apply_order(force, order, buffer);
+    apply_order(torque, order, buffer);
+    apply_order(radius, order, buffer);
+    apply_order(mass, order, buffer);
+    apply_order(inv_mass, order, buffer);
+    apply_order(inv_inertia, order, buffer);
+    apply_order(fixed, order, buffer);
+    apply_order(wrap_offset, order, buffer);
 }
 
 } // namespace dem::engine

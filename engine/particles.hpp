@@ -57,7 +57,8 @@ struct Particles {
     // Appends a ghost of each owned sphere of `owners`, all shifted by `shift` (one pass an array).
     void add_ghosts(std::span<const std::uint32_t> owners, const Vec3& shift);
     // Reorders the owned spheres: new index k holds old index order[k]. No ghosts may exist.
-    void permute_owned(const std::vector<std::uint32_t>& order);
+    // `buffer` is scratch, kept by the caller from one reorder to the next.
+    void permute_owned(const std::vector<std::uint32_t>& order, std::vector<std::byte>& buffer);
 };
 
 } // namespace dem::engine
