@@ -10,6 +10,26 @@
 
 namespace dem::engine {
 
+namespace {
+// f(array) for each array with an entry per sphere and ghost (ghost_owner and ghost_shift, the
+// ghosts' own, not included).
+template <class F>
+void for_each_sphere_array(Particles& p, F&& f) {
+    f(p.id);
+    f(p.position);
+    f(p.velocity);
+    f(p.angular_velocity);
+    f(p.force);
+    f(p.torque);
+    f(p.radius);
+    f(p.mass);
+    f(p.inv_mass);
+    f(p.inv_inertia);
+    f(p.fixed);
+    f(p.wrap_offset);
+}
+} // namespace
+
 void Particles::add(std::int64_t global_id, const Vec3& x, double diameter, bool is_fixed) {
     if (n_ghosts() != 0)
         throw std::logic_error("Particles::add with ghosts present");
@@ -39,18 +59,7 @@ void Particles::keep_ghosts(std::size_t ghosts) {
     if (ghosts > n_ghosts())
         throw std::logic_error("Particles::keep_ghosts: more ghosts than there are");
     const std::size_t n = n_owned + ghosts;
-    truncate(id, n);
-    truncate(position, n);
-    truncate(velocity, n);
-    truncate(angular_velocity, n);
-    truncate(force, n);
-    truncate(torque, n);
-    truncate(radius, n);
-    truncate(mass, n);
-    truncate(inv_mass, n);
-    truncate(inv_inertia, n);
-    truncate(fixed, n);
-    truncate(wrap_offset, n);
+    for_each_sphere_array(*this, [&](auto& v) { truncate(v, n); });
     truncate(ghost_owner, ghosts);
     truncate(ghost_shift, ghosts);
 }
@@ -67,18 +76,7 @@ static void set_capacity_of(std::vector<T>& v, std::size_t n) {
 }
 
 void Particles::set_capacity(std::size_t n) {
-    set_capacity_of(id, n);
-    set_capacity_of(position, n);
-    set_capacity_of(velocity, n);
-    set_capacity_of(angular_velocity, n);
-    set_capacity_of(force, n);
-    set_capacity_of(torque, n);
-    set_capacity_of(radius, n);
-    set_capacity_of(mass, n);
-    set_capacity_of(inv_mass, n);
-    set_capacity_of(inv_inertia, n);
-    set_capacity_of(fixed, n);
-    set_capacity_of(wrap_offset, n);
+    for_each_sphere_array(*this, [&](auto& v) { set_capacity_of(v, n); });
     set_capacity_of(ghost_owner, n - std::min(n, n_owned));
     set_capacity_of(ghost_shift, n - std::min(n, n_owned));
 }
@@ -167,18 +165,7 @@ void Particles::permute_owned(const std::vector<std::uint32_t>& order,
                               std::vector<std::byte>& buffer) {
     if (n_ghosts() != 0 || order.size() != n_owned)
         throw std::logic_error("Particles::permute_owned needs owned spheres only");
-    apply_order(id, order, buffer);
-    apply_order(position, order, buffer);
-    apply_order(velocity, order, buffer);
-    apply_order(angular_velocity, order, buffer);
-    apply_order(force, order, buffer);
-    apply_order(torque, order, buffer);
-    apply_order(radius, order, buffer);
-    apply_order(mass, order, buffer);
-    apply_order(inv_mass, order, buffer);
-    apply_order(inv_inertia, order, buffer);
-    apply_order(fixed, order, buffer);
-    apply_order(wrap_offset, order, buffer);
+    for_each_sphere_array(*this, [&](auto& v) { apply_order(v, order, buffer); });
 }
 
 } // namespace dem::engine
