@@ -23,8 +23,10 @@ struct CellGrid {
     Vec3 origin;
     double inv_cell = 1;
     int dims[3] = {1, 1, 1};
-    std::vector<std::uint32_t> start; // cell c holds items [start[c], start[c + 1])
-    std::vector<std::uint32_t> items; // local sphere indices, sorted by cell, then index
+    // In NeighbourList::grid, kept from build to build (new arrays at every build faulted in fresh
+    // pages: 150 a build at 36k, thousands at 1M).
+    std::uint32_t* start = nullptr; // cell c holds items [start[c], start[c + 1])
+    std::uint32_t* items = nullptr; // local sphere indices, sorted by cell, then index
 
     int coord(double x, int a) const noexcept {
         const int c = static_cast<int>((x - origin[a]) * inv_cell);
@@ -41,7 +43,8 @@ struct CellGrid {
 // A counting sort of the spheres by cell. With several threads each takes a contiguous share of
 // the spheres (and of the cells for the prefix sums); the items of a cell come in index order
 // either way, so the grid is the same for any number of threads.
-CellGrid make_grid(const std::vector<Vec3>& x, std::size_t n, double cell) {
+CellGrid make_grid(const std::vector<Vec3>& x, std::size_t n, double cell,
+                   NeighbourList::Grid& arrays) {
     CellGrid g;
     const auto n_signed = static_cast<std::ptrdiff_t>(n);
     const bool parallel = n_signed > parallel_threshold;
@@ -89,11 +92,15 @@ CellGrid make_grid(const std::vector<Vec3>& x, std::size_t n, double cell) {
                                 static_cast<std::size_t>(g.dims[2]);
     const int teams = parallel ? omp_get_max_threads() : 1;
     // count[t * n_cells + c]: spheres of thread t's share in cell c; then where they go.
-    std::vector<std::uint32_t> cell_of(n);
-    std::vector<std::uint32_t> count(static_cast<std::size_t>(teams) * n_cells, 0);
+    std::vector<std::uint32_t>& cell_of = arrays.cell_of;
+    std::vector<std::uint32_t>& count = arrays.count;
+    cell_of.resize(n);
+    count.assign(static_cast<std::size_t>(teams) * n_cells, 0);
     std::vector<std::uint32_t> cells_total(static_cast<std::size_t>(teams) + 1, 0);
-    g.start.assign(n_cells + 1, 0);
-    g.items.resize(n);
+    arrays.start.resize(n_cells + 1); // every entry is written below
+    arrays.items.resize(n);
+    g.start = arrays.start.data();
+    g.items = arrays.items.data();
     // Share t of nt: its spheres' cells and counts; its cells' totals; (after the totals of the
     // lower shares are known) each of its cells' start and each thread's first slot in it; its
     // spheres into their slots.
@@ -187,9 +194,9 @@ std::vector<std::uint32_t> order_by_key(const std::vector<std::uint64_t>& key, i
     return order;
 }
 
-void reorder_spatially(Particles& p, double cell, std::vector<std::byte>& buffer) {
+void reorder_spatially(Particles& p, double cell, NeighbourList& nl) {
     const std::size_t n = p.n_owned;
-    const CellGrid g = make_grid(p.position, n, cell);
+    const CellGrid g = make_grid(p.position, n, cell, nl.grid);
     std::vector<std::uint64_t> key(n);
     const auto n_signed = static_cast<std::ptrdiff_t>(n);
     parallel_for_static(n_signed, n_signed > parallel_threshold, [&](std::ptrdiff_t s) {
@@ -207,7 +214,7 @@ void reorder_spatially(Particles& p, double cell, std::vector<std::byte>& buffer
     const int fixed_bit = 64 - std::countl_zero(morton_bits);
     for (std::size_t i = 0; i < n; ++i)
         key[i] |= static_cast<std::uint64_t>(p.fixed[i] != 0) << fixed_bit;
-    p.permute_owned(order_by_key(key, fixed_bit + 1), buffer);
+    p.permute_owned(order_by_key(key, fixed_bit + 1), nl.reorder_buffer);
 }
 
 void wrap_into_box(Particles& p, const Domain& d) {
@@ -393,11 +400,11 @@ void rebuild_neighbours(Particles& p, const Domain& domain, const std::vector<Wa
     p.clear_ghosts();
     wrap_into_box(p, domain);
     if (settings.reorder_every > 0 && nl.builds % settings.reorder_every == 0)
-        reorder_spatially(p, range, nl.reorder_buffer);
+        reorder_spatially(p, range, nl);
     make_ghosts(p, domain, range);
 
     const std::size_t n_owned = p.n_owned;
-    const CellGrid grid = make_grid(p.position, p.size(), range);
+    const CellGrid grid = make_grid(p.position, p.size(), range, nl.grid);
 
     // The candidates in cell order, so that a row of cells is read contiguously: position,
     // radius, and the key of the pair rule below. Each thread copies its own share of the cells
@@ -432,7 +439,7 @@ void rebuild_neighbours(Particles& p, const Domain& domain, const std::vector<Wa
     // Appends sphere i's partners to `out`, row by row of its 27 cells (engine/candidate_scan.hpp);
     // returns how many.
     const CandidateRows rows_of{bin.x.data(),      bin.y.data(),   bin.z.data(),
-                                bin.radius.data(), bin.key.data(), grid.items.data()};
+                                bin.radius.data(), bin.key.data(), grid.items};
     auto add_partners = [&](std::size_t i, PairChunk& out) -> std::uint32_t {
         const Vec3 xi = p.position[i];
         const double reach = p.radius[i] + skin;

@@ -65,10 +65,14 @@ struct NeighbourList {
     double skin = 0.1;
     std::int64_t builds = 0;
 
-    // Scratch of the build, kept to spare allocations: the chunks' pair buffers, the candidates
-    // in cell order, and the reorder's buffer (one array of the spheres).
+    // Scratch of the build, kept to spare allocations (and the faults of fresh pages): the chunks'
+    // pair buffers, the reorder's buffer (one array of the spheres), the cell grid's arrays and
+    // the candidates in cell order.
     std::vector<PairChunk> scratch;
     std::vector<std::byte> reorder_buffer;
+    struct Grid { // engine/neighbour_list.cpp
+        std::vector<std::uint32_t> start, items, cell_of, count;
+    } grid;
     struct Binned {
         std::vector<double> x, y, z, radius;
         std::vector<std::int32_t> key; // the pair rule's (see rebuild_neighbours)
@@ -83,6 +87,7 @@ struct NeighbourList {
     void release_scratch() noexcept {
         scratch = {};
         reorder_buffer = {};
+        grid = {};
         binned = {};
         history = {};
     }
