@@ -175,8 +175,17 @@ void Simulation::run_steps(std::int64_t n) {
         if (!blow_up_.empty()) // the caller stops at a blow-up: no step past it
             break;
     }
-    if (n > 0)
+    if (n > 0) {
         kick(half_dt);
+        // The ghosts (images and halo copies) with their owners' velocities at the full step, as
+        // the results' evaluation of the contact forces reads them (they had the half step's).
+        Vec3* v = p_.velocity.data();
+        Vec3* w = p_.angular_velocity.data();
+        for (std::size_t k = 0; k < p_.n_ghosts(); ++k) {
+            v[p_.n_owned + k] = v[p_.ghost_owner[k]];
+            w[p_.n_owned + k] = w[p_.ghost_owner[k]];
+        }
+    }
 }
 
 namespace {

@@ -193,7 +193,9 @@ TEST(ForceSum, ReleasingTheBuildBuffersChangesNothing) {
 TEST(ForceSum, GhostsFollowTheirOwnersOnAnyNumberOfThreads) {
     // A lattice periodic along x and y: every ghost read by a pair is updated by the range that
     // reads it, the rest before the ranges start; after each step every ghost sits at its
-    // owner's position plus its shift, and the run has the same bits on any number of threads.
+    // owner's position plus its shift, with its owner's velocity and spin (at the full step, as
+    // the results' evaluation of the contact forces reads them), and the run has the same bits
+    // on any number of threads.
     std::vector<std::vector<Vec3>> runs;
     for (int threads : {1, 2, 3, 7}) {
         Particles p = lattice();
@@ -211,10 +213,16 @@ TEST(ForceSum, GhostsFollowTheirOwnersOnAnyNumberOfThreads) {
             ASSERT_TRUE(s.blow_up().empty()) << s.blow_up();
             const Particles& q = s.particles();
             for (std::size_t g = 0; g < q.n_ghosts(); ++g)
-                for (int a = 0; a < 3; ++a)
+                for (int a = 0; a < 3; ++a) {
                     ASSERT_EQ(q.position[q.n_owned + g][a],
                               q.position[q.ghost_owner[g]][a] + q.ghost_shift[g][a])
                         << "ghost " << g << ", step " << k << ", " << threads << " threads";
+                    ASSERT_EQ(q.velocity[q.n_owned + g][a], q.velocity[q.ghost_owner[g]][a])
+                        << "ghost " << g << ", step " << k << ", " << threads << " threads";
+                    ASSERT_EQ(q.angular_velocity[q.n_owned + g][a],
+                              q.angular_velocity[q.ghost_owner[g]][a])
+                        << "ghost " << g << ", step " << k << ", " << threads << " threads";
+                }
         }
         runs.push_back(by_id(s.particles(), s.particles().velocity));
     }
