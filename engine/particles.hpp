@@ -49,8 +49,7 @@ struct Particles {
     // Drops the ghosts after the first `n`.
     void keep_ghosts(std::size_t n);
     // Room for exactly n spheres and ghosts in every array (or their number, if more): appends up
-    // to n move nothing, and no array keeps room it will not use (a large array's spare room is
-    // mapped on its own, in pages each reorder faults in afresh).
+    // to n move nothing, and no array keeps room it will not use.
     void set_capacity(std::size_t n);
     // Appends a ghost image of owned sphere `owner` shifted by `shift`.
     void add_ghost(std::size_t owner, const Vec3& shift);

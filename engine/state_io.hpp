@@ -26,14 +26,6 @@ void get(std::istream& in, T& v) {
         throw std::runtime_error("checkpoint truncated");
 }
 
-template <class T>
-void put_vec(std::ostream& o, const std::vector<T>& v) {
-    put(o, static_cast<std::uint64_t>(v.size()));
-    if (!v.empty())
-        o.write(reinterpret_cast<const char*>(v.data()),
-                static_cast<std::streamsize>(v.size() * sizeof(T)));
-}
-
 // The first n elements of v, read back by get_vec as a vector of n.
 template <class T>
 void put_prefix(std::ostream& o, const std::vector<T>& v, std::size_t n) {
@@ -43,6 +35,11 @@ void put_prefix(std::ostream& o, const std::vector<T>& v, std::size_t n) {
     if (n > 0)
         o.write(reinterpret_cast<const char*>(v.data()),
                 static_cast<std::streamsize>(n * sizeof(T)));
+}
+
+template <class T>
+void put_vec(std::ostream& o, const std::vector<T>& v) {
+    put_prefix(o, v, v.size());
 }
 
 template <class T>
