@@ -245,6 +245,10 @@ def line_transfer_ns():
         return None
 
 
+def ns_or_unknown(ns):
+    return "%.0f" % ns if ns is not None else "?"
+
+
 def efficiency(t1, t2):
     """2-thread efficiency t1 / (2 t2), in per cent."""
     return 100 * t1 / (2 * t2)
@@ -272,7 +276,7 @@ def section_scaling(tmp, steps, warmup, cells=(1, 8, 16), rounds=1, pair_max=400
         # which the host can change from one minute to the next: read it with each round.
         line = line_transfer_ns()
         print("  round %d: a cache line from CPU 0 to CPU 1: %s ns"
-              % (rnd + 1, "%.0f" % line if line is not None else "?"), flush=True)
+              % (rnd + 1, ns_or_unknown(line)), flush=True)
         times = {}
         per_round.append((line, times))
         for name, path, n, box, shell in cases:
@@ -323,7 +327,7 @@ def section_scaling(tmp, steps, warmup, cells=(1, 8, 16), rounds=1, pair_max=400
     for rnd, (line, times) in enumerate(per_round):
         effs = ["%.0f %%" % efficiency(times[c[0]][1], times[c[0]][2])
                 if c[0] in times and 2 in times[c[0]] else "" for c in cases]
-        print("| %d | %s | %s |" % (rnd + 1, "%.0f" % line if line is not None else "?",
+        print("| %d | %s | %s |" % (rnd + 1, ns_or_unknown(line),
                                     " | ".join(effs)), flush=True)
 
 

@@ -3,7 +3,6 @@
 #include "engine/parallel.hpp"
 
 #include <algorithm>
-#include <cassert>
 #include <cstring>
 #include <stdexcept>
 #include <type_traits>
@@ -81,24 +80,6 @@ void Particles::set_capacity(std::size_t n) {
     set_capacity_of(ghost_shift, n - std::min(n, n_owned));
 }
 
-void Particles::add_ghost(std::size_t owner, const Vec3& shift) {
-    assert(owner < n_owned);
-    id.push_back(id[owner]);
-    position.push_back(position[owner] + shift);
-    velocity.push_back(velocity[owner]);
-    angular_velocity.push_back(angular_velocity[owner]);
-    force.push_back({});
-    torque.push_back({});
-    radius.push_back(radius[owner]);
-    mass.push_back(mass[owner]);
-    inv_mass.push_back(inv_mass[owner]);
-    inv_inertia.push_back(inv_inertia[owner]);
-    fixed.push_back(fixed[owner]);
-    wrap_offset.push_back(wrap_offset[owner]);
-    ghost_owner.push_back(static_cast<std::uint32_t>(owner));
-    ghost_shift.push_back(shift);
-}
-
 // Appends v[owner] for each owner.
 template <class T>
 static void append_of(std::vector<T>& v, std::span<const std::uint32_t> owners) {
@@ -135,6 +116,11 @@ void Particles::add_ghosts(std::span<const std::uint32_t> owners, const Vec3& sh
 // arrays stay where they are, with their capacity (room for the ghosts and halo copies that follow
 // a reorder), and no fresh pages are faulted in. A new array for each of the 12 took 3 ms a
 // reorder at 36k on some days, in its pages' first touches alone.
+void Particles::add_ghost(std::size_t owner, const Vec3& shift) {
+    const std::uint32_t one[] = {static_cast<std::uint32_t>(owner)};
+    add_ghosts(one, shift);
+}
+
 template <class T>
 static void apply_order(std::vector<T>& v, const std::vector<std::uint32_t>& order,
                         std::vector<std::byte>& buffer) {

@@ -22,14 +22,20 @@ namespace {
 // The top bit of an entry of a range's `listed`: the entry holds a halo copy's index, not a plan
 // number (the plan numbers stay below it).
 constexpr std::uint32_t halo_mark = std::uint32_t{1} << 31;
+
+// Room for n entries in the spheres' arrays and a few per cent more, for the halo copies: not the
+// twice as many that appends to full arrays would give, which moves large arrays into fresh pages
+// (14 ms at 36k).
+std::size_t with_room_for_copies(std::size_t n) {
+    return n + n / 32;
+}
 } // namespace
 
 Simulation::Simulation(Particles particles, SimulationConfig config)
     : p_(std::move(particles)), cfg_(std::move(config)) {
     if (cfg_.threads > 0)
         omp_set_num_threads(cfg_.threads);
-    // Room for the halo copies (a few per cent at most), not the appends' twice the spheres.
-    p_.set_capacity(p_.size() + p_.size() / 32);
+    p_.set_capacity(with_room_for_copies(p_.size()));
     for (std::size_t i = 0; i < p_.n_owned; ++i)
         if (p_.fixed[i]) {
             p_.velocity[i] = {};
@@ -521,7 +527,7 @@ void Simulation::plan_scatter(int ranges) {
     for (ScatterPlan::Queue& q : plan.queued)
         q.busy = 0;
     plan.m_eff.clear(); // recomputed for the new list when the law needs it
-    plan_halo(other_part_pairs);
+    plan_halo(halo, other_part_pairs);
     plan.builds = nl_.builds;
 }
 
@@ -530,7 +536,8 @@ std::size_t Simulation::ghosts_without_halo() const noexcept {
     return plan_.builds == nl_.builds ? std::min(plan_.halo_begin, ghosts) : ghosts;
 }
 
-void Simulation::plan_halo(const std::vector<std::vector<std::uint32_t>>& other_part_pairs) {
+void Simulation::plan_halo(bool halo,
+                           const std::vector<std::vector<std::uint32_t>>& other_part_pairs) {
     ScatterPlan& plan = plan_;
     const std::size_t n_ranges = plan.range_start.size() - 1;
     plan.halo_begin = p_.n_ghosts();
@@ -538,7 +545,6 @@ void Simulation::plan_halo(const std::vector<std::vector<std::uint32_t>>& other_
     plan.halo_copies.resize(n_ranges);
     for (std::vector<ScatterPlan::HaloCopy>& c : plan.halo_copies)
         c.clear();
-    const bool halo = n_ranges > 1 && mobile_first_; // as the marking decided
     plan.halo_second.resize(n_ranges);
     for (std::vector<std::uint32_t>& s : plan.halo_second)
         s.clear(); // a range without copies reads the pair list itself
@@ -546,15 +552,14 @@ void Simulation::plan_halo(const std::vector<std::vector<std::uint32_t>>& other_
         return;
     // The copies, range by range, each range's in the order it reads them; each part's list in
     // copy order. Room for them with a little to spare, so that the arrays are not moved again for
-    // a few more at the next plan (nor grown to twice their size by the appends, which moves large
-    // arrays into fresh pages: 14 ms at 36k).
+    // a few more at the next plan.
     const std::vector<std::size_t>& split = plan.sphere_split;
     std::size_t copies = 0;
     for (const std::vector<ScatterPlan::RemoteSphere>& remote : plan.remote)
         copies += remote.size();
     const std::size_t needed = p_.size() + copies;
     if (needed > p_.position.capacity())
-        p_.set_capacity(needed + needed / 32);
+        p_.set_capacity(with_room_for_copies(needed));
     std::vector<std::uint32_t> first_copy(n_ranges), owners;
     owners.reserve(copies);
     for (std::size_t r = 0; r < n_ranges; ++r) {

@@ -176,9 +176,9 @@ private:
     // The number of ghosts before the halo copies (all of them when there are none).
     std::size_t ghosts_without_halo() const noexcept;
     void plan_scatter(int ranges);
-    // The halo copies of a new plan (other_part_pairs: per range, its pairs whose second sphere is
-    // another part's).
-    void plan_halo(const std::vector<std::vector<std::uint32_t>>& other_part_pairs);
+    // The halo copies of a new plan, if `halo` (the marking listed other_part_pairs: per range,
+    // its pairs whose second sphere is another part's); none else.
+    void plan_halo(bool halo, const std::vector<std::vector<std::uint32_t>>& other_part_pairs);
     void read_ahead(std::span<const ScatterPlan::RemoteSphere> spheres) const;
     // `kicks` half kicks, then the drift; true when the neighbour list must be rebuilt.
     template <int kicks>
