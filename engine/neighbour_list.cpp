@@ -6,6 +6,7 @@
 #include <omp.h>
 
 #include <algorithm>
+#include <atomic>
 #include <bit>
 #include <cmath>
 #include <limits>
@@ -194,7 +195,8 @@ std::vector<std::uint32_t> order_by_key(const std::vector<std::uint64_t>& key, i
     return order;
 }
 
-void reorder_spatially(Particles& p, double cell, NeighbourList& nl) {
+// Returns the order: new sphere j was sphere order[j].
+std::vector<std::uint32_t> reorder_spatially(Particles& p, double cell, NeighbourList& nl) {
     const std::size_t n = p.n_owned;
     const CellGrid g = make_grid(p.position, n, cell, nl.grid);
     std::vector<std::uint64_t> key(n);
@@ -214,7 +216,9 @@ void reorder_spatially(Particles& p, double cell, NeighbourList& nl) {
     const int fixed_bit = 64 - std::countl_zero(morton_bits);
     for (std::size_t i = 0; i < n; ++i)
         key[i] |= static_cast<std::uint64_t>(p.fixed[i] != 0) << fixed_bit;
-    p.permute_owned(order_by_key(key, fixed_bit + 1), nl.reorder_buffer);
+    std::vector<std::uint32_t> order = order_by_key(key, fixed_bit + 1);
+    p.permute_owned(order, nl.reorder_buffer);
+    return order;
 }
 
 void wrap_into_box(Particles& p, const Domain& d) {
@@ -293,38 +297,80 @@ Vec3 lookup(const std::vector<std::pair<std::uint64_t, Vec3>>& h, std::uint64_t 
     return it != h.end() && it->first == key ? it->second : Vec3{};
 }
 
-// The springs of the last list, found by the global ids of a pair. The list is sorted by its
-// first sphere, so each sphere's pairs are one run of it; the old springs are moved aside, not
-// copied, and the storage is kept from build to build.
+// The springs of the last list, found by a pair's owned spheres (a ghost stands for its owner,
+// as its global id is its owner's). The spheres keep their local order from build to build,
+// except in the build's reorder, after which renumber() follows them. (Found by global ids
+// instead, whose order is the input's, the lookups read their runs all over the table: at 36k
+// on 2 threads each of the two cores read the other's lines, and the lookup took 0.023-0.032
+// instead of 0.014 s in 46 builds.) The list is sorted by its first sphere, so each sphere's pairs
+// are one run of it; the old springs are moved aside, not copied, and the storage is kept from
+// build to build.
 class PairHistory {
 public:
     PairHistory(const Particles& p, NeighbourList& nl) : s_(nl.history) {
-        std::int64_t max_id = -1;
-        for (std::size_t i = 0; i < p.n_owned; ++i)
-            max_id = std::max(max_id, p.id[i]);
-        s_.run_begin.assign(static_cast<std::size_t>(max_id + 1), 0);
-        s_.run_end.assign(static_cast<std::size_t>(max_id + 1), 0);
         const std::size_t n = nl.first.size();
+        const auto n_spheres = static_cast<std::ptrdiff_t>(p.n_owned);
+        s_.run_begin.resize(p.n_owned);
+        s_.run_end.resize(p.n_owned);
+        parallel_for_shares(n_spheres, n_spheres > parallel_threshold, 4096, [&](std::ptrdiff_t i) {
+            s_.run_begin[static_cast<std::size_t>(i)] = 0; // no run: an empty one
+            s_.run_end[static_cast<std::size_t>(i)] = 0;
+        });
         s_.other.resize(n);
         const std::ptrdiff_t np = static_cast<std::ptrdiff_t>(n);
         const std::uint32_t* first = nl.first.data();
+        // Checked here, thrown after the loop (nothing may leave a parallel region).
+        std::atomic<bool> unsorted{false}, stale{false};
         parallel_for_shares(np, np > parallel_threshold, 4096, [&](std::ptrdiff_t k) {
-            const auto a = static_cast<std::size_t>(p.id[first[k]]);
-            if (k == 0 || first[k] != first[k - 1]) // each run's ends are written once
+            const std::uint32_t a = first[k], b = nl.second[static_cast<std::size_t>(k)];
+            if (a >= p.n_owned || b >= p.size()) {
+                stale.store(true, std::memory_order_relaxed);
+                return;
+            }
+            if (k > 0 && a < first[k - 1])
+                unsorted.store(true, std::memory_order_relaxed);
+            if (k == 0 || a != first[k - 1]) // each run's ends are written once
                 s_.run_begin[a] = static_cast<std::uint32_t>(k);
-            if (k + 1 == np || first[k + 1] != first[k])
+            if (k + 1 == np || first[k + 1] != a)
                 s_.run_end[a] = static_cast<std::uint32_t>(k + 1);
-            s_.other[static_cast<std::size_t>(k)] = p.id[nl.second[static_cast<std::size_t>(k)]];
+            s_.other[static_cast<std::size_t>(k)] = static_cast<std::uint32_t>(p.owner_of(b));
         });
+        if (stale.load())
+            throw std::logic_error("neighbour list: a pair's sphere is not among the spheres (they "
+                                   "changed since the last build)");
+        if (unsorted.load())
+            throw std::logic_error("neighbour list not sorted by first sphere");
         std::swap(s_.x, nl.shear_x);
         std::swap(s_.y, nl.shear_y);
         std::swap(s_.z, nl.shear_z);
         if (s_.x.size() != n || s_.y.size() != n || s_.z.size() != n)
             throw std::logic_error("neighbour list: springs and pairs differ in number");
     }
-    // The spring of pair (a, b) in a's frame: the last list's, negated when that list had the
-    // pair the other way round (the orientation follows the local order, which a reorder changes).
-    Vec3 find(std::int64_t a, std::int64_t b) const noexcept {
+    // After the spheres were reordered (new sphere j was sphere order[j]): the last list's spheres
+    // by their new numbers.
+    void renumber(const std::vector<std::uint32_t>& order) {
+        const auto n = static_cast<std::ptrdiff_t>(order.size());
+        const bool parallel = n > parallel_threshold;
+        std::vector<std::uint32_t> new_index(order.size()), begin(order.size()), end(order.size());
+        parallel_for_static(n, parallel, [&](std::ptrdiff_t j) {
+            const std::uint32_t old = order[static_cast<std::size_t>(j)];
+            new_index[old] = static_cast<std::uint32_t>(j);
+            begin[static_cast<std::size_t>(j)] = s_.run_begin[old];
+            end[static_cast<std::size_t>(j)] = s_.run_end[old];
+        });
+        s_.run_begin.swap(begin);
+        s_.run_end.swap(end);
+        const auto np = static_cast<std::ptrdiff_t>(s_.other.size());
+        parallel_for_static(np, np > parallel_threshold, [&](std::ptrdiff_t k) {
+            std::uint32_t& b = s_.other[static_cast<std::size_t>(k)];
+            b = new_index[b];
+        });
+    }
+
+    // The spring of pair (a, b) (owned spheres) in a's frame: the last list's, negated when that
+    // list had the pair the other way round (the orientation follows the local order, which a
+    // reorder changes).
+    Vec3 find(std::uint32_t a, std::uint32_t b) const noexcept {
         Vec3 spring;
         if (find_oriented(a, b, spring))
             return spring;
@@ -334,11 +380,10 @@ public:
     }
 
 private:
-    bool find_oriented(std::int64_t a, std::int64_t b, Vec3& spring) const noexcept {
-        const auto ia = static_cast<std::size_t>(a);
-        if (ia >= s_.run_begin.size())
+    bool find_oriented(std::uint32_t a, std::uint32_t b, Vec3& spring) const noexcept {
+        if (a >= s_.run_begin.size())
             return false;
-        for (std::uint32_t k = s_.run_begin[ia]; k < s_.run_end[ia]; ++k)
+        for (std::uint32_t k = s_.run_begin[a]; k < s_.run_end[a]; ++k)
             if (s_.other[k] == b) {
                 spring = {s_.x[k], s_.y[k], s_.z[k]};
                 return true;
@@ -385,11 +430,8 @@ void rebuild_neighbours(Particles& p, const Domain& domain, const std::vector<Wa
     if (p.size() >= (std::size_t{1} << 31))
         throw std::invalid_argument("too many spheres for one process");
 
-    // Remember the springs by global ids: the local indices change below.
-    for (std::size_t k = 1; k < nl.first.size(); ++k)
-        if (nl.first[k] < nl.first[k - 1])
-            throw std::logic_error("neighbour list not sorted by first sphere");
-    const PairHistory pair_history(p, nl);
+    // Remember the springs (a reorder below renumbers the spheres).
+    PairHistory pair_history(p, nl);
     std::vector<std::uint64_t> old_wall_keys(nl.wall_sphere.size());
     for (std::size_t k = 0; k < nl.wall_sphere.size(); ++k)
         old_wall_keys[k] = pair_key(p.id[nl.wall_sphere[k]], nl.wall_index[k]);
@@ -400,7 +442,7 @@ void rebuild_neighbours(Particles& p, const Domain& domain, const std::vector<Wa
     p.clear_ghosts();
     wrap_into_box(p, domain);
     if (settings.reorder_every > 0 && nl.builds % settings.reorder_every == 0)
-        reorder_spatially(p, range, nl);
+        pair_history.renumber(reorder_spatially(p, range, nl));
     make_ghosts(p, domain, range);
 
     const std::size_t n_owned = p.n_owned;
@@ -518,8 +560,9 @@ void rebuild_neighbours(Particles& p, const Domain& domain, const std::vector<Wa
         v->resize(n_pairs);
     const std::ptrdiff_t np = static_cast<std::ptrdiff_t>(n_pairs);
     parallel_for_shares(np, np > parallel_threshold, 4096, [&](std::ptrdiff_t k) {
-        nl.set_spring(static_cast<std::size_t>(k),
-                      pair_history.find(p.id[nl.first[k]], p.id[nl.second[k]]));
+        nl.set_spring(
+            static_cast<std::size_t>(k),
+            pair_history.find(nl.first[k], static_cast<std::uint32_t>(p.owner_of(nl.second[k]))));
     });
 
     // Sphere-wall pairs of mobile spheres.

@@ -1,6 +1,7 @@
 // Verlet neighbour list: a flat half list of sphere pairs within R_i + R_j + skin, built from a
 // cell list, with the tangential spring history stored beside each pair and carried across
-// rebuilds (matched by the pair's global ids), and the sphere-wall pairs with their history.
+// rebuilds (matched by the pair's spheres, which keep their local order between builds; a ghost
+// stands for its owner), and the sphere-wall pairs with their history.
 //
 // Each physical pair appears once; `first` is an owned mobile sphere (when both are mobile, the
 // one later in the local order, by the owner's index for a ghost), `second` may be fixed or a
@@ -78,8 +79,8 @@ struct NeighbourList {
         std::vector<std::int32_t> key; // the pair rule's (see rebuild_neighbours)
     } binned;
     struct History {                                   // the last list's springs, during a build
-        std::vector<std::uint32_t> run_begin, run_end; // by global id of the first sphere
-        std::vector<std::int64_t> other;               // global id of the second sphere
+        std::vector<std::uint32_t> run_begin, run_end; // by first sphere: its pairs
+        std::vector<std::uint32_t> other; // per pair, the second sphere (a ghost's owner)
         std::vector<double> x, y, z;
     } history;
 

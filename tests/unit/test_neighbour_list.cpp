@@ -232,6 +232,21 @@ TEST(NeighbourList, RebuildWhenASphereMovedHalfTheSkin) {
     EXPECT_TRUE(needs_rebuild(p, nl));
 }
 
+TEST(NeighbourList, ListOfOtherSpheresIsAnError) {
+    // The springs are carried over by the pairs' local indices: a list that does not belong to
+    // the spheres (fewer of them now, or turned out of order) is refused, not misread.
+    Particles p = random_spheres(400, 8, 7);
+    NeighbourList nl;
+    rebuild_neighbours(p, Domain{}, {}, NeighbourSettings{}, nl);
+    ASSERT_GT(nl.first.size(), 10u);
+    Particles fewer = random_spheres(100, 8, 7);
+    NeighbourList copy = nl;
+    EXPECT_THROW(rebuild_neighbours(fewer, Domain{}, {}, NeighbourSettings{}, copy),
+                 std::logic_error);
+    std::swap(nl.first.front(), nl.first.back());
+    EXPECT_THROW(rebuild_neighbours(p, Domain{}, {}, NeighbourSettings{}, nl), std::logic_error);
+}
+
 TEST(NeighbourList, TooSmallPeriodicBoxIsAnError) {
     Particles p = random_spheres(10, 2, 6);
     Domain d;
