@@ -96,7 +96,7 @@ CellGrid make_grid(const std::vector<Vec3>& x, std::size_t n, double cell,
     std::vector<std::uint32_t>& cell_of = arrays.cell_of;
     std::vector<std::uint32_t>& count = arrays.count;
     cell_of.resize(n);
-    count.assign(static_cast<std::size_t>(teams) * n_cells, 0);
+    count.resize(static_cast<std::size_t>(teams) * n_cells); // each share zeroes its own counts
     std::vector<std::uint32_t> cells_total(static_cast<std::size_t>(teams) + 1, 0);
     arrays.start.resize(n_cells + 1); // every entry is written below
     arrays.items.resize(n);
@@ -107,10 +107,17 @@ CellGrid make_grid(const std::vector<Vec3>& x, std::size_t n, double cell,
     // spheres into their slots.
     const auto count_share = [&](std::size_t t, std::size_t nt) {
         std::uint32_t* mine = count.data() + t * n_cells;
-        for (std::size_t i = n * t / nt; i < n * (t + 1) / nt; ++i) {
-            cell_of[i] = static_cast<std::uint32_t>(g.cell_of(x[i]));
-            ++mine[cell_of[i]];
-        }
+        std::fill_n(mine, n_cells, 0u);
+        const std::size_t i0 = n * t / nt, i1 = n * (t + 1) / nt;
+        // The cells first, in a loop of their own that vectorises (a local copy of the grid:
+        // the stores could otherwise alias its dimensions), then the counts.
+        const CellGrid grid = g;
+        const Vec3* __restrict xs = x.data();
+        std::uint32_t* __restrict cells = cell_of.data();
+        for (std::size_t i = i0; i < i1; ++i)
+            cells[i] = static_cast<std::uint32_t>(grid.cell_of(xs[i]));
+        for (std::size_t i = i0; i < i1; ++i)
+            ++mine[cells[i]];
     };
     const auto total_share = [&](std::size_t t, std::size_t nt) {
         std::uint32_t total = 0;
