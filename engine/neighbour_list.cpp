@@ -225,6 +225,7 @@ std::vector<std::uint32_t> reorder_spatially(Particles& p, double cell, Neighbou
         key[i] |= static_cast<std::uint64_t>(p.fixed[i] != 0) << fixed_bit;
     std::vector<std::uint32_t> order = order_by_key(key, fixed_bit + 1);
     p.permute_owned(order, nl.reorder_buffer);
+    ++nl.reorders;
     return order;
 }
 

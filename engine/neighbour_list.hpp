@@ -65,6 +65,7 @@ struct NeighbourList {
     std::vector<Vec3> position_at_build; // owned spheres
     double skin = 0.1;
     std::int64_t builds = 0;
+    std::int64_t reorders = 0; // spatial reorders so far (each renumbers the spheres)
 
     // Scratch of the build, kept to spare allocations (and the faults of fresh pages): the chunks'
     // pair buffers, the reorder's buffer (one array of the spheres), the cell grid's arrays and

@@ -364,6 +364,8 @@ void Simulation::plan_scatter(int ranges) {
     // Unmarked at first: the fixed spheres here, each part's mobile spheres by its own range below
     // (the lines of its marks are then in its thread's cache); everything here when fixed spheres
     // lie among the mobile ones (no reorder yet).
+    const bool same_order = plan.reorders == nl_.reorders && plan.first_range.size() == p_.n_owned;
+    std::swap(plan.first_range, plan.last_range);
     plan.first_range.resize(p_.n_owned);
     std::fill(plan.first_range.begin() +
                   static_cast<std::ptrdiff_t>(mobile_first_ ? mobile_end_ : 0),
@@ -484,8 +486,68 @@ void Simulation::plan_scatter(int ranges) {
                 ends.push_back({k, first, second});
         }
     };
-    parallel_for_static(ranges, ranges > 2, // with two ranges only range 1 has any
-                        [&](std::ptrdiff_t r) { list_queued_ends(static_cast<int>(r)); });
+    // Each range also sets gravity on its spheres (a mobile sphere of no pair: range 0), so that a
+    // sphere's force lives in the cache of the thread that sums it. A fixed sphere of no pair
+    // (most of a thick fixed shell) keeps no range: its force is its weight, set here (when a
+    // pair touched it in the last plan, or the spheres were renumbered since) and left out of the
+    // step. The ranges' sphere lists are made in
+    // chunks, one per thread, in chunk order (the order does not matter: each sets gravity):
+    // chunk c is part c's mobile spheres and an equal share of the fixed ones (before a first
+    // reorder, when they lie among the mobile ones, an equal share of all), so that each thread
+    // reads the marks its range wrote. The same pass lists the range's queued ends. (On one
+    // thread, reading the other core's marks, the lists took twice as long on 2 threads as on 1.)
+    const std::size_t n_owned = p_.n_owned;
+    const auto for_chunk = [&](std::size_t c, auto&& body) {
+        const auto share = [&](std::size_t lo, std::size_t hi) {
+            for (std::size_t i = lo + (hi - lo) * c / n_ranges;
+                 i < lo + (hi - lo) * (c + 1) / n_ranges; ++i)
+                body(i);
+        };
+        if (!mobile_first_)
+            return share(0, n_owned);
+        for (std::size_t i = plan.sphere_split[c]; i < plan.sphere_split[c + 1]; ++i)
+            body(i);
+        share(mobile_end_, n_owned);
+    };
+    std::vector<std::uint32_t> count(n_ranges * n_ranges, 0); // [chunk * n_ranges + range]
+    parallel_for_static(ranges, ranges > 1, [&](std::ptrdiff_t cc) {
+        const auto c = static_cast<std::size_t>(cc);
+        list_queued_ends(static_cast<int>(c));
+        std::uint32_t* in_range = count.data() + c * n_ranges;
+        for_chunk(c, [&](std::size_t i) {
+            std::uint16_t& r = plan.first_range[i];
+            if (r == none && p_.fixed[i]) {
+                if (!same_order || plan.last_range[i] != none) {
+                    p_.force[i] = p_.mass[i] * cfg_.gravity;
+                    p_.torque[i] = Vec3{};
+                }
+                return;
+            }
+            if (r == none)
+                r = 0;
+            ++in_range[r];
+        });
+    });
+    plan.sphere_start.assign(n_ranges + 1, 0);
+    std::vector<std::uint32_t> slot(n_ranges * n_ranges); // each chunk's first, per range
+    for (std::size_t r = 0; r < n_ranges; ++r) {
+        std::uint32_t at = plan.sphere_start[r];
+        for (std::size_t c = 0; c < n_ranges; ++c) {
+            slot[c * n_ranges + r] = at;
+            at += count[c * n_ranges + r];
+        }
+        plan.sphere_start[r + 1] = at;
+    }
+    plan.spheres.resize(plan.sphere_start.back());
+    parallel_for_static(ranges, ranges > 1, [&](std::ptrdiff_t cc) {
+        const auto c = static_cast<std::size_t>(cc);
+        std::uint32_t* next = slot.data() + c * n_ranges;
+        for_chunk(c, [&](std::size_t i) {
+            const std::uint16_t r = plan.first_range[i];
+            if (r != none)
+                plan.spheres[next[r]++] = static_cast<std::uint32_t>(i);
+        });
+    });
     // A ghost read by one range is updated by it; the rest before the ranges start.
     const std::size_t n_ghosts = p_.n_ghosts();
     plan.other_ghosts.clear();
@@ -501,34 +563,13 @@ void Simulation::plan_scatter(int ranges) {
             if (reader[k] >= several)
                 plan.other_ghosts.push_back(static_cast<std::uint32_t>(k));
     }
-    // Each range also sets gravity on its spheres (a mobile sphere of no pair: range 0), so that a
-    // sphere's force lives in the cache of the thread that sums it. A fixed sphere of no pair
-    // (most of a thick fixed shell) keeps no range: its force is its weight until the list
-    // changes, set once, here, and left out of the step.
-    plan.sphere_start.assign(static_cast<std::size_t>(ranges) + 1, 0);
-    for (std::size_t i = 0; i < p_.n_owned; ++i) {
-        std::uint16_t& r = plan.first_range[i];
-        if (r == none && p_.fixed[i]) {
-            p_.force[i] = p_.mass[i] * cfg_.gravity;
-            p_.torque[i] = Vec3{};
-            continue;
-        }
-        if (r == none)
-            r = 0;
-        ++plan.sphere_start[r + 1u];
-    }
-    std::partial_sum(plan.sphere_start.begin(), plan.sphere_start.end(), plan.sphere_start.begin());
-    plan.spheres.resize(plan.sphere_start.back());
-    std::vector<std::uint32_t> fill(plan.sphere_start.begin(), plan.sphere_start.end() - 1);
-    for (std::size_t i = 0; i < p_.n_owned; ++i)
-        if (plan.first_range[i] != none)
-            plan.spheres[fill[plan.first_range[i]]++] = static_cast<std::uint32_t>(i);
     plan.queued.resize(n_ranges);
     for (ScatterPlan::Queue& q : plan.queued)
         q.busy = 0;
     plan.m_eff.clear(); // recomputed for the new list when the law needs it
     plan_halo(halo, other_part_pairs);
     plan.builds = nl_.builds;
+    plan.reorders = nl_.reorders;
 }
 
 std::size_t Simulation::ghosts_without_halo() const noexcept {

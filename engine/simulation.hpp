@@ -39,6 +39,11 @@ struct SimulationConfig {
 struct ScatterPlan {
     std::vector<std::uint32_t> range_start;
     std::vector<std::uint16_t> first_range;
+    // The last plan's first_range, and the reorders of the list it was made after: a fixed sphere
+    // no pair touches keeps its weight as its force from plan to plan, set again only when a pair
+    // touched it in the last plan or the spheres were renumbered since.
+    std::vector<std::uint16_t> last_range;
+    std::int64_t reorders = -1;
     std::vector<std::uint32_t> sphere_start,
         spheres;               // range r's spheres: [sphere_start[r], ..[r+1])
     struct alignas(64) Queue { // one cache line each: the ranges append to theirs concurrently

@@ -117,6 +117,37 @@ TEST(ForceSum, EverySphereSumsGravityAndItsPairs) {
                 1e-11 * scale * static_cast<double>(p.n_owned));
 }
 
+TEST(ForceSum, FixedSphereThatLosesItsLastPairGetsBackItsWeight) {
+    // A fixed sphere no pair touches keeps its weight as its force from plan to plan, without
+    // the step setting it: a sphere that loses its pairs must get it back.
+    for (int threads : {1, 2}) {
+        Simulation s = make_sim(threads);
+        s.step();
+        Particles& p = s.particles();
+        const auto weight = [&](std::size_t i) { return p.mass[i] * s.config().gravity; };
+        std::size_t loaded = 0;
+        for (std::size_t i = 0; i < p.n_owned; ++i)
+            loaded += p.fixed[i] && p.force[i].z != weight(i).z;
+        ASSERT_GT(loaded, 100u) << "the mobile spheres were meant to press on the fixed layer";
+        // Every mobile sphere out of reach; the build keeps the spheres' order (the path where
+        // the last plan's marks say which fixed spheres need their weight again).
+        for (std::size_t i = 0; i < p.n_owned; ++i)
+            if (!p.fixed[i])
+                p.position[i].z += 5;
+        const std::int64_t reorders = s.neighbours().reorders;
+        s.force_rebuild_next_step();
+        s.step();
+        ASSERT_EQ(s.neighbours().reorders, reorders);
+        for (std::size_t i = 0; i < p.n_owned; ++i)
+            if (p.fixed[i]) {
+                ASSERT_EQ(p.force[i].x, weight(i).x) << "sphere " << i << ", " << threads;
+                ASSERT_EQ(p.force[i].y, weight(i).y) << "sphere " << i << ", " << threads;
+                ASSERT_EQ(p.force[i].z, weight(i).z) << "sphere " << i << ", " << threads;
+                ASSERT_EQ(norm(p.torque[i]), 0.0) << "sphere " << i << ", " << threads;
+            }
+    }
+}
+
 TEST(ForceSum, SameBitsForAnyNumberOfThreads) {
     std::vector<std::vector<Vec3>> runs;
     for (int threads : {1, 2, 3, 7}) {
