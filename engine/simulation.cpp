@@ -361,11 +361,12 @@ void Simulation::plan_scatter(int ranges) {
                                                    ? std::size_t{nl_.first[plan.range_start[r]]}
                                                    : mobile_end_);
     constexpr std::uint16_t none = std::numeric_limits<std::uint16_t>::max();
+    // The last plan's marks, kept for the fixed spheres' weights (see last_range).
+    const bool same_order = plan.reorders == nl_.reorders && plan.first_range.size() == p_.n_owned;
+    std::swap(plan.first_range, plan.last_range);
     // Unmarked at first: the fixed spheres here, each part's mobile spheres by its own range below
     // (the lines of its marks are then in its thread's cache); everything here when fixed spheres
     // lie among the mobile ones (no reorder yet).
-    const bool same_order = plan.reorders == nl_.reorders && plan.first_range.size() == p_.n_owned;
-    std::swap(plan.first_range, plan.last_range);
     plan.first_range.resize(p_.n_owned);
     std::fill(plan.first_range.begin() +
                   static_cast<std::ptrdiff_t>(mobile_first_ ? mobile_end_ : 0),
@@ -489,13 +490,13 @@ void Simulation::plan_scatter(int ranges) {
     // Each range also sets gravity on its spheres (a mobile sphere of no pair: range 0), so that a
     // sphere's force lives in the cache of the thread that sums it. A fixed sphere of no pair
     // (most of a thick fixed shell) keeps no range: its force is its weight, set here (when a
-    // pair touched it in the last plan, or the spheres were renumbered since) and left out of the
-    // step. The ranges' sphere lists are made in
-    // chunks, one per thread, in chunk order (the order does not matter: each sets gravity):
-    // chunk c is part c's mobile spheres and an equal share of the fixed ones (before a first
-    // reorder, when they lie among the mobile ones, an equal share of all), so that each thread
-    // reads the marks its range wrote. The same pass lists the range's queued ends. (On one
-    // thread, reading the other core's marks, the lists took twice as long on 2 threads as on 1.)
+    // pair touched it in the last plan, or the spheres were renumbered since) and left out of
+    // the step. The ranges' sphere lists are made in chunks, one per thread, in chunk order (the
+    // order does not matter: each sets gravity): chunk c is part c's mobile spheres and an equal
+    // share of the fixed ones (before a first reorder, when they lie among the mobile ones, an
+    // equal share of all), so that each thread reads the marks its range wrote. The same pass
+    // lists the range's queued ends. (On one thread, reading the other core's marks, the lists
+    // took twice as long on 2 threads as on 1.)
     const std::size_t n_owned = p_.n_owned;
     const auto for_chunk = [&](std::size_t c, auto&& body) {
         const auto share = [&](std::size_t lo, std::size_t hi) {
