@@ -388,9 +388,8 @@ public:
     }
 
 private:
+    // a is an owned sphere, and the runs are there for every owned sphere.
     bool find_oriented(std::uint32_t a, std::uint32_t b, Vec3& spring) const noexcept {
-        if (a >= s_.run_begin.size())
-            return false;
         for (std::uint32_t k = s_.run_begin[a]; k < s_.run_end[a]; ++k)
             if (s_.other[k] == b) {
                 spring = {s_.x[k], s_.y[k], s_.z[k]};

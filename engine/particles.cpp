@@ -9,26 +9,6 @@
 
 namespace dem::engine {
 
-namespace {
-// f(array) for each array with an entry per sphere and ghost (ghost_owner and ghost_shift, the
-// ghosts' own, not included).
-template <class F>
-void for_each_sphere_array(Particles& p, F&& f) {
-    f(p.id);
-    f(p.position);
-    f(p.velocity);
-    f(p.angular_velocity);
-    f(p.force);
-    f(p.torque);
-    f(p.radius);
-    f(p.mass);
-    f(p.inv_mass);
-    f(p.inv_inertia);
-    f(p.fixed);
-    f(p.wrap_offset);
-}
-} // namespace
-
 void Particles::add(std::int64_t global_id, const Vec3& x, double diameter, bool is_fixed) {
     if (n_ghosts() != 0)
         throw std::logic_error("Particles::add with ghosts present");
@@ -94,33 +74,25 @@ void Particles::add_ghosts(std::span<const std::uint32_t> owners, const Vec3& sh
         if (o >= n_owned)
             throw std::logic_error("Particles::add_ghosts: owner is not an owned sphere");
     const std::size_t at = size();
-    append_of(id, owners);
-    append_of(position, owners);
-    for (std::size_t k = at; k < size(); ++k)
+    for_each_sphere_array(*this, [&](auto& v) { append_of(v, owners); });
+    for (std::size_t k = at; k < size(); ++k) { // a ghost's own: its shift, and no sums yet
         position[k] += shift;
-    append_of(velocity, owners);
-    append_of(angular_velocity, owners);
-    force.resize(at + owners.size());
-    torque.resize(at + owners.size());
-    append_of(radius, owners);
-    append_of(mass, owners);
-    append_of(inv_mass, owners);
-    append_of(inv_inertia, owners);
-    append_of(fixed, owners);
-    append_of(wrap_offset, owners);
+        force[k] = Vec3{};
+        torque[k] = Vec3{};
+    }
     ghost_owner.insert(ghost_owner.end(), owners.begin(), owners.end());
     ghost_shift.resize(ghost_shift.size() + owners.size(), shift);
+}
+
+void Particles::add_ghost(std::size_t owner, const Vec3& shift) {
+    const std::uint32_t one[] = {static_cast<std::uint32_t>(owner)};
+    add_ghosts(one, shift);
 }
 
 // v[k] = v[order[k]] for every k, through `buffer` (bytes, grown when too small and kept): the
 // arrays stay where they are, with their capacity (room for the ghosts and halo copies that follow
 // a reorder), and no fresh pages are faulted in. A new array for each of the 12 took 3 ms a
 // reorder at 36k on some days, in its pages' first touches alone.
-void Particles::add_ghost(std::size_t owner, const Vec3& shift) {
-    const std::uint32_t one[] = {static_cast<std::uint32_t>(owner)};
-    add_ghosts(one, shift);
-}
-
 template <class T>
 static void apply_order(std::vector<T>& v, const std::vector<std::uint32_t>& order,
                         std::vector<std::byte>& buffer) {

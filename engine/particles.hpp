@@ -6,9 +6,11 @@
 
 #include "engine/vec3.hpp"
 
+#include <concepts>
 #include <cstddef>
 #include <cstdint>
 #include <span>
+#include <type_traits>
 #include <vector>
 
 namespace dem::engine {
@@ -59,5 +61,25 @@ struct Particles {
     // `buffer` is scratch, kept by the caller from one reorder to the next.
     void permute_owned(const std::vector<std::uint32_t>& order, std::vector<std::byte>& buffer);
 };
+
+// f(array) for each array of `p` with an entry per sphere and ghost, in this order (a checkpoint's
+// too); ghost_owner and ghost_shift, the ghosts' own, are not among them. One list, so that an
+// array added to Particles is added to every pass over all of them.
+template <class P, class F>
+requires std::same_as<std::remove_const_t<P>, Particles>
+void for_each_sphere_array(P& p, F&& f) {
+    f(p.id);
+    f(p.position);
+    f(p.velocity);
+    f(p.angular_velocity);
+    f(p.force);
+    f(p.torque);
+    f(p.radius);
+    f(p.mass);
+    f(p.inv_mass);
+    f(p.inv_inertia);
+    f(p.fixed);
+    f(p.wrap_offset);
+}
 
 } // namespace dem::engine

@@ -970,18 +970,7 @@ void Simulation::save_state(std::ostream& out) const {
     // Without the halo copies, which the plan remakes.
     const std::size_t ghosts = ghosts_without_halo(), n = p_.n_owned + ghosts;
     put(out, static_cast<std::uint64_t>(p_.n_owned));
-    put_prefix(out, p_.id, n);
-    put_prefix(out, p_.position, n);
-    put_prefix(out, p_.velocity, n);
-    put_prefix(out, p_.angular_velocity, n);
-    put_prefix(out, p_.force, n);
-    put_prefix(out, p_.torque, n);
-    put_prefix(out, p_.radius, n);
-    put_prefix(out, p_.mass, n);
-    put_prefix(out, p_.inv_mass, n);
-    put_prefix(out, p_.inv_inertia, n);
-    put_prefix(out, p_.fixed, n);
-    put_prefix(out, p_.wrap_offset, n);
+    for_each_sphere_array(p_, [&](const auto& v) { put_prefix(out, v, n); });
     put_prefix(out, p_.ghost_owner, ghosts);
     put_prefix(out, p_.ghost_shift, ghosts);
     put_vec(out, nl_.first);
@@ -1008,18 +997,7 @@ void Simulation::restore_state(std::istream& in) {
     get(in, step_);
     get(in, time_);
     get(in, n_owned);
-    get_vec(in, p_.id);
-    get_vec(in, p_.position);
-    get_vec(in, p_.velocity);
-    get_vec(in, p_.angular_velocity);
-    get_vec(in, p_.force);
-    get_vec(in, p_.torque);
-    get_vec(in, p_.radius);
-    get_vec(in, p_.mass);
-    get_vec(in, p_.inv_mass);
-    get_vec(in, p_.inv_inertia);
-    get_vec(in, p_.fixed);
-    get_vec(in, p_.wrap_offset);
+    for_each_sphere_array(p_, [&](auto& v) { get_vec(in, v); });
     get_vec(in, p_.ghost_owner);
     get_vec(in, p_.ghost_shift);
     p_.n_owned = static_cast<std::size_t>(n_owned);
@@ -1039,8 +1017,10 @@ void Simulation::restore_state(std::istream& in) {
     if (magic != state_magic)
         throw std::runtime_error("simulation state corrupt (end marker)");
     const std::size_t n = p_.id.size();
-    if (p_.position.size() != n || p_.fixed.size() != n || p_.n_owned > n ||
-        p_.ghost_owner.size() != n - p_.n_owned || nl_.first.size() != nl_.second.size() ||
+    bool arrays_agree = true; // every sphere array has an entry per sphere and ghost
+    for_each_sphere_array(p_, [&](const auto& v) { arrays_agree = arrays_agree && v.size() == n; });
+    if (!arrays_agree || p_.n_owned > n || p_.ghost_owner.size() != n - p_.n_owned ||
+        p_.ghost_shift.size() != p_.ghost_owner.size() || nl_.first.size() != nl_.second.size() ||
         nl_.shear_x.size() != nl_.first.size() || nl_.shear_y.size() != nl_.first.size() ||
         nl_.shear_z.size() != nl_.first.size())
         throw std::runtime_error("simulation state inconsistent");
