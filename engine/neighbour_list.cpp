@@ -41,9 +41,10 @@ struct CellGrid {
     }
 };
 
-// A counting sort of the spheres by cell. With several threads each takes a contiguous share of
-// the spheres (and of the cells for the prefix sums); the items of a cell come in index order
-// either way, so the grid is the same for any number of threads.
+// A counting sort of the spheres by cell. With several threads each computes the cells of a
+// contiguous share of the spheres, then counts and places the spheres of a contiguous share of
+// the cells; the items of a cell come in index order either way, so the grid is the same for any
+// number of threads.
 CellGrid make_grid(const std::vector<Vec3>& x, std::size_t n, double cell,
                    NeighbourList::Grid& arrays) {
     CellGrid g;
@@ -92,77 +93,74 @@ CellGrid make_grid(const std::vector<Vec3>& x, std::size_t n, double cell,
                                 static_cast<std::size_t>(g.dims[1]) *
                                 static_cast<std::size_t>(g.dims[2]);
     const int teams = parallel ? omp_get_max_threads() : 1;
-    // count[t * n_cells + c]: spheres of thread t's share in cell c; then where they go.
     std::vector<std::uint32_t>& cell_of = arrays.cell_of;
-    std::vector<std::uint32_t>& count = arrays.count;
+    std::vector<std::uint32_t>& count = arrays.count; // per cell: its spheres, then its next slot
     cell_of.resize(n);
-    count.resize(static_cast<std::size_t>(teams) * n_cells); // each share zeroes its own counts
-    std::vector<std::uint32_t> cells_total(static_cast<std::size_t>(teams) + 1, 0);
+    count.resize(n_cells);
     arrays.start.resize(n_cells + 1); // every entry is written below
     arrays.items.resize(n);
     g.start = arrays.start.data();
     g.items = arrays.items.data();
-    // Share t of nt: its spheres' cells and counts; its cells' totals; (after the totals of the
-    // lower shares are known) each of its cells' start and each thread's first slot in it; its
-    // spheres into their slots.
-    const auto count_share = [&](std::size_t t, std::size_t nt) {
-        std::uint32_t* mine = count.data() + t * n_cells;
-        std::fill_n(mine, n_cells, 0u);
-        const std::size_t i0 = n * t / nt, i1 = n * (t + 1) / nt;
-        // The cells first, in a loop of their own that vectorises (a local copy of the grid:
-        // the stores could otherwise alias its dimensions), then the counts.
+    std::vector<std::uint32_t> in_share(static_cast<std::size_t>(teams), 0);
+    // Share t of nt: the cells of its spheres (a contiguous share of them); then, once every
+    // sphere's cell is known, the spheres of its cells (a contiguous share of them), counted and
+    // placed, each share's cells after those of the lower shares. Each thread thus writes only
+    // its own cells' counts and items. (With counts per thread instead, each cell's slots were
+    // split between the threads, and the items' lines with them: at 36k on 2 threads, where one
+    // thread has the mobile spheres and the other the fixed, the grid took 0.009 s in 46 builds
+    // against 0.0065 on one thread.)
+    const auto cells_share = [&](std::size_t t, std::size_t nt) {
+        // A loop of its own, which vectorises (a local copy of the grid: the stores could
+        // otherwise alias its dimensions).
         const CellGrid grid = g;
         const Vec3* __restrict xs = x.data();
         std::uint32_t* __restrict cells = cell_of.data();
-        for (std::size_t i = i0; i < i1; ++i)
+        for (std::size_t i = n * t / nt; i < n * (t + 1) / nt; ++i)
             cells[i] = static_cast<std::uint32_t>(grid.cell_of(xs[i]));
-        for (std::size_t i = i0; i < i1; ++i)
-            ++mine[cells[i]];
     };
-    const auto total_share = [&](std::size_t t, std::size_t nt) {
-        std::uint32_t total = 0;
-        for (std::size_t c = n_cells * t / nt; c < n_cells * (t + 1) / nt; ++c)
-            for (std::size_t u = 0; u < nt; ++u)
-                total += count[u * n_cells + c];
-        cells_total[t + 1] = total;
-    };
-    const auto start_share = [&](std::size_t t, std::size_t nt) {
-        std::uint32_t at = cells_total[t];
-        for (std::size_t c = n_cells * t / nt; c < n_cells * (t + 1) / nt; ++c) {
-            g.start[c] = at;
-            for (std::size_t u = 0; u < nt; ++u) {
-                const std::uint32_t k = count[u * n_cells + c];
-                count[u * n_cells + c] = at;
-                at += k;
+    const auto count_share = [&](std::size_t t, std::size_t nt) {
+        const std::size_t c0 = n_cells * t / nt, width = n_cells * (t + 1) / nt - c0;
+        std::uint32_t* counts = count.data();
+        std::fill_n(counts + c0, width, 0u);
+        const std::uint32_t* cells = cell_of.data();
+        std::uint32_t mine = 0;
+        for (std::size_t i = 0; i < n; ++i)
+            if (cells[i] - c0 < width) {
+                ++counts[cells[i]];
+                ++mine;
             }
-        }
+        in_share[t] = mine;
     };
     const auto fill_share = [&](std::size_t t, std::size_t nt) {
-        std::uint32_t* slot = count.data() + t * n_cells;
-        for (std::size_t i = n * t / nt; i < n * (t + 1) / nt; ++i)
-            g.items[slot[cell_of[i]]++] = static_cast<std::uint32_t>(i);
+        const std::size_t c0 = n_cells * t / nt, width = n_cells * (t + 1) / nt - c0;
+        std::uint32_t* counts = count.data();
+        std::uint32_t at = std::accumulate(in_share.begin(),
+                                           in_share.begin() + static_cast<std::ptrdiff_t>(t), 0u);
+        for (std::size_t c = c0; c < c0 + width; ++c) {
+            g.start[c] = at;
+            const std::uint32_t k = counts[c];
+            counts[c] = at;
+            at += k;
+        }
+        const std::uint32_t* cells = cell_of.data();
+        for (std::size_t i = 0; i < n; ++i)
+            if (cells[i] - c0 < width)
+                g.items[counts[cells[i]]++] = static_cast<std::uint32_t>(i);
     };
     if (teams > 1) {
 #pragma omp parallel num_threads(teams)
         {
             const auto t = static_cast<std::size_t>(omp_get_thread_num());
             const auto nt = static_cast<std::size_t>(omp_get_num_threads());
+            cells_share(t, nt);
+#pragma omp barrier
             count_share(t, nt);
-#pragma omp barrier
-            total_share(t, nt);
-#pragma omp barrier
-#pragma omp single
-            std::partial_sum(cells_total.begin(),
-                             cells_total.begin() + static_cast<std::ptrdiff_t>(nt) + 1,
-                             cells_total.begin());
-            start_share(t, nt);
 #pragma omp barrier
             fill_share(t, nt);
         }
     } else {
+        cells_share(0, 1);
         count_share(0, 1);
-        total_share(0, 1);
-        start_share(0, 1);
         fill_share(0, 1);
     }
     g.start[n_cells] = static_cast<std::uint32_t>(n);

@@ -510,11 +510,14 @@ void Simulation::plan_scatter(int ranges) {
             body(i);
         share(mobile_end_, n_owned);
     };
+    // Each chunk counts and places its spheres with counters of its own, written back once: the
+    // chunks' counters share cache lines, and the stores into them, once a sphere, made the lists
+    // three times slower on 2 threads than on 1 (at 36k, 46 plans: 0.0064 against 0.0021 s).
     std::vector<std::uint32_t> count(n_ranges * n_ranges, 0); // [chunk * n_ranges + range]
     parallel_for_static(ranges, ranges > 1, [&](std::ptrdiff_t cc) {
         const auto c = static_cast<std::size_t>(cc);
         list_queued_ends(static_cast<int>(c));
-        std::uint32_t* in_range = count.data() + c * n_ranges;
+        std::vector<std::uint32_t> in_range(n_ranges, 0);
         for_chunk(c, [&](std::size_t i) {
             std::uint16_t& r = plan.first_range[i];
             if (r == none && p_.fixed[i]) {
@@ -528,6 +531,8 @@ void Simulation::plan_scatter(int ranges) {
                 r = 0;
             ++in_range[r];
         });
+        std::copy(in_range.begin(), in_range.end(),
+                  count.begin() + static_cast<std::ptrdiff_t>(c * n_ranges));
     });
     plan.sphere_start.assign(n_ranges + 1, 0);
     std::vector<std::uint32_t> slot(n_ranges * n_ranges); // each chunk's first, per range
@@ -542,11 +547,14 @@ void Simulation::plan_scatter(int ranges) {
     plan.spheres.resize(plan.sphere_start.back());
     parallel_for_static(ranges, ranges > 1, [&](std::ptrdiff_t cc) {
         const auto c = static_cast<std::size_t>(cc);
-        std::uint32_t* next = slot.data() + c * n_ranges;
+        std::vector<std::uint32_t> next(slot.begin() + static_cast<std::ptrdiff_t>(c * n_ranges),
+                                        slot.begin() +
+                                            static_cast<std::ptrdiff_t>((c + 1) * n_ranges));
+        std::uint32_t* const spheres = plan.spheres.data();
         for_chunk(c, [&](std::size_t i) {
             const std::uint16_t r = plan.first_range[i];
             if (r != none)
-                plan.spheres[next[r]++] = static_cast<std::uint32_t>(i);
+                spheres[next[r]++] = static_cast<std::uint32_t>(i);
         });
     });
     // A ghost read by one range is updated by it; the rest before the ranges start.
@@ -636,11 +644,13 @@ void Simulation::plan_halo(bool halo,
         std::vector<std::uint32_t>& own_second = plan.halo_second[r];
         own_second.assign(second + k0, second + k1);
         std::uint32_t* seconds = own_second.data();
+        bool missed = false; // kept here: the ranges' flags share a cache line
         for (const std::uint32_t k : other_part_pairs[r]) {
             const std::uint32_t mark = copy_of[second[k]];
-            missing[r] |= static_cast<char>((mark & halo_mark) == 0);
+            missed |= (mark & halo_mark) == 0;
             seconds[k - k0] = mark & ~halo_mark;
         }
+        missing[r] = static_cast<char>(missed);
     };
     parallel_for_static(static_cast<std::ptrdiff_t>(n_ranges), true, point_at_copies);
     if (std::find(missing.begin(), missing.end(), 1) != missing.end())
