@@ -118,8 +118,13 @@ CellGrid make_grid(const std::vector<Vec3>& x, std::size_t n, double cell,
         for (std::size_t i = n * t / nt; i < n * (t + 1) / nt; ++i)
             cells[i] = static_cast<std::uint32_t>(grid.cell_of(xs[i]));
     };
+    // Share t of nt's cells: [first, first + width).
+    const auto cells_of_share = [&](std::size_t t, std::size_t nt) {
+        const std::size_t first = n_cells * t / nt;
+        return std::pair{first, n_cells * (t + 1) / nt - first};
+    };
     const auto count_share = [&](std::size_t t, std::size_t nt) {
-        const std::size_t c0 = n_cells * t / nt, width = n_cells * (t + 1) / nt - c0;
+        const auto [c0, width] = cells_of_share(t, nt);
         std::uint32_t* counts = count.data();
         std::fill_n(counts + c0, width, 0u);
         const std::uint32_t* cells = cell_of.data();
@@ -132,7 +137,7 @@ CellGrid make_grid(const std::vector<Vec3>& x, std::size_t n, double cell,
         in_share[t] = mine;
     };
     const auto fill_share = [&](std::size_t t, std::size_t nt) {
-        const std::size_t c0 = n_cells * t / nt, width = n_cells * (t + 1) / nt - c0;
+        const auto [c0, width] = cells_of_share(t, nt);
         std::uint32_t* counts = count.data();
         std::uint32_t at = std::accumulate(in_share.begin(),
                                            in_share.begin() + static_cast<std::ptrdiff_t>(t), 0u);
