@@ -19,6 +19,20 @@ namespace dem::engine {
 
 namespace {
 
+// Sizes v to n elements for a pass that writes every one of them. When it must grow, the old
+// contents are not copied (a resize would copy them and double the room), and the new room has a
+// few per cent to spare: a packing that compacts lists a few more pairs at each build. (At 289k
+// spheres on 2 threads, the springs' and the list's arrays were moved twice in 500 steps, in 0.23
+// of the 0.45 s of its four builds.)
+template <class T>
+void size_for_overwrite(std::vector<T>& v, std::size_t n) {
+    if (n > v.capacity()) {
+        std::vector<T>().swap(v); // freed first: the old and the new room are never both held
+        v.reserve(n + n / 16);
+    }
+    v.resize(n);
+}
+
 // Uniform grid of cubic cells, each at least `cell` wide, over the spheres' bounding box.
 struct CellGrid {
     Vec3 origin;
@@ -95,10 +109,11 @@ CellGrid make_grid(const std::vector<Vec3>& x, std::size_t n, double cell,
     const int teams = parallel ? omp_get_max_threads() : 1;
     std::vector<std::uint32_t>& cell_of = arrays.cell_of;
     std::vector<std::uint32_t>& count = arrays.count; // per cell: its spheres, then its next slot
-    cell_of.resize(n);
-    count.resize(n_cells);
-    arrays.start.resize(n_cells + 1); // every entry is written below
-    arrays.items.resize(n);
+    // Every entry of these is written below.
+    size_for_overwrite(cell_of, n);
+    size_for_overwrite(count, n_cells);
+    size_for_overwrite(arrays.start, n_cells + 1);
+    size_for_overwrite(arrays.items, n);
     g.start = arrays.start.data();
     g.items = arrays.items.data();
     std::vector<std::uint32_t> in_share(static_cast<std::size_t>(teams), 0);
@@ -327,7 +342,7 @@ public:
             s_.run_begin[static_cast<std::size_t>(i)] = 0; // no run: an empty one
             s_.run_end[static_cast<std::size_t>(i)] = 0;
         });
-        s_.other.resize(n);
+        size_for_overwrite(s_.other, n);
         const std::ptrdiff_t np = static_cast<std::ptrdiff_t>(n);
         const std::uint32_t* first = nl.first.data();
         // Checked here, thrown after the loop (nothing may leave a parallel region).
@@ -465,11 +480,11 @@ void rebuild_neighbours(Particles& p, const Domain& domain, const std::vector<Wa
     // 0.041 s with chunks handed out in turn, 46 builds).
     const std::size_t n_all = p.size();
     auto& bin = nl.binned;
-    bin.x.resize(n_all);
-    bin.y.resize(n_all);
-    bin.z.resize(n_all);
-    bin.radius.resize(n_all);
-    bin.key.resize(n_all);
+    size_for_overwrite(bin.x, n_all);
+    size_for_overwrite(bin.y, n_all);
+    size_for_overwrite(bin.z, n_all);
+    size_for_overwrite(bin.radius, n_all);
+    size_for_overwrite(bin.key, n_all);
     const std::ptrdiff_t n_bin = static_cast<std::ptrdiff_t>(n_all);
     parallel_for_shares(n_bin, n_bin > parallel_threshold, 4096, [&](std::ptrdiff_t s) {
         const std::uint32_t j = grid.items[static_cast<std::size_t>(s)];
@@ -553,8 +568,8 @@ void rebuild_neighbours(Particles& p, const Domain& domain, const std::vector<Wa
     for (std::size_t c = 0; c < n_chunks; ++c)
         offset[c + 1] = offset[c] + nl.scratch[c].used;
     const std::size_t n_pairs = offset[n_chunks];
-    nl.first.resize(n_pairs);
-    nl.second.resize(n_pairs);
+    size_for_overwrite(nl.first, n_pairs);
+    size_for_overwrite(nl.second, n_pairs);
     parallel_for_shares(n_chunks_signed, parallel, 1, [&](std::ptrdiff_t c) {
         const PairChunk& buf = nl.scratch[static_cast<std::size_t>(c)];
         auto at = static_cast<std::ptrdiff_t>(offset[static_cast<std::size_t>(c)]);
@@ -567,7 +582,7 @@ void rebuild_neighbours(Particles& p, const Domain& domain, const std::vector<Wa
     });
 
     for (auto* v : {&nl.shear_x, &nl.shear_y, &nl.shear_z})
-        v->resize(n_pairs);
+        size_for_overwrite(*v, n_pairs); // each pair's spring is set below
     const std::ptrdiff_t np = static_cast<std::ptrdiff_t>(n_pairs);
     parallel_for_shares(np, np > parallel_threshold, 4096, [&](std::ptrdiff_t k) {
         nl.set_spring(
