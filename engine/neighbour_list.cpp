@@ -200,10 +200,14 @@ std::uint64_t spread_bits(std::uint64_t v) {
 
 // A stable sort of sphere indices by key (an LSD radix sort, 11 bits a pass, over the low `bits`
 // bits, the only ones the keys use): the order std::stable_sort would give, in a few linear
-// passes.
-std::vector<std::uint32_t> order_by_key(const std::vector<std::uint64_t>& key, int bits) {
+// passes. Into s.order (s.next: its other buffer).
+void order_by_key(NeighbourList::Sort& s, int bits) {
+    const std::vector<std::uint64_t>& key = s.key;
     const std::size_t n = key.size();
-    std::vector<std::uint32_t> order(n), next(n);
+    std::vector<std::uint32_t>& order = s.order;
+    std::vector<std::uint32_t>& next = s.next;
+    size_for_overwrite(order, n);
+    size_for_overwrite(next, n);
     std::iota(order.begin(), order.end(), 0u);
     constexpr int digit_bits = 11;
     constexpr std::size_t digits = std::size_t{1} << digit_bits;
@@ -217,14 +221,17 @@ std::vector<std::uint32_t> order_by_key(const std::vector<std::uint64_t>& key, i
             next[start[(key[i] >> shift) & (digits - 1)]++] = i;
         order.swap(next);
     }
-    return order;
 }
 
-// Returns the order: new sphere j was sphere order[j].
-std::vector<std::uint32_t> reorder_spatially(Particles& p, double cell, NeighbourList& nl) {
+// Returns the order: new sphere j was sphere order[j] (in nl.sort, until the next reorder). The
+// arrays of the sort are kept from reorder to reorder: fresh ones faulted in about 1 MB of pages
+// at each at 36k, and the reorder and the renumbering of the springs took as long on 2 threads
+// as on 1.
+const std::vector<std::uint32_t>& reorder_spatially(Particles& p, double cell, NeighbourList& nl) {
     const std::size_t n = p.n_owned;
     const CellGrid g = make_grid(p.position, n, cell, nl.grid);
-    std::vector<std::uint64_t> key(n);
+    std::vector<std::uint64_t>& key = nl.sort.key;
+    size_for_overwrite(key, n);
     const auto n_signed = static_cast<std::ptrdiff_t>(n);
     parallel_for_static(n_signed, n_signed > parallel_threshold, [&](std::ptrdiff_t s) {
         const auto i = static_cast<std::size_t>(s);
@@ -241,10 +248,10 @@ std::vector<std::uint32_t> reorder_spatially(Particles& p, double cell, Neighbou
     const int fixed_bit = 64 - std::countl_zero(morton_bits);
     for (std::size_t i = 0; i < n; ++i)
         key[i] |= static_cast<std::uint64_t>(p.fixed[i] != 0) << fixed_bit;
-    std::vector<std::uint32_t> order = order_by_key(key, fixed_bit + 1);
-    p.permute_owned(order, nl.reorder_buffer);
+    order_by_key(nl.sort, fixed_bit + 1);
+    p.permute_owned(nl.sort.order, nl.reorder_buffer);
     ++nl.reorders;
-    return order;
+    return nl.sort.order;
 }
 
 void wrap_into_box(Particles& p, const Domain& d) {
@@ -374,10 +381,15 @@ public:
     }
     // After the spheres were reordered (new sphere j was sphere order[j]): the last list's spheres
     // by their new numbers.
-    void renumber(const std::vector<std::uint32_t>& order) {
+    void renumber(const std::vector<std::uint32_t>& order, NeighbourList::Sort& scratch) {
         const auto n = static_cast<std::ptrdiff_t>(order.size());
         const bool parallel = n > parallel_threshold;
-        std::vector<std::uint32_t> new_index(order.size()), begin(order.size()), end(order.size());
+        std::vector<std::uint32_t>& new_index = scratch.new_index;
+        std::vector<std::uint32_t>& begin = scratch.run_begin;
+        std::vector<std::uint32_t>& end = scratch.run_end;
+        size_for_overwrite(new_index, order.size()); // every entry is written below
+        size_for_overwrite(begin, order.size());
+        size_for_overwrite(end, order.size());
         parallel_for_static(n, parallel, [&](std::ptrdiff_t j) {
             const std::uint32_t old = order[static_cast<std::size_t>(j)];
             new_index[old] = static_cast<std::uint32_t>(j);
@@ -467,7 +479,7 @@ void rebuild_neighbours(Particles& p, const Domain& domain, const std::vector<Wa
     p.clear_ghosts();
     wrap_into_box(p, domain);
     if (settings.reorder_every > 0 && nl.builds % settings.reorder_every == 0)
-        pair_history.renumber(reorder_spatially(p, range, nl));
+        pair_history.renumber(reorder_spatially(p, range, nl), nl.sort);
     make_ghosts(p, domain, range);
 
     const std::size_t n_owned = p.n_owned;

@@ -68,10 +68,15 @@ struct NeighbourList {
     std::int64_t reorders = 0; // spatial reorders so far (each renumbers the spheres)
 
     // Scratch of the build, kept to spare allocations (and the faults of fresh pages): the chunks'
-    // pair buffers, the reorder's buffer (one array of the spheres), the cell grid's arrays and
-    // the candidates in cell order.
+    // pair buffers, the reorder's buffer (one array of the spheres) and its sort, the cell grid's
+    // arrays and the candidates in cell order.
     std::vector<PairChunk> scratch;
     std::vector<std::byte> reorder_buffer;
+    struct Sort { // the reorder's: per sphere, its key, the order and the sort's other buffer;
+                  // the new number of each old sphere and the old springs' runs by new number
+        std::vector<std::uint64_t> key;
+        std::vector<std::uint32_t> order, next, new_index, run_begin, run_end;
+    } sort;
     struct Grid { // engine/neighbour_list.cpp
         std::vector<std::uint32_t> start, items, cell_of, count;
     } grid;
@@ -89,6 +94,7 @@ struct NeighbourList {
     void release_scratch() noexcept {
         scratch = {};
         reorder_buffer = {};
+        sort = {};
         grid = {};
         binned = {};
         history = {};
