@@ -224,9 +224,9 @@ void order_by_key(NeighbourList::Sort& s, int bits) {
 }
 
 // Returns the order: new sphere j was sphere order[j] (in nl.sort, until the next reorder). The
-// arrays of the sort are kept from reorder to reorder: fresh ones faulted in about 1 MB of pages
-// at each at 36k, and the reorder and the renumbering of the springs took as long on 2 threads
-// as on 1.
+// arrays of the sort, and those of the springs' renumbering, are kept from reorder to reorder:
+// fresh ones faulted in about 1 MB of pages at each at 36k, on one thread (the renumbering took
+// 0.5 ms a reorder on 1 and on 2 threads alike, now 0.08 ms).
 const std::vector<std::uint32_t>& reorder_spatially(Particles& p, double cell, NeighbourList& nl) {
     const std::size_t n = p.n_owned;
     const CellGrid g = make_grid(p.position, n, cell, nl.grid);
