@@ -606,7 +606,7 @@ void rebuild_neighbours(Particles& p, const Domain& domain, const std::vector<Wa
     nl.wall_sphere.clear();
     nl.wall_index.clear();
     nl.wall_shear.clear();
-    for (std::size_t i = 0; i < n_owned; ++i) {
+    for (std::size_t i = 0; i < n_owned && !walls.empty(); ++i) {
         if (p.fixed[i])
             continue;
         for (std::size_t w = 0; w < walls.size(); ++w) {
