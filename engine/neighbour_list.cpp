@@ -2,6 +2,7 @@
 
 #include "engine/candidate_scan.hpp"
 #include "engine/parallel.hpp"
+#include "engine/vector_room.hpp"
 
 #include <omp.h>
 
@@ -18,20 +19,6 @@
 namespace dem::engine {
 
 namespace {
-
-// Sizes v to n elements for a pass that writes every one of them. When it must grow, the old
-// contents are not copied (a resize would copy them and double the room), and the new room has a
-// few per cent to spare: a packing that compacts lists a few more pairs at each build. (At 289k
-// spheres on 2 threads, the springs' and the list's arrays were moved twice in 500 steps, in 0.23
-// of the 0.45 s of its four builds.)
-template <class T>
-void size_for_overwrite(std::vector<T>& v, std::size_t n) {
-    if (n > v.capacity()) {
-        std::vector<T>().swap(v); // freed first: the old and the new room are never both held
-        v.reserve(n + n / 16);
-    }
-    v.resize(n);
-}
 
 // Uniform grid of cubic cells, each at least `cell` wide, over the spheres' bounding box.
 struct CellGrid {

@@ -3,6 +3,7 @@
 #include "engine/pair_geometry.hpp"
 #include "engine/parallel.hpp"
 #include "engine/state_io.hpp"
+#include "engine/vector_room.hpp"
 
 #include <omp.h>
 
@@ -575,7 +576,8 @@ void Simulation::plan_scatter(int ranges) {
     plan.queued.resize(n_ranges);
     for (ScatterPlan::Queue& q : plan.queued)
         q.busy = 0;
-    plan.m_eff.clear(); // recomputed for the new list when the law needs it
+    if (plan.builds != nl_.builds)
+        plan.m_eff.clear(); // recomputed for the new list when the law needs it
     plan_halo(halo, other_part_pairs);
     plan.builds = nl_.builds;
     plan.reorders = nl_.reorders;
@@ -642,7 +644,8 @@ void Simulation::plan_halo(bool halo,
         }
         const std::uint32_t k0 = plan.range_start[r], k1 = plan.range_start[r + 1];
         std::vector<std::uint32_t>& own_second = plan.halo_second[r];
-        own_second.assign(second + k0, second + k1);
+        size_for_overwrite(own_second, k1 - k0);
+        std::copy(second + k0, second + k1, own_second.begin());
         std::uint32_t* seconds = own_second.data();
         bool missed = false; // kept here: the ranges' flags share a cache line
         for (const std::uint32_t k : other_part_pairs[r]) {
@@ -716,9 +719,29 @@ void Simulation::compute_forces() {
     // The plan first: its halo copies are appended to the spheres' arrays, which may move them.
     const std::ptrdiff_t n_pairs = static_cast<std::ptrdiff_t>(nl_.first.size());
     const int ranges = n_pairs > parallel_threshold ? std::min(omp_get_max_threads(), 4096) : 1;
+    // A new plan for a new list, or for the same list to balance the ranges again, when the wall
+    // time lost to the slowest range since the plan was made (its time above the ranges' mean)
+    // exceeds twice what the last plan took. With the plans of the builds alone a settled bed of
+    // 289k spheres, which rebuilds every 100-150 steps, ran its first 250 steps with ranges 9-10 %
+    // apart. The bits do not depend on the split.
+    const auto unbalanced = [&] {
+        if (plan_.queued.size() != static_cast<std::size_t>(ranges) || ranges < 2)
+            return false;
+        double slowest = 0, sum = 0;
+        for (const ScatterPlan::Queue& q : plan_.queued) {
+            slowest = std::max(slowest, q.busy);
+            sum += q.busy;
+        }
+        return slowest - sum / ranges > 2 * plan_.seconds;
+    };
     if (plan_.builds != nl_.builds ||
-        plan_.range_start.size() != static_cast<std::size_t>(ranges) + 1)
+        plan_.range_start.size() != static_cast<std::size_t>(ranges) + 1 || force_replan_ ||
+        unbalanced()) {
+        force_replan_ = false;
+        const double started = omp_get_wtime();
         plan_scatter(ranges);
+        plan_.seconds = omp_get_wtime() - started;
+    }
     const ContactParams cp = cfg_.contact;
     const double dt = cfg_.dt;
     static_assert(sizeof(Vec3) == 3 * sizeof(double));

@@ -99,6 +99,7 @@ struct ScatterPlan {
     std::vector<std::uint32_t> other_ghosts;
     std::vector<double> m_eff; // per pair, for hertzian tangential damping
     std::int64_t builds = -1;  // neighbour build the plan was made for
+    double seconds = 0;        // the time the plan took to make
 };
 
 // Contact forces of a state, for the results (the step does not keep them per pair).
@@ -160,6 +161,9 @@ public:
     void check_finite();
     // Forces a neighbour rebuild at the next step (for tests of history carry-over).
     void force_rebuild_next_step() noexcept { force_rebuild_ = true; }
+    // Makes a new scatter plan for the same list at the next force computation, as an imbalance
+    // of the ranges would (for tests of those plans).
+    void force_replan_next_step() noexcept { force_replan_ = true; }
     // The complete dynamic state (spheres in local order, ghosts, neighbour list with springs,
     // clock), so that a restored run continues bit for bit as the uninterrupted one would.
     void save_state(std::ostream& out) const;
@@ -198,6 +202,7 @@ private:
     double min_radius_ = 1;
     std::string blow_up_;
     bool force_rebuild_ = false;
+    bool force_replan_ = false;
     ScatterPlan plan_;
     std::size_t mobile_end_ = 0; // one past the last mobile sphere (mobile ones come first)
     bool mobile_first_ = false;  // no fixed sphere below mobile_end_

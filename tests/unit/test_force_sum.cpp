@@ -162,6 +162,41 @@ TEST(ForceSum, SameBitsForAnyNumberOfThreads) {
     expect_same_bits(runs);
 }
 
+TEST(ForceSum, NewPlansForTheSameListChangeNoBits) {
+    // A plan made again between builds (to balance the ranges) drops the last plan's halo copies
+    // and makes new ones, which the next force computation must write: a run with a new plan at
+    // every step has the bits of one without, on any number of threads, also with periodic
+    // ghosts.
+    for (bool periodic : {false, true}) {
+        std::vector<std::vector<Vec3>> positions, spins;
+        for (int threads : {1, 2, 3, 7})
+            for (bool replan : {false, true}) {
+                SimulationConfig cfg;
+                cfg.contact.tangential_damping = TangentialDamping::hertzian; // kept m_eff
+                cfg.threads = threads;
+                if (periodic) {
+                    cfg.gravity = {};
+                    cfg.domain.lo = {-0.4975, -0.4975, -10};
+                    cfg.domain.hi = {-0.4975 + 22 * 0.995, -0.4975 + 22 * 0.995, 40};
+                    cfg.domain.periodic = {true, true, false};
+                }
+                Simulation s(lattice(), cfg);
+                ASSERT_GT(static_cast<std::ptrdiff_t>(s.neighbours().first.size()),
+                          parallel_threshold);
+                for (int k = 0; k < 30; ++k) {
+                    if (replan)
+                        s.force_replan_next_step();
+                    s.step();
+                }
+                ASSERT_TRUE(s.blow_up().empty()) << s.blow_up();
+                positions.push_back(by_id(s.particles(), s.particles().position));
+                spins.push_back(by_id(s.particles(), s.particles().angular_velocity));
+            }
+        expect_same_bits(positions);
+        expect_same_bits(spins);
+    }
+}
+
 TEST(ForceSum, WallsOfABedSumInListOrderOnAnyNumberOfThreads) {
     // A bed on a floor, against two side walls: a wall pair for every sphere of its bottom layer
     // (enough for the wall loop to run in parts) and two or three for those along the edges,

@@ -1,0 +1,26 @@
+// Sizing the arrays that a pass overwrites entirely, which the step's builds and plans make again
+// and again.
+#pragma once
+
+#include <cstddef>
+#include <vector>
+
+namespace dem::engine {
+
+// Sizes v to n elements for a pass that writes every one of them. When it must grow, the old
+// contents are not copied (a resize would copy them and double the room; an assign would take
+// exactly n, and so move again at the next growth), and the new room has 1/16 to spare: a packing
+// that compacts lists a few more pairs at each build, and a plan's ranges change size with their
+// shares. The fresh pages of a move are faulted in by one thread: at 289k spheres on 2 threads the
+// springs' and the list's arrays, moved twice in 500 steps, took 0.23 of the 0.45 s of its four
+// builds.
+template <class T>
+void size_for_overwrite(std::vector<T>& v, std::size_t n) {
+    if (n > v.capacity()) {
+        std::vector<T>().swap(v); // freed first: the old and the new room are never both held
+        v.reserve(n + n / 16);
+    }
+    v.resize(n);
+}
+
+} // namespace dem::engine
