@@ -210,11 +210,11 @@ void order_by_key(NeighbourList::Sort& s, int bits) {
     }
 }
 
-// Returns the order: new sphere j was sphere order[j] (in nl.sort, until the next reorder). The
-// arrays of the sort, and those of the springs' renumbering, are kept from reorder to reorder:
-// fresh ones faulted in about 1 MB of pages at each at 36k, on one thread (the renumbering took
-// 0.5 ms a reorder on 1 and on 2 threads alike, now 0.08 ms).
-const std::vector<std::uint32_t>& reorder_spatially(Particles& p, double cell, NeighbourList& nl) {
+// Leaves the order in nl.sort.order: new sphere j was sphere order[j]. The arrays of the sort, and
+// those of the springs' renumbering, are kept from reorder to reorder: fresh ones faulted in about
+// 1 MB of pages at each at 36k, on one thread (the renumbering took 0.5 ms a reorder on 1 and on 2
+// threads alike, now 0.08 ms).
+void reorder_spatially(Particles& p, double cell, NeighbourList& nl) {
     const std::size_t n = p.n_owned;
     const CellGrid g = make_grid(p.position, n, cell, nl.grid);
     std::vector<std::uint64_t>& key = nl.sort.key;
@@ -238,7 +238,6 @@ const std::vector<std::uint32_t>& reorder_spatially(Particles& p, double cell, N
     order_by_key(nl.sort, fixed_bit + 1);
     p.permute_owned(nl.sort.order, nl.reorder_buffer);
     ++nl.reorders;
-    return nl.sort.order;
 }
 
 void wrap_into_box(Particles& p, const Domain& d) {
@@ -366,14 +365,15 @@ public:
         if (s_.x.size() != n || s_.y.size() != n || s_.z.size() != n)
             throw std::logic_error("neighbour list: springs and pairs differ in number");
     }
-    // After the spheres were reordered (new sphere j was sphere order[j]): the last list's spheres
-    // by their new numbers.
-    void renumber(const std::vector<std::uint32_t>& order, NeighbourList::Sort& scratch) {
+    // After the spheres were reordered (new sphere j was sphere sort.order[j]): the last list's
+    // spheres by their new numbers.
+    void renumber(NeighbourList::Sort& sort) {
+        const std::vector<std::uint32_t>& order = sort.order;
         const auto n = static_cast<std::ptrdiff_t>(order.size());
         const bool parallel = n > parallel_threshold;
-        std::vector<std::uint32_t>& new_index = scratch.new_index;
-        std::vector<std::uint32_t>& begin = scratch.run_begin;
-        std::vector<std::uint32_t>& end = scratch.run_end;
+        std::vector<std::uint32_t>& new_index = sort.new_index;
+        std::vector<std::uint32_t>& begin = sort.run_begin;
+        std::vector<std::uint32_t>& end = sort.run_end;
         size_for_overwrite(new_index, order.size()); // every entry is written below
         size_for_overwrite(begin, order.size());
         size_for_overwrite(end, order.size());
@@ -465,8 +465,10 @@ void rebuild_neighbours(Particles& p, const Domain& domain, const std::vector<Wa
     const double range = interaction_range(p, skin);
     p.clear_ghosts();
     wrap_into_box(p, domain);
-    if (settings.reorder_every > 0 && nl.builds % settings.reorder_every == 0)
-        pair_history.renumber(reorder_spatially(p, range, nl), nl.sort);
+    if (settings.reorder_every > 0 && nl.builds % settings.reorder_every == 0) {
+        reorder_spatially(p, range, nl);
+        pair_history.renumber(nl.sort);
+    }
     make_ghosts(p, domain, range);
 
     const std::size_t n_owned = p.n_owned;

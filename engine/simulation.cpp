@@ -318,6 +318,7 @@ void Simulation::plan_scatter(int ranges) {
     // Pairs [range_start[r], range_start[r + 1]) form range r. A sphere's force is summed in pair
     // order (gravity first), as one thread would: the lowest range that touches a sphere adds to it
     // directly, higher ranges queue their terms, which are added afterwards in range order.
+    const double started = omp_get_wtime();
     const std::size_t n_pairs = nl_.first.size();
     ScatterPlan& plan = plan_;
     const auto n_ranges = static_cast<std::size_t>(ranges);
@@ -581,6 +582,7 @@ void Simulation::plan_scatter(int ranges) {
     plan_halo(halo, other_part_pairs);
     plan.builds = nl_.builds;
     plan.reorders = nl_.reorders;
+    plan.seconds = omp_get_wtime() - started;
 }
 
 std::size_t Simulation::ghosts_without_halo() const noexcept {
@@ -724,8 +726,8 @@ void Simulation::compute_forces() {
     // exceeds twice what the last plan took. With the plans of the builds alone a settled bed of
     // 289k spheres, which rebuilds every 100-150 steps, ran its first 250 steps with ranges 9-10 %
     // apart. The bits do not depend on the split.
-    const auto unbalanced = [&] {
-        if (plan_.queued.size() != static_cast<std::size_t>(ranges) || ranges < 2)
+    const auto unbalanced = [&] { // (a plan for `ranges` ranges exists: tested before it)
+        if (ranges < 2)
             return false;
         double slowest = 0, sum = 0;
         for (const ScatterPlan::Queue& q : plan_.queued) {
@@ -738,9 +740,7 @@ void Simulation::compute_forces() {
         plan_.range_start.size() != static_cast<std::size_t>(ranges) + 1 || force_replan_ ||
         unbalanced()) {
         force_replan_ = false;
-        const double started = omp_get_wtime();
         plan_scatter(ranges);
-        plan_.seconds = omp_get_wtime() - started;
     }
     const ContactParams cp = cfg_.contact;
     const double dt = cfg_.dt;

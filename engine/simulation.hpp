@@ -99,7 +99,7 @@ struct ScatterPlan {
     std::vector<std::uint32_t> other_ghosts;
     std::vector<double> m_eff; // per pair, for hertzian tangential damping
     std::int64_t builds = -1;  // neighbour build the plan was made for
-    double seconds = 0;        // the time the plan took to make
+    double seconds = 0;        // the time plan_scatter took to make it
 };
 
 // Contact forces of a state, for the results (the step does not keep them per pair).

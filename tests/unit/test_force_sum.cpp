@@ -54,6 +54,14 @@ void expect_same_bits(const std::vector<std::vector<Vec3>>& runs) {
                 ASSERT_EQ(runs[0][i][a], runs[r][i][a]) << "sphere " << i << ", run " << r;
 }
 
+// The lattice periodic along x and y (its spacing times its width), without gravity.
+void make_lattice_periodic(SimulationConfig& cfg) {
+    cfg.gravity = {};
+    cfg.domain.lo = {-0.4975, -0.4975, -10};
+    cfg.domain.hi = {-0.4975 + 22 * 0.995, -0.4975 + 22 * 0.995, 40};
+    cfg.domain.periodic = {true, true, false};
+}
+
 Simulation make_sim(int threads) {
     SimulationConfig cfg;
     cfg.contact.tangential_damping = TangentialDamping::hertzian;
@@ -174,12 +182,8 @@ TEST(ForceSum, NewPlansForTheSameListChangeNoBits) {
                 SimulationConfig cfg;
                 cfg.contact.tangential_damping = TangentialDamping::hertzian; // kept m_eff
                 cfg.threads = threads;
-                if (periodic) {
-                    cfg.gravity = {};
-                    cfg.domain.lo = {-0.4975, -0.4975, -10};
-                    cfg.domain.hi = {-0.4975 + 22 * 0.995, -0.4975 + 22 * 0.995, 40};
-                    cfg.domain.periodic = {true, true, false};
-                }
+                if (periodic)
+                    make_lattice_periodic(cfg);
                 Simulation s(lattice(), cfg);
                 ASSERT_GT(static_cast<std::ptrdiff_t>(s.neighbours().first.size()),
                           parallel_threshold);
@@ -267,10 +271,7 @@ TEST(ForceSum, GhostsFollowTheirOwnersOnAnyNumberOfThreads) {
         Particles p = lattice();
         SimulationConfig cfg;
         cfg.threads = threads;
-        cfg.gravity = {};
-        cfg.domain.lo = {-0.4975, -0.4975, -10};
-        cfg.domain.hi = {-0.4975 + 22 * 0.995, -0.4975 + 22 * 0.995, 40};
-        cfg.domain.periodic = {true, true, false};
+        make_lattice_periodic(cfg);
         Simulation s(std::move(p), cfg);
         ASSERT_GT(s.particles().n_ghosts(), 1000u);
         ASSERT_GT(static_cast<std::ptrdiff_t>(s.neighbours().first.size()), parallel_threshold);
