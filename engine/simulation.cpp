@@ -8,7 +8,6 @@
 #include <omp.h>
 
 #include <algorithm>
-#include <atomic>
 #include <cmath>
 #include <limits>
 #include <numeric>
@@ -388,10 +387,13 @@ void Simulation::plan_scatter(int ranges) {
     // too: the marks also tell which spheres no pair touches). A range's first spheres are its own
     // part, and so are most of its second spheres (a mobile-mobile pair is listed by the later
     // sphere): those it marks with plain stores, as no other range marks them in this loop.
-    // Fixed spheres, which any range may touch, take an atomic minimum. The spheres of another
-    // part (a few per cent near the split; ghosts' owners too) are listed and marked after the
-    // loop, range by range. (One atomic per mark cost as much on 2 threads as on 1: the marks of
-    // the two cores shared cache lines.)
+    // Fixed spheres, which any range may touch, are noted in the range's own `listed` with this
+    // plan's number, and the counting pass below gives each the lowest range that noted it, each
+    // thread over its share (an atomic minimum in the shared marks, whose lines both cores
+    // wrote, made the marking take 0.0123 and 0.0155 s on the two threads at 36k in 46 plans,
+    // against 0.0095 and 0.0118). The spheres of another part (a few per cent near the split;
+    // ghosts' owners too) are listed and marked after the loop, range by range. (One atomic per
+    // mark cost as much on 2 threads as on 1: the marks of the two cores shared cache lines.)
     std::vector<std::vector<std::uint32_t>> owners_elsewhere(n_ranges);
     // Per range, the pairs that may have a queued end (a fixed sphere, another part's sphere, or
     // the part's first sphere, whose run may begin in the range before); the others cannot.
@@ -405,13 +407,6 @@ void Simulation::plan_scatter(int ranges) {
         const auto part = static_cast<std::size_t>(r);
         const std::size_t lo = plan.sphere_split[part], hi = plan.sphere_split[part + 1];
         std::uint16_t* marks = plan.first_range.data();
-        const auto mark_fixed = [&](std::size_t i) {
-            std::atomic_ref<std::uint16_t> slot(marks[i]);
-            std::uint16_t seen = slot.load(std::memory_order_relaxed);
-            while (mine < seen &&
-                   !slot.compare_exchange_weak(seen, mine, std::memory_order_relaxed)) {
-            }
-        };
         const auto own = [&](std::size_t i) { return i >= lo && i < hi; };
         std::vector<ScatterPlan::RemoteSphere>& remote = plan.remote[part];
         std::vector<std::uint32_t>& ghosts = plan.own_ghosts[part];
@@ -437,7 +432,7 @@ void Simulation::plan_scatter(int ranges) {
             if (ghost && first_time(b))
                 ghosts.push_back(b - static_cast<std::uint32_t>(p_.n_owned));
             if (p_.fixed[o])
-                mark_fixed(o);
+                listed[o] = epoch; // its lowest range is found after the loop
             else if (own(o))
                 marks[o] = mine;
             else if (ghost) // the range reads the ghost, which it updates itself
@@ -496,9 +491,10 @@ void Simulation::plan_scatter(int ranges) {
     // the step. The ranges' sphere lists are made in chunks, one per thread, in chunk order (the
     // order does not matter: each sets gravity): chunk c is part c's mobile spheres and an equal
     // share of the fixed ones (before a first reorder, when they lie among the mobile ones, an
-    // equal share of all), so that each thread reads the marks its range wrote. The same pass
-    // lists the range's queued ends. (On one thread, reading the other core's marks, the lists
-    // took twice as long on 2 threads as on 1.)
+    // equal share of all), so that each thread reads the marks its range wrote. The counting
+    // pass gives the chunk's fixed spheres their ranges; the placing pass, after it, lists the
+    // range's queued ends. (On one thread, reading the other core's marks, the lists took twice
+    // as long on 2 threads as on 1.)
     const std::size_t n_owned = p_.n_owned;
     const auto for_chunk = [&](std::size_t c, auto&& body) {
         const auto share = [&](std::size_t lo, std::size_t hi) {
@@ -516,12 +512,22 @@ void Simulation::plan_scatter(int ranges) {
     // chunks' counters share cache lines, and the stores into them, once a sphere, made the lists
     // three times slower on 2 threads than on 1 (at 36k, 46 plans: 0.0064 against 0.0021 s).
     std::vector<std::uint32_t> count(n_ranges * n_ranges, 0); // [chunk * n_ranges + range]
+    std::vector<const std::uint32_t*> noted(n_ranges);        // each range's `listed`
+    for (std::size_t r = 0; r < n_ranges; ++r)
+        noted[r] = plan.listed[r].data();
+    const auto lowest_noting = [&](std::size_t i) { // of a fixed sphere
+        for (std::size_t r = 0; r < n_ranges; ++r)
+            if (noted[r][i] == epoch)
+                return static_cast<std::uint16_t>(r);
+        return none;
+    };
     parallel_for_static(ranges, ranges > 1, [&](std::ptrdiff_t cc) {
         const auto c = static_cast<std::size_t>(cc);
-        list_queued_ends(static_cast<int>(c));
         std::vector<std::uint32_t> in_range(n_ranges, 0);
         for_chunk(c, [&](std::size_t i) {
             std::uint16_t& r = plan.first_range[i];
+            if (p_.fixed[i])
+                r = lowest_noting(i);
             if (r == none && p_.fixed[i]) {
                 if (!same_order || plan.last_range[i] != none) {
                     p_.force[i] = p_.mass[i] * cfg_.gravity;
@@ -549,6 +555,7 @@ void Simulation::plan_scatter(int ranges) {
     plan.spheres.resize(plan.sphere_start.back());
     parallel_for_static(ranges, ranges > 1, [&](std::ptrdiff_t cc) {
         const auto c = static_cast<std::size_t>(cc);
+        list_queued_ends(static_cast<int>(c)); // every fixed sphere has its range now
         std::vector<std::uint32_t> next(slot.begin() + static_cast<std::ptrdiff_t>(c * n_ranges),
                                         slot.begin() +
                                             static_cast<std::ptrdiff_t>((c + 1) * n_ranges));
