@@ -365,13 +365,12 @@ void Simulation::plan_scatter(int ranges) {
     // The last plan's marks, kept for the fixed spheres' weights (see last_range).
     const bool same_order = plan.reorders == nl_.reorders && plan.first_range.size() == p_.n_owned;
     std::swap(plan.first_range, plan.last_range);
-    // Unmarked at first: the fixed spheres here, each part's mobile spheres by its own range below
-    // (the lines of its marks are then in its thread's cache); everything here when fixed spheres
-    // lie among the mobile ones (no reorder yet).
+    // Unmarked at first: each part's mobile spheres by its own range below (the lines of its marks
+    // are then in its thread's cache), every sphere here when fixed spheres lie among the mobile
+    // ones (no reorder yet). The fixed spheres get their ranges in the counting pass.
     plan.first_range.resize(p_.n_owned);
-    std::fill(plan.first_range.begin() +
-                  static_cast<std::ptrdiff_t>(mobile_first_ ? mobile_end_ : 0),
-              plan.first_range.end(), none);
+    if (!mobile_first_)
+        std::fill(plan.first_range.begin(), plan.first_range.end(), none);
     // Each range lists another part's sphere or a ghost once, at its first pair: a sphere is listed
     // when its entry in the range's `listed` is not this plan's number.
     if (++plan.epoch == halo_mark) { // wrapped: forget every earlier plan's numbers
@@ -389,9 +388,9 @@ void Simulation::plan_scatter(int ranges) {
     // sphere): those it marks with plain stores, as no other range marks them in this loop.
     // Fixed spheres, which any range may touch, are noted in the range's own `listed` with this
     // plan's number, and the counting pass below gives each the lowest range that noted it, each
-    // thread over its share (an atomic minimum in the shared marks, whose lines both cores
-    // wrote, made the marking take 0.0123 and 0.0155 s on the two threads at 36k in 46 plans,
-    // against 0.0095 and 0.0118). The spheres of another part (a few per cent near the split;
+    // thread over its share (with an atomic minimum in the shared marks, whose lines both cores
+    // wrote, the marking took 0.0135-0.0154 s at 36k on 2 threads in 46 plans, against
+    // 0.0100-0.0122 s). The spheres of another part (a few per cent near the split;
     // ghosts' owners too) are listed and marked after the loop, range by range. (One atomic per
     // mark cost as much on 2 threads as on 1: the marks of the two cores shared cache lines.)
     std::vector<std::vector<std::uint32_t>> owners_elsewhere(n_ranges);
@@ -512,12 +511,9 @@ void Simulation::plan_scatter(int ranges) {
     // chunks' counters share cache lines, and the stores into them, once a sphere, made the lists
     // three times slower on 2 threads than on 1 (at 36k, 46 plans: 0.0064 against 0.0021 s).
     std::vector<std::uint32_t> count(n_ranges * n_ranges, 0); // [chunk * n_ranges + range]
-    std::vector<const std::uint32_t*> noted(n_ranges);        // each range's `listed`
-    for (std::size_t r = 0; r < n_ranges; ++r)
-        noted[r] = plan.listed[r].data();
-    const auto lowest_noting = [&](std::size_t i) { // of a fixed sphere
+    const auto lowest_noting = [&](std::size_t i) {           // of a fixed sphere
         for (std::size_t r = 0; r < n_ranges; ++r)
-            if (noted[r][i] == epoch)
+            if (plan.listed[r][i] == epoch)
                 return static_cast<std::uint16_t>(r);
         return none;
     };
@@ -526,14 +522,15 @@ void Simulation::plan_scatter(int ranges) {
         std::vector<std::uint32_t> in_range(n_ranges, 0);
         for_chunk(c, [&](std::size_t i) {
             std::uint16_t& r = plan.first_range[i];
-            if (p_.fixed[i])
+            if (p_.fixed[i]) {
                 r = lowest_noting(i);
-            if (r == none && p_.fixed[i]) {
-                if (!same_order || plan.last_range[i] != none) {
-                    p_.force[i] = p_.mass[i] * cfg_.gravity;
-                    p_.torque[i] = Vec3{};
+                if (r == none) {
+                    if (!same_order || plan.last_range[i] != none) {
+                        p_.force[i] = p_.mass[i] * cfg_.gravity;
+                        p_.torque[i] = Vec3{};
+                    }
+                    return;
                 }
-                return;
             }
             if (r == none)
                 r = 0;

@@ -89,7 +89,9 @@ struct ScatterPlan {
     std::size_t halo_begin = 0; // the ghost number of the first copy (the ghosts before: images)
     bool halo_written = false;  // the drift wrote the copies since the last force computation
     // Per range and local index, the number of the last plan that listed that sphere or ghost for
-    // the range (in `remote` or `own_ghosts`), so that each is listed once without a sort.
+    // the range (in `remote` or `own_ghosts`), so that each is listed once without a sort; for a
+    // fixed sphere, of the last plan in which the range touched it (its lowest range is found
+    // from these).
     std::vector<std::vector<std::uint32_t>> listed;
     std::uint32_t epoch = 0;
     // Ghosts (numbered from 0) that only range r reads, updated by it before its pairs, so that
