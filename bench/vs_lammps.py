@@ -24,7 +24,7 @@ import sys
 import tempfile
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-WORKER = os.path.join(ROOT, "build", "server", "dem-worker")
+WORKER = os.path.join(ROOT, "build", "server", "worker", "dem-worker")
 DATA36 = os.path.join(ROOT, "examples", "paper-36k", "cylinder-36k.txt")
 DATA2 = os.path.join(ROOT, "examples", "cylinder-2k", "cylinder-2k.txt")
 

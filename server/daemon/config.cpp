@@ -261,12 +261,13 @@ void finish_config(Config& c, const std::string& argv0) {
         c.threads_per_worker = std::max(1, hw / c.workers);
     }
     if (c.worker_binary.empty()) {
-        // Next to demd (build/server/dem-worker beside build/server/daemon/demd, or the same
+        // Next to demd (build/server/worker/dem-worker beside build/server/daemon/demd, or the same
         // bin folder when installed), else on PATH.
         std::error_code ec;
         const fs::path self = fs::read_symlink("/proc/self/exe", ec);
         const fs::path dir = ec ? fs::path(argv0).parent_path() : self.parent_path();
-        for (const fs::path& p : {dir / "dem-worker", dir.parent_path() / "dem-worker"}) {
+        for (const fs::path& p :
+             {dir / "dem-worker", dir.parent_path() / "worker" / "dem-worker"}) {
             if (::access(p.c_str(), X_OK) == 0) {
                 c.worker_binary = p.string();
                 break;

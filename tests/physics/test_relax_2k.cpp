@@ -7,9 +7,9 @@
 // The bounds below are the issue's: they hold for any correct implementation of this law (the
 // path to rest is chaotic in detail, its statistics are not).
 #include "proto/job_spec.hpp"
-#include "server/h5_file.hpp"
-#include "server/job_runner.hpp"
-#include "server/job_setup.hpp"
+#include "server/worker/h5_file.hpp"
+#include "server/worker/job_runner.hpp"
+#include "server/worker/job_setup.hpp"
 #include "shipped_examples.hpp"
 
 #include <gtest/gtest.h>

@@ -1,8 +1,8 @@
-#include "server/job_runner.hpp"
+#include "server/worker/job_runner.hpp"
 
 #include "engine/state_io.hpp"
-#include "server/h5_file.hpp"
-#include "server/result_analysis.hpp"
+#include "server/worker/h5_file.hpp"
+#include "server/worker/result_analysis.hpp"
 
 #include <omp.h>
 

@@ -1,8 +1,8 @@
 // dem-worker --spec job.json --out DIR: runs one relaxation without the daemon (and is what the
 // daemon launches). Progress goes to stdout as JSON lines; exit codes in job_runner.hpp.
 #include "proto/job_spec.hpp"
-#include "server/job_runner.hpp"
-#include "server/job_setup.hpp"
+#include "server/worker/job_runner.hpp"
+#include "server/worker/job_setup.hpp"
 
 #include <malloc.h>
 #include <nlohmann/json.hpp>

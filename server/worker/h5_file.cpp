@@ -1,4 +1,4 @@
-#include "server/h5_file.hpp"
+#include "server/worker/h5_file.hpp"
 
 #include <fcntl.h>
 #include <unistd.h>

@@ -1,4 +1,4 @@
-#include "server/job_setup.hpp"
+#include "server/worker/job_setup.hpp"
 
 #include "engine/restitution.hpp"
 #include "engine/timestep.hpp"

@@ -1,4 +1,4 @@
-#include "server/result_analysis.hpp"
+#include "server/worker/result_analysis.hpp"
 
 #include <algorithm>
 #include <cmath>

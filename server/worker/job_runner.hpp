@@ -6,7 +6,7 @@
 
 #include "engine/relaxation.hpp"
 #include "proto/job_spec.hpp"
-#include "server/job_setup.hpp"
+#include "server/worker/job_setup.hpp"
 
 #include <nlohmann/json.hpp>
 

@@ -1,0 +1,16 @@
+# dem::h5: thin RAII wrapper of the HDF5 C API for result files (DESIGN §4).
+add_library(dem_h5 h5_file.cpp)
+add_library(dem::h5 ALIAS dem_h5)
+target_include_directories(dem_h5 PUBLIC ${PROJECT_SOURCE_DIR})
+target_link_libraries(dem_h5 PUBLIC HDF5::HDF5)
+
+# dem-worker: runs one job (docs/job-spec.md in, result.h5 and summary.json out).
+
+add_library(dem_worker_lib job_setup.cpp job_runner.cpp result_analysis.cpp)
+add_library(dem::worker_lib ALIAS dem_worker_lib)
+target_link_libraries(dem_worker_lib PUBLIC dem::engine dem::analysis dem::proto dem::h5)
+target_compile_definitions(dem_worker_lib PRIVATE DEM_VERSION="${PROJECT_VERSION}")
+
+add_executable(dem-worker worker_main.cpp)
+target_link_libraries(dem-worker PRIVATE dem::worker_lib)
+
