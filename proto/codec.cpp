@@ -163,4 +163,44 @@ std::string random_hex(std::size_t bytes) {
     return to_hex(buf.data(), buf.size());
 }
 
+bool is_valid_utf8(std::string_view bytes) {
+    std::size_t i = 0;
+    const std::size_t n = bytes.size();
+    auto at = [&bytes](std::size_t k) { return static_cast<unsigned char>(bytes[k]); };
+    auto continuation = [&](std::size_t k) { return k < n && (at(k) & 0xC0) == 0x80; };
+    while (i < n) {
+        const unsigned char c = at(i);
+        if (c < 0x80) {
+            ++i;
+            continue;
+        }
+        std::size_t len = 0;
+        unsigned char lo = 0x80, hi = 0xBF; // the allowed range of the second byte
+        if (c >= 0xC2 && c <= 0xDF) {
+            len = 2;
+        } else if (c >= 0xE0 && c <= 0xEF) {
+            len = 3;
+            if (c == 0xE0)
+                lo = 0xA0; // overlong
+            if (c == 0xED)
+                hi = 0x9F; // surrogates
+        } else if (c >= 0xF0 && c <= 0xF4) {
+            len = 4;
+            if (c == 0xF0)
+                lo = 0x90; // overlong
+            if (c == 0xF4)
+                hi = 0x8F; // above U+10FFFF
+        } else {
+            return false;
+        }
+        if (i + 1 >= n || at(i + 1) < lo || at(i + 1) > hi)
+            return false;
+        for (std::size_t k = 2; k < len; ++k)
+            if (!continuation(i + k))
+                return false;
+        i += len;
+    }
+    return true;
+}
+
 } // namespace dem::proto

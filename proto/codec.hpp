@@ -1,5 +1,5 @@
 // Byte codecs shared by demd and dem-client: base64 (job.fetch chunks), SHA-256 (file checksums)
-// and hex, and random ids from the kernel. Pure functions over bytes; no files, no network.
+// and hex, random ids from the kernel, and a UTF-8 check. Pure functions over bytes; no files, no network.
 #pragma once
 
 #include <array>
@@ -42,5 +42,8 @@ std::string to_hex(const unsigned char* data, std::size_t size);
 
 // n random bytes from the kernel (getrandom), as 2n lower-case hex digits.
 std::string random_hex(std::size_t bytes);
+
+// Well-formed UTF-8 (RFC 3629: no overlong forms, no surrogates, nothing above U+10FFFF).
+bool is_valid_utf8(std::string_view bytes);
 
 } // namespace dem::proto

@@ -794,6 +794,19 @@ nlohmann::json parse_json_strict(std::string_view json_text) {
             message += ": " + std::string(what);
         }
         throw SpecError("spec", std::move(message));
+    } catch (const json::out_of_range&) {
+        // A number beyond the range of a double ("1e309"): name the value being read, which is
+        // the top frame's current key, or its next element.
+        std::string path;
+        for (std::size_t i = 0; i < stack.size(); ++i) {
+            const bool top = i + 1 == stack.size();
+            path = stack[i].object ? join(path, stack[i].key)
+                                   : item(path, stack[i].count - (top ? 0 : 1));
+        }
+        throw SpecError(path.empty() ? "spec" : path,
+                        "number out of the range of a double (about 1.8e308)");
+    } catch (const json::exception& e) {
+        throw SpecError("spec", std::string("invalid JSON: ") + e.what());
     }
 }
 

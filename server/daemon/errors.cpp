@@ -64,6 +64,10 @@ nlohmann::json ApiError::body() const {
             {"details", details.is_null() ? nlohmann::json::object() : details}};
 }
 
+std::string quoted(const std::string& text) {
+    return nlohmann::json(text).dump(-1, ' ', false, nlohmann::json::error_handler_t::replace);
+}
+
 nlohmann::json http_error_body(const ApiError& e) {
     return {{"error", e.body()}};
 }

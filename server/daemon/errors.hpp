@@ -50,6 +50,10 @@ struct ApiError : std::runtime_error {
     nlohmann::json body() const;
 };
 
+// A string as a JSON literal for a message ("\"abc\""); bytes that are not UTF-8 become U+FFFD
+// instead of throwing, since the string may be a client's.
+std::string quoted(const std::string& text);
+
 // {"error": {...}} (HTTP).
 nlohmann::json http_error_body(const ApiError& e);
 // The JSON-RPC error object {"code": -32003, "message", "data": {"code", "details"}}.

@@ -1,5 +1,7 @@
 #include "server/daemon/http_routes.hpp"
 
+#include "proto/codec.hpp"
+
 #include <vector>
 
 namespace dem::server::daemon {
@@ -79,6 +81,10 @@ HttpRoute route_request(std::string_view verb, std::string_view target) {
             auto d = percent_decode(raw, false);
             if (!d)
                 return error_route(ErrorCode::invalid_request, "bad percent-encoding in the path");
+            if (!proto::is_valid_utf8(*d))
+                return error_route(ErrorCode::invalid_request,
+                                   "the path is not valid UTF-8 (segment " +
+                                       std::to_string(seg.size() + 1) + ")");
             seg.push_back(std::move(*d));
         }
         start = end;
@@ -147,6 +153,9 @@ HttpRoute route_request(std::string_view verb, std::string_view target) {
                 if (!key || !value)
                     return error_route(ErrorCode::invalid_request,
                                        "bad percent-encoding in the query", "/v1/jobs");
+                if (!proto::is_valid_utf8(*key) || !proto::is_valid_utf8(*value))
+                    return error_route(ErrorCode::invalid_request, "the query is not valid UTF-8",
+                                       "/v1/jobs");
                 if (*key == "state") {
                     r.params["state"] = *value;
                 } else if (*key == "limit") {

@@ -176,10 +176,23 @@ int main(int argc, char** argv) {
         };
         wait_signal();
 
+        // An exception out of a handler would end run() and with it the daemon: log it and go
+        // on serving (the handlers answer a client's errors themselves; this is the last net).
+        auto run_io = [&io] {
+            for (;;) {
+                try {
+                    io.run();
+                    return;
+                } catch (const std::exception& e) {
+                    log_error(std::string("internal error in a handler, demd goes on: ") +
+                              e.what());
+                }
+            }
+        };
         std::vector<std::thread> threads;
         for (int k = 1; k < config.io_threads; ++k)
-            threads.emplace_back([&io] { io.run(); });
-        io.run();
+            threads.emplace_back(run_io);
+        run_io();
         for (auto& t : threads)
             t.join();
         files.stop();

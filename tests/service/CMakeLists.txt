@@ -18,3 +18,11 @@ add_dependencies(test_service demd dem-client dem-worker)
 add_executable(rpc-latency rpc_latency.cpp)
 target_link_libraries(rpc-latency PRIVATE nlohmann_json::nlohmann_json Boost::headers
   Threads::Threads)
+
+dem_test(test_hardening service SOURCES test_hardening.cpp
+  LIBS Boost::headers Threads::Threads nlohmann_json::nlohmann_json)
+target_compile_definitions(test_hardening PRIVATE
+  DEMD_BIN="$<TARGET_FILE:demd>"
+  DEM_CLIENT_BIN="$<TARGET_FILE:dem-client>"
+  DEM_WORKER_BIN="$<TARGET_FILE:dem-worker>")
+add_dependencies(test_hardening demd dem-client dem-worker)

@@ -97,6 +97,30 @@ TEST(RandomHex, LengthAndAlphabet) {
     EXPECT_EQ(a.find_first_not_of("0123456789abcdef"), std::string::npos);
 }
 
+TEST(Utf8, AcceptsWellFormedAndRefusesTheRest) {
+    using dem::proto::is_valid_utf8;
+    EXPECT_TRUE(is_valid_utf8(""));
+    EXPECT_TRUE(is_valid_utf8("plain ascii"));
+    EXPECT_TRUE(is_valid_utf8("\xC3\xA9t\xC3\xA9")); // été
+    EXPECT_TRUE(is_valid_utf8("\xE2\x82\xAC"));      // U+20AC
+    EXPECT_TRUE(is_valid_utf8("\xF0\x9F\x98\x80"));  // U+1F600
+    EXPECT_TRUE(is_valid_utf8("\xF4\x8F\xBF\xBF"));  // U+10FFFF
+    EXPECT_FALSE(is_valid_utf8("\xFF"));             // never in UTF-8
+    EXPECT_FALSE(is_valid_utf8("\x80"));             // lone continuation
+    EXPECT_FALSE(is_valid_utf8("\xC3"));             // truncated
+    EXPECT_FALSE(is_valid_utf8("\xC0\xAF"));         // overlong '/'
+    EXPECT_FALSE(is_valid_utf8("\xE0\x80\xAF"));     // overlong
+    EXPECT_FALSE(is_valid_utf8("\xED\xA0\x80"));     // surrogate U+D800
+    EXPECT_FALSE(is_valid_utf8("\xF4\x90\x80\x80")); // above U+10FFFF
+    EXPECT_FALSE(is_valid_utf8("\xE2\x82"));         // truncated
+    EXPECT_FALSE(is_valid_utf8("\xE2\x28\xA1"));     // bad continuation
+}
+
+TEST(Quoted, ReplacesWhatIsNotUtf8InsteadOfThrowing) {
+    EXPECT_EQ(quoted("abc"), "\"abc\"");
+    EXPECT_EQ(quoted("a\xFF"), "\"a\xEF\xBF\xBD\"");
+}
+
 // ---- RFC 3339 ----
 
 TEST(Rfc3339, Formats) {
@@ -329,6 +353,9 @@ TEST(HttpRoutes, Errors) {
     EXPECT_EQ(route_request("GET", "/v1/jobs?color=red").error->code, ErrorCode::invalid_params);
     EXPECT_EQ(route_request("GET", "/v1/jobs/a%zz").error->code, ErrorCode::invalid_request);
     EXPECT_EQ(route_request("GET", "/v1/jobs/a%00b").error->code, ErrorCode::invalid_request);
+    EXPECT_EQ(route_request("GET", "/v1/jobs/x/files/%FF").error->code, ErrorCode::invalid_request);
+    EXPECT_EQ(route_request("GET", "/v1/jobs?state=%C0%AF").error->code,
+              ErrorCode::invalid_request);
     EXPECT_EQ(percent_decode("a%20b+c", true), std::optional<std::string>("a b c"));
     EXPECT_EQ(percent_decode("a%2", false), std::nullopt);
 }

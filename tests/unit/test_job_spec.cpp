@@ -707,6 +707,25 @@ TEST(JobSpecText, DuplicateKeysRejected) {
     EXPECT_NO_THROW(parse_json_strict(R"([{"a": 1}, {"a": 2}, {"x": {"a": 3}, "a": 4}])"));
 }
 
+TEST(JobSpecText, NumbersBeyondADoubleAreNamedErrors) {
+    // nlohmann throws out_of_range (not parse_error) for these; it must become a SpecError.
+    auto message = [](std::string_view text) {
+        return std::string(error_of([text] { parse_json_strict(text); }).what());
+    };
+    EXPECT_EQ(message(R"({"packing": {"positions": [[0, 0, 1e309]]}})"),
+              "packing.positions[0][2]: number out of the range of a double (about 1.8e308)");
+    EXPECT_EQ(message(R"({"jsonrpc": "2.0", "id": 1e309, "method": "ping"})"),
+              "id: number out of the range of a double (about 1.8e308)");
+    EXPECT_EQ(message(R"([1, [2, 3], -1e400])"),
+              "[2]: number out of the range of a double (about 1.8e308)");
+    EXPECT_EQ(message("1e309"), "spec: number out of the range of a double (about 1.8e308)");
+    EXPECT_EQ(std::string(error_of([] {
+                              parse_job_spec_text(R"({"packing": {"path": "a"},
+                                                      "model": {"kn": 1e999}})");
+                          }).what()),
+              "model.kn: number out of the range of a double (about 1.8e308)");
+}
+
 TEST(JobSpecText, NotAnObject) {
     EXPECT_EQ(std::string(error_of([] { parse_job_spec_text("[1, 2]"); }).what()),
               "spec: expected an object, got array");
