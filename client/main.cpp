@@ -477,9 +477,12 @@ private:
         }
         if (id.empty())
             throw UsageError("fetch needs a job id");
-        if (names.empty())
-            for (const json& f : rpc_.call("job.files", {{"id", id}}).at("files"))
+        if (names.empty()) {
+            // Keep the answer: a range-for over a member of a temporary reads freed memory.
+            const json listing = rpc_.call("job.files", {{"id", id}});
+            for (const json& f : listing.at("files"))
                 names.push_back(f.at("name").get<std::string>());
+        }
         fs::create_directories(dir);
         json report = json::array();
         for (const std::string& name : names) {

@@ -283,6 +283,16 @@ TEST(Service, ClientSubmitUploadsThePackingAndWaits) {
     EXPECT_EQ(r.code, 0);
     r = run_client({"files", id}, env);
     EXPECT_NE(r.out.find("result.h5"), std::string::npos);
+    // The README's command: every file of the job, each checked against its sha256.
+    r = run_client({"fetch", id, "-o", dir + "/results"}, env);
+    ASSERT_EQ(r.code, 0) << r.err;
+    for (const char* name : {"result.h5", "summary.json", "result.xdmf", "log.txt", "spec.json"})
+        EXPECT_TRUE(fs::exists(dir + "/results/" + name)) << name << "\n" << r.out;
+    EXPECT_EQ(json::parse(read_file(dir + "/results/summary.json")).at("stop_reason"),
+              json::parse(read_file(d.job_dir(id) + "/summary.json")).at("stop_reason"));
+    r = run_client({"--json", "fetch", id, "-o", dir + "/again"}, env);
+    ASSERT_EQ(r.code, 0) << r.err;
+    EXPECT_GE(json::parse(r.out).at("files").size(), 4u) << r.out;
     fs::remove_all(dir);
 }
 
