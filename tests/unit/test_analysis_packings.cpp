@@ -132,22 +132,16 @@ TEST(AnalysisPackings, Cylinder2k) {
                 1e-12);
 }
 
+// The paper's packing as shipped in examples/paper-36k/ (DEM_DATA_DIR overrides it).
 std::string find_36k() {
-    std::vector<std::string> candidates;
     if (const char* dir = std::getenv("DEM_DATA_DIR"))
-        candidates.push_back(std::string(dir) + "/cylinder-36k.txt");
-    candidates.push_back(std::string(DEM_SOURCE_DIR) + "/data/cylinder-36k.txt");
-    candidates.push_back("/work/shared/data/cylinder-36k.txt");
-    for (const std::string& c : candidates)
-        if (std::filesystem::exists(c))
-            return c;
-    return {};
+        return std::string(dir) + "/cylinder-36k.txt";
+    return std::string(DEM_SOURCE_DIR) + "/examples/paper-36k/cylinder-36k.txt";
 }
 
 TEST(AnalysisPackings, Cylinder36k) {
     const std::string path = find_36k();
-    if (path.empty())
-        GTEST_SKIP() << "cylinder-36k.txt not found (DEM_DATA_DIR, data/, /work/shared/data)";
+    ASSERT_TRUE(std::filesystem::exists(path)) << path << " is missing: the test needs it";
     const Packing p = load(path);
     ASSERT_EQ(p.x.size(), 36461u);
     const Container container = cylinder(15.2);
