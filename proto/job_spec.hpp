@@ -1,4 +1,4 @@
-// The job spec (DESIGN §3): the C++ types, their defaults, and the reader that validates a JSON
+// The job spec (docs/job-spec.md): the C++ types, defaults, and the reader that validates a JSON
 // spec into them. Field names are the contract; proto/job_spec.schema.json and docs/job-spec.md
 // document every field for users. Lengths are in input units unless said otherwise; "d" is the
 // reduced length unit (one length_unit).
@@ -42,7 +42,7 @@ struct PackingSource {
     bool operator==(const PackingSource&) const = default;
 };
 
-// Contact model (DESIGN §1), reduced units. Normal: F_n = k_n xi^{3/2} - gamma_n xi^{1/2} dxi/dt;
+// Contact model (docs/physics.md). Normal: F_n = k_n xi^{3/2} + gamma_n xi^{1/2} dxi/dt;
 // tangential trial force F_t = -k_t xi^{1/2} xi_t - gamma_t v_t, Coulomb cap mu F_n.
 struct ModelSpec {
     double kn = 1e5;         // Hertz normal stiffness k_n
@@ -156,6 +156,10 @@ struct SpecLimits {
 // fixed.indices are checked against their sphere count; path and input are only recorded.
 // An absent run.max_steps is the default capped at limits.max_steps. Throws SpecError.
 JobSpec parse_job_spec(const nlohmann::json& j, const SpecLimits& limits = {});
+
+// Only the run section of a spec, validated as parse_job_spec does (defaults when absent); what
+// the daemon reads from a stored spec to start its worker. Throws SpecError.
+RunSpec parse_run_spec(const nlohmann::json& j, const SpecLimits& limits = {});
 
 // The same from JSON text (parse_json_strict, then parse_job_spec). Throws SpecError.
 JobSpec parse_job_spec_text(std::string_view json_text, const SpecLimits& limits = {});

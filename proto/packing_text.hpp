@@ -77,7 +77,7 @@ void validate_packing(const PackingData& p, double min_separation, const Packing
 // Centres closer than this many length units are rejected (two spheres in one place).
 inline constexpr double min_separation_per_length_unit = 1e-6;
 
-// DESIGN §1: the length unit is the one the job gives, else the mean diameter of the packing,
+// docs/physics.md: the length unit is the one the job gives, else the mean diameter of the packing,
 // else 1. Throws std::invalid_argument for a non-positive given length unit.
 double resolve_length_unit(std::optional<double> given_length_unit, const PackingData& p);
 

@@ -1,4 +1,4 @@
-# demd: the job daemon (DESIGN §3). Depends on proto (spec validation) only; the DEM work runs
+# demd: the job daemon (docs/service.md). Depends on proto (spec validation) only; the DEM work runs
 # in dem-worker processes.
 find_package(Boost 1.74 REQUIRED)
 find_package(SQLite3 REQUIRED)

@@ -18,7 +18,7 @@
 
 namespace dem::server::daemon {
 
-// The only names a client can fetch (DESIGN §3), in listing order.
+// The only names a client can fetch (docs/service.md), in listing order.
 inline constexpr std::array<std::string_view, 5> job_file_names{
     "result.h5", "result.xdmf", "summary.json", "log.txt", "spec.json"};
 

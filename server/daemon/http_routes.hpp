@@ -1,4 +1,4 @@
-// The HTTP API's routes (DESIGN §3), as a pure function from method and target to what to do,
+// The HTTP API's routes (docs/service.md), as a pure function from method and target to what to do,
 // kept apart from the transport (http_server.cpp) so that it can be tested alone.
 //
 //   POST /v1/jobs                        job.submit (body: {"spec", "priority", "idempotency_key"})

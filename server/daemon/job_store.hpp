@@ -17,7 +17,7 @@
 
 namespace dem::server::daemon {
 
-// Job states (DESIGN §3).
+// Job states (docs/service.md).
 namespace state {
 inline constexpr const char* queued = "queued";
 inline constexpr const char* running = "running";

@@ -1,4 +1,4 @@
-// demd: the DEM job daemon (DESIGN §3, docs/service.md).
+// demd: the DEM job daemon (docs/service.md).
 #include "server/daemon/api.hpp"
 #include "server/daemon/config.hpp"
 #include "server/daemon/connections.hpp"

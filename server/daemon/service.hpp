@@ -76,7 +76,7 @@ struct ExitDecision {
 
 ExitDecision classify_worker_exit(const WorkerExit& w);
 
-// The job object of both APIs (DESIGN §3). live_progress overrides the stored progress.
+// The job object of both APIs (docs/service.md). live_progress overrides the stored progress.
 nlohmann::json job_to_json(const JobRecord& r, const nlohmann::json* live_progress = nullptr);
 
 class Service {

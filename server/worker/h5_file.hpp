@@ -1,4 +1,4 @@
-// Thin RAII wrapper of the HDF5 C API for writing and reading result files (DESIGN §4).
+// Thin RAII wrapper of the HDF5 C API for writing and reading result files (docs/results.md).
 //
 // The serial HDF5 library is not thread-safe: use HDF5 (through this wrapper or otherwise) from
 // one thread at a time.

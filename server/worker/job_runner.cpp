@@ -30,7 +30,7 @@ namespace {
 using engine::Vec3;
 using nlohmann::json;
 
-// The time series of DESIGN §2, one entry per sample.
+// The time series of result.h5's /series (docs/results.md), one entry per sample.
 struct Series {
     std::vector<std::int64_t> step;
     std::vector<double> time, mean_height, mean_height_normalised, kinetic_energy,

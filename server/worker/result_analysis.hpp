@@ -1,5 +1,5 @@
-// The analyses of DESIGN §2 on a finished run, from the engine's final state (dem::analysis
-// functions), and their place in result.h5 (§4) and summary.json.
+// The analyses (docs/analysis.md) on a finished run, from the engine's final state (dem::analysis
+// functions), and their place in result.h5 and summary.json (docs/results.md).
 #pragma once
 
 #include "engine/analysis/analysis.hpp"

@@ -2,10 +2,10 @@
 // mu 0.4, k_n 1e5, k_t/k_n 0.4, gamma_n 50, gamma_t 0, dt 1e-3), through the same setup and
 // runner that dem-worker uses; and the engine's determinism on it.
 //
-// Reference (../shared/data/README.md): LAMMPS's gran/hertz/history with the same law stops after
-// about 1.03e5 steps with mean height +0.08 %, contact number 4.96 and mean displacement 0.151 d.
-// The bounds below are the issue's: they hold for any correct implementation of this law (the
-// path to rest is chaotic in detail, its statistics are not).
+// Reference (examples/cylinder-2k/README.md): LAMMPS's gran/hertz/history with the same law stops
+// after about 1.03e5 steps with mean height +0.08 %, contact number 4.96 and mean displacement
+// 0.151 d. The bounds below are the issue's: they hold for any correct implementation of this law
+// (the path to rest is chaotic in detail, its statistics are not).
 #include "proto/job_spec.hpp"
 #include "server/worker/h5_file.hpp"
 #include "server/worker/job_runner.hpp"
@@ -54,7 +54,7 @@ std::vector<engine::Vec3> run_steps(const std::string& dir, std::int64_t steps, 
 TEST(Relax2k, ExampleSetupMatchesThePaperProtocol) {
     const server::PreparedJob job = server::prepare_job(example_spec(), example_dir, {}, 1);
     EXPECT_EQ(job.particles.n_owned, 2500u);
-    EXPECT_EQ(job.n_mobile, 222u); // ../shared/data/README.md: 222 mobile, 2278 fixed
+    EXPECT_EQ(job.n_mobile, 222u); // examples/cylinder-2k/README.md: 222 mobile, 2,278 fixed
     EXPECT_DOUBLE_EQ(job.config.dt, 1e-3);
 }
 

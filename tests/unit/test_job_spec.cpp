@@ -1,4 +1,4 @@
-// The job spec reader (proto/job_spec.hpp) against DESIGN §3, and its documentation
+// The job spec reader (proto/job_spec.hpp) against docs/job-spec.md, and its documentation
 // (proto/job_spec.schema.json, docs/job-spec.md) against the code.
 #include "proto/job_spec.hpp"
 
@@ -43,7 +43,7 @@ bool starts_with(const std::string& s, const std::string& prefix) {
     return s.rfind(prefix, 0) == 0;
 }
 
-// Removes // comments (the DESIGN example has no "//" inside strings).
+// Removes // comments (the annotated docs/job-spec.md example has no "//" inside strings).
 std::string strip_comments(const std::string& text) {
     std::istringstream in(text);
     std::string out, line;
@@ -66,7 +66,7 @@ std::string read_source_file(const std::string& relative) {
 }
 
 // ---------------------------------------------------------------------------------------------
-// The DESIGN §3 example, with its placeholders filled in.
+// The annotated example of docs/job-spec.md (a copy of its text).
 
 const char* const design_example = R"({
   "name": "acrylic-36k",
@@ -153,7 +153,7 @@ TEST(JobSpec, DefaultsFilledInWhenAbsent) {
     expected.packing.path = "cylinder-36k.txt";
     EXPECT_EQ(s, expected);
 
-    // The defaults are DESIGN §3's numbers.
+    // The defaults are the numbers of docs/job-spec.md.
     EXPECT_EQ(s.name, "job");
     EXPECT_FALSE(s.length_unit);
     EXPECT_FALSE(s.monodisperse);
