@@ -5,8 +5,8 @@
 // Two implementations with the same tests in the same order (the same list): a portable loop
 // without a branch per candidate (the accept test holds for about one candidate in eight, which
 // no predictor guesses), and with AVX-512 one that tests eight candidates at once and packs the
-// partners with a compress. The search was the largest part of the rebuild (a mobile sphere
-// tests ~40 candidates in its 27 cells).
+// partners with a compress. The search is the largest part of a rebuild: a mobile sphere tests
+// dozens of candidates in its 27 cells.
 #pragma once
 
 #include "engine/avx512.hpp"

@@ -25,8 +25,8 @@ struct CellGrid {
     Vec3 origin;
     double inv_cell = 1;
     int dims[3] = {1, 1, 1};
-    // In NeighbourList::grid, kept from build to build (new arrays at every build faulted in fresh
-    // pages: 150 a build at 36k, thousands at 1M).
+    // In NeighbourList::grid, kept from build to build (new arrays at every build would fault in
+    // fresh pages each time, the more the larger the packing).
     std::uint32_t* start = nullptr; // cell c holds items [start[c], start[c + 1])
     std::uint32_t* items = nullptr; // local sphere indices, sorted by cell, then index
 
@@ -107,10 +107,9 @@ CellGrid make_grid(const std::vector<Vec3>& x, std::size_t n, double cell,
     // Share t of nt: the cells of its spheres (a contiguous share of them); then, once every
     // sphere's cell is known, the spheres of its cells (a contiguous share of them), counted and
     // placed, each share's cells after those of the lower shares. Each thread thus writes only
-    // its own cells' counts and items. (With counts per thread instead, each cell's slots were
-    // split between the threads, and the items' lines with them: at 36k on 2 threads, where one
-    // thread has the mobile spheres and the other the fixed, the grid took 0.009 s in 46 builds
-    // against 0.0065 on one thread.)
+    // its own cells' counts and items. (Counts per thread would split each cell's slots, and the
+    // items' lines with them, between the threads: when one thread's share of the spheres is the
+    // mobile ones and the other's the fixed ones, both have spheres in most cells.)
     const auto cells_share = [&](std::size_t t, std::size_t nt) {
         // A loop of its own, which vectorises (a local copy of the grid: the stores could
         // otherwise alias its dimensions).
@@ -211,9 +210,8 @@ void order_by_key(NeighbourList::Sort& s, int bits) {
 }
 
 // Leaves the order in nl.sort.order: new sphere j was sphere order[j]. The arrays of the sort, and
-// those of the springs' renumbering, are kept from reorder to reorder: fresh ones faulted in about
-// 1 MB of pages at each at 36k, on one thread (the renumbering took 0.5 ms a reorder on 1 and on 2
-// threads alike, now 0.08 ms).
+// those of the springs' renumbering, are kept from reorder to reorder: fresh ones would fault in
+// their pages at each reorder, on one thread.
 void reorder_spatially(Particles& p, double cell, NeighbourList& nl) {
     const std::size_t n = p.n_owned;
     const CellGrid g = make_grid(p.position, n, cell, nl.grid);
@@ -318,10 +316,9 @@ Vec3 lookup(const std::vector<std::pair<std::uint64_t, Vec3>>& h, std::uint64_t 
 
 // The springs of the last list, found by a pair's owned spheres (a ghost stands for its owner,
 // as its global id is its owner's). The spheres keep their local order from build to build,
-// except in the build's reorder, after which renumber() follows them. (Found by global ids
-// instead, whose order is the input's, the lookups read their runs all over the table: at 36k
-// on 2 threads each of the two cores read the other's lines, and the lookup took 0.023-0.032
-// instead of 0.014 s in 46 builds.) The list is sorted by its first sphere, so each sphere's pairs
+// except in the build's reorder, after which renumber() follows them. (By global ids, whose order
+// is the input's, the lookups would read their runs all over the table, and each core the lines
+// that another core wrote.) The list is sorted by its first sphere, so each sphere's pairs
 // are one run of it; the old springs are moved aside, not copied, and the storage is kept from
 // build to build.
 class PairHistory {
@@ -477,8 +474,7 @@ void rebuild_neighbours(Particles& p, const Domain& domain, const std::vector<Wa
     // The candidates in cell order, so that a row of cells is read contiguously: position,
     // radius, and the key of the pair rule below. Each thread copies its own share of the cells
     // first: the cells low in the grid's order hold mostly the spheres low in the Morton order,
-    // which that thread then searches (at 36k on 2 threads the search took 0.035 instead of
-    // 0.041 s with chunks handed out in turn, 46 builds).
+    // which that thread then searches, so that most candidates it reads are in its own cache.
     const std::size_t n_all = p.size();
     auto& bin = nl.binned;
     size_for_overwrite(bin.x, n_all);
@@ -502,8 +498,9 @@ void rebuild_neighbours(Particles& p, const Domain& domain, const std::vector<Wa
     // order (key above: a fixed partner's is below every index, a ghost's is its owner's index, so
     // a sphere never pairs with its own image), so `first` is always mobile and owned, and the
     // second sphere of a mobile pair was read just before, by the force loop's pass over the
-    // first spheres (at 300k spheres this made the step 30 % faster than orienting by global id,
-    // whose partners lay ahead, anywhere in memory). The orientation changes only at a reorder.
+    // first spheres (by global id, the input order, the partners would lie ahead, anywhere in
+    // memory, and a large packing would miss the cache at most pairs). The orientation changes
+    // only at a reorder.
     // Appends sphere i's partners to `out`, row by row of its 27 cells (engine/candidate_scan.hpp);
     // returns how many.
     const CandidateRows rows_of{bin.x.data(),      bin.y.data(),   bin.z.data(),

@@ -30,7 +30,7 @@ Observables measure(const Particles& p, const Vec3& gravity,
         height += dot(p.position[i], up);
         if (!reference_by_id.empty()) {
             // The references are in id order, the spheres in local order: fetch a few spheres
-            // ahead (at 36k this made the pass 2.3x faster, 0.41-0.58 against 1.0-1.3 ms).
+            // ahead, so that the scattered reads of the references do not wait one by one.
             constexpr std::size_t ahead = 16;
             if (i + ahead < p.n_owned)
                 __builtin_prefetch(&reference_by_id[static_cast<std::size_t>(p.id[i + ahead])]);

@@ -5,8 +5,8 @@
 // Two implementations with the same operations in the same order (the same bits): a portable
 // loop that the compiler vectorises with gathers, and with AVX-512 one that loads each sphere's
 // three coordinates at once (a masked load) and transposes eight pairs' loads in
-// registers. The gathers were the largest cost of the force loop (half of it on a Zen 5 core:
-// 20 gathers per 8 pairs); the loads and shuffles take about half their time.
+// registers. The gathers (20 per 8 pairs) are the largest cost of the portable loop; the loads
+// and shuffles that replace them are cheaper.
 #pragma once
 
 #include "engine/avx512.hpp"
@@ -137,9 +137,8 @@ inline void pair_geometry(const PairGeometryInputs& in, std::ptrdiff_t k0, std::
     for (std::ptrdiff_t q = 0; q < vector_end; q += 8) {
         const std::ptrdiff_t k = k0 + q;
         // The pairs' indices twice from memory (L1): as eight ints for the rows' loads and as a
-        // vector for the radii's gathers. Storing the vector and reading the ints back instead
-        // was 6-7 % slower for the whole step (36k, 1 thread): the narrow reads of a wide store
-        // stall.
+        // vector for the radii's gathers, not stored as a vector and read back as ints: the
+        // narrow reads of a wide store stall.
         int ia[8], ib[8];
         for (int l = 0; l < 8; ++l) {
             ia[l] = static_cast<int>(in.first[k + l]);

@@ -3,8 +3,8 @@
 // depend on it (every parallel loop writes disjoint slots).
 //
 // A loop that stays on one thread must not enter an OpenMP region at all: a region with a false
-// if clause still costs about 1.5 us (libgomp sets up a team of one), and a 2k-sphere system
-// makes a step in ~25 us, with a dozen such loops in each of its frequent neighbour builds.
+// if clause still sets up a team of one (libgomp), a fixed cost that a small system, whose steps
+// are short and whose neighbour builds are frequent, would pay a dozen times a build.
 #pragma once
 
 #include <omp.h>
@@ -39,8 +39,8 @@ void parallel_for(std::ptrdiff_t n, bool parallel, std::ptrdiff_t chunk, Body&& 
 // body(i) for i in [0, n): when `parallel`, each thread of the team runs the chunks of its own
 // equal contiguous share first, in order, then helps with the others' shares from their next
 // untaken chunk; else in order on this thread. What a share writes stays in its thread's cache,
-// as in a static split (the two cores here share no cache; a 36k build and the step after it took
-// 8 % less time than with chunks handed out in turn), and a slower core still gets help.
+// as in a static split (which matters where the cores share no cache), and a slower core still
+// gets help.
 template <class Body>
 void parallel_for_shares(std::ptrdiff_t n, bool parallel, std::ptrdiff_t chunk, Body&& body) {
     if (!parallel)

@@ -91,8 +91,8 @@ void Particles::add_ghost(std::size_t owner, const Vec3& shift) {
 
 // v[k] = v[order[k]] for every k, through `buffer` (bytes, grown when too small and kept): the
 // arrays stay where they are, with their capacity (room for the ghosts and halo copies that follow
-// a reorder), and no fresh pages are faulted in. A new array for each of the 12 took 3 ms a
-// reorder at 36k on some days, in its pages' first touches alone.
+// a reorder), and no fresh pages are faulted in, as a new array for each of the 12 would be at
+// every reorder.
 template <class T>
 static void apply_order(std::vector<T>& v, const std::vector<std::uint32_t>& order,
                         std::vector<std::byte>& buffer) {

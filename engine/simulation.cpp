@@ -24,8 +24,8 @@ namespace {
 constexpr std::uint32_t halo_mark = std::uint32_t{1} << 31;
 
 // Room for n entries in the spheres' arrays and a few per cent more, for the halo copies: not the
-// twice as many that appends to full arrays would give, which moves large arrays into fresh pages
-// (14 ms at 36k).
+// twice as many that appends to full arrays would give, which would move large arrays into fresh
+// pages at every reorder.
 std::size_t with_room_for_copies(std::size_t n) {
     return n + n / 32;
 }
@@ -388,11 +388,9 @@ void Simulation::plan_scatter(int ranges) {
     // sphere): those it marks with plain stores, as no other range marks them in this loop.
     // Fixed spheres, which any range may touch, are noted in the range's own `listed` with this
     // plan's number, and the counting pass below gives each the lowest range that noted it, each
-    // thread over its share (with an atomic minimum in the shared marks, whose lines both cores
-    // wrote, the marking took 0.0135-0.0154 s at 36k on 2 threads in 46 plans, against
-    // 0.0100-0.0122 s). The spheres of another part (a few per cent near the split;
-    // ghosts' owners too) are listed and marked after the loop, range by range. (One atomic per
-    // mark cost as much on 2 threads as on 1: the marks of the two cores shared cache lines.)
+    // thread over its share: no atomic minimum in the shared marks, whose cache lines every core
+    // would write. The spheres of another part (a few per cent, near the split; ghosts' owners
+    // too) are listed and marked after the loop, range by range, for the same reason.
     std::vector<std::vector<std::uint32_t>> owners_elsewhere(n_ranges);
     // Per range, the pairs that may have a queued end (a fixed sphere, another part's sphere, or
     // the part's first sphere, whose run may begin in the range before); the others cannot.
@@ -492,8 +490,7 @@ void Simulation::plan_scatter(int ranges) {
     // share of the fixed ones (before a first reorder, when they lie among the mobile ones, an
     // equal share of all), so that each thread reads the marks its range wrote. The counting
     // pass gives the chunk's fixed spheres their ranges; the placing pass, after it, lists the
-    // range's queued ends. (On one thread, reading the other core's marks, the lists took twice
-    // as long on 2 threads as on 1.)
+    // range's queued ends.
     const std::size_t n_owned = p_.n_owned;
     const auto for_chunk = [&](std::size_t c, auto&& body) {
         const auto share = [&](std::size_t lo, std::size_t hi) {
@@ -508,8 +505,8 @@ void Simulation::plan_scatter(int ranges) {
         share(mobile_end_, n_owned);
     };
     // Each chunk counts and places its spheres with counters of its own, written back once: the
-    // chunks' counters share cache lines, and the stores into them, once a sphere, made the lists
-    // three times slower on 2 threads than on 1 (at 36k, 46 plans: 0.0064 against 0.0021 s).
+    // chunks' counters share cache lines, which stores into them, one a sphere, would pass back and
+    // forth between the cores (false sharing).
     std::vector<std::uint32_t> count(n_ranges * n_ranges, 0); // [chunk * n_ranges + range]
     const auto lowest_noting = [&](std::size_t i) {           // of a fixed sphere
         for (std::size_t r = 0; r < n_ranges; ++r)
@@ -727,9 +724,9 @@ void Simulation::compute_forces() {
     const int ranges = n_pairs > parallel_threshold ? std::min(omp_get_max_threads(), 4096) : 1;
     // A new plan for a new list, or for the same list to balance the ranges again, when the wall
     // time lost to the slowest range since the plan was made (its time above the ranges' mean)
-    // exceeds twice what the last plan took. With the plans of the builds alone a settled bed of
-    // 289k spheres, which rebuilds every 100-150 steps, ran its first 250 steps with ranges 9-10 %
-    // apart. The bits do not depend on the split.
+    // exceeds twice what the last plan took: a settled packing rebuilds rarely, and with the plans
+    // of the builds alone its ranges would stay apart for many steps. The bits do not depend on
+    // the split.
     const auto unbalanced = [&] { // (a plan for `ranges` ranges exists: tested before it)
         if (ranges < 2)
             return false;
@@ -852,8 +849,8 @@ void Simulation::compute_forces() {
     worst /= 2 * min_radius_;
 
     // 3. Walls, after every pair term, each sphere's in list order. A bed on a floor has a wall
-    // pair for every sphere of its bottom layer (7 % of a 289k bed's spheres): then parts of the
-    // list run in parallel, each of whole runs of one sphere's pairs (the list is sorted by
+    // pair for every sphere of its bottom layer, too many in a large bed for one thread: then parts
+    // of the list run in parallel, each of whole runs of one sphere's pairs (the list is sorted by
     // sphere), so that a sphere's walls are added by one thread, in order.
     const std::uint32_t* wall_sphere = nl_.wall_sphere.data();
     const auto n_walls = static_cast<std::ptrdiff_t>(nl_.wall_sphere.size());

@@ -53,8 +53,7 @@ struct ScatterPlan {
     std::vector<Queue> queued; // per range, the terms for lower ranges' spheres
     // Per range, in pair order, its pairs with an end whose term is queued (a lower range touches
     // that sphere): the scatter adds the terms of every other pair directly, without looking up
-    // either sphere's range (that lookup and its branch made the scatter on 2 threads 1.5-2x
-    // slower a pair than on 1). Range 0 has none.
+    // either sphere's range and branching on it at every pair. Range 0 has none.
     struct QueuedEnds {
         std::uint32_t pair;
         bool first, second; // which ends are queued
@@ -76,9 +75,9 @@ struct ScatterPlan {
     // Halo copies: when the mobile spheres come first, each range reads the other parts' spheres
     // from copies of their position, velocity and spin, ghosts with a zero shift (no periodic image
     // has one) after the periodic ones, which the owner's thread writes after its drift. Without
-    // them the drift's stores to those spheres' lines (some 2,000 scattered lines a step at 36k,
-    // each last read by the other core) had to take each line back first; the copies are packed
-    // in the order the range reads them. The pair geometry of such a range reads `halo_second`,
+    // them the drift would store into the spheres' own lines, scattered and each last read by the
+    // other core, which must hand each back first; the copies are packed, in the order the range
+    // reads them, and written in one pass. The pair geometry of such a range reads `halo_second`,
     // its pairs' second spheres with the copies in place of the owners (the scatter, the results
     // and the next build keep the owners of nl.second).
     struct HaloCopy {

@@ -4,9 +4,9 @@
 //
 // Each term fills one 64-byte cache line, written with streaming (non-temporal) stores. The lines
 // were last read by the thread that adds the terms, on another core: an ordinary store must first
-// take its line back from that core's cache, one after another as the store buffer fills (about
-// 250 ns a line when the two vCPUs here share no cache, and a 36k packing queues about 2,000 terms
-// a step), while a whole line written by streaming stores needs no read.
+// take its line back from that core's cache, one after another as the store buffer fills (a long
+// wait for each line where the cores share no cache), while a whole line written by streaming
+// stores needs no read.
 #pragma once
 
 #include "engine/vec3.hpp"

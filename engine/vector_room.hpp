@@ -11,9 +11,8 @@ namespace dem::engine {
 // contents are not copied (a resize would copy them and double the room; an assign would take
 // exactly n, and so move again at the next growth), and the new room has 1/16 to spare: a packing
 // that compacts lists a few more pairs at each build, and a plan's ranges change size with their
-// shares. The fresh pages of a move are faulted in by one thread: at 289k spheres on 2 threads the
-// springs' and the list's arrays, moved twice in 500 steps, took 0.23 of the 0.45 s of its four
-// builds.
+// shares. Each move also faults in fresh pages, on one thread: for the per-pair arrays of a large
+// packing, a large part of a build's time.
 template <class T>
 void size_for_overwrite(std::vector<T>& v, std::size_t n) {
     if (n > v.capacity()) {
