@@ -729,6 +729,18 @@ JobSpec parse_job_spec(const nlohmann::json& j, const SpecLimits& limits) {
     return spec;
 }
 
+RunSpec parse_run_spec(const nlohmann::json& j, const SpecLimits& limits) {
+    RunSpec run;
+    run.max_steps = std::min(run.max_steps, limits.max_steps);
+    if (!j.is_object()) {
+        wrong_type("spec", "an object", j);
+    }
+    if (const auto it = j.find("run"); it != j.end()) {
+        parse_run(*it, run, limits);
+    }
+    return run;
+}
+
 nlohmann::json parse_json_strict(std::string_view json_text) {
     // Track the path of the value being read, to name a duplicate key.
     struct Frame {

@@ -5,6 +5,8 @@
 #include "server/daemon/util.hpp"
 #include "server/daemon/worker_process.hpp"
 
+#include "proto/job_spec.hpp"
+
 #include <boost/asio/post.hpp>
 #include <boost/asio/read_until.hpp>
 
@@ -26,10 +28,9 @@ namespace dem::server::daemon {
 namespace fs = std::filesystem;
 using nlohmann::json;
 using Clock = std::chrono::steady_clock;
+namespace wp = proto::worker;
 
 namespace {
-
-constexpr int worker_exit_suspended = 6; // dem-worker: checkpoint written on SIGUSR1
 
 std::optional<json> read_json_file(const std::string& path) {
     std::ifstream f(path);
@@ -49,18 +50,6 @@ std::optional<std::string> string_member(const std::optional<json>& j, const cha
             return it->get<std::string>();
     }
     return std::nullopt;
-}
-
-// The progress members of the job object (DESIGN §3), from a worker progress event.
-json progress_from_event(const json& e) {
-    json p = json::object();
-    for (const char* k :
-         {"step", "time", "kinetic_energy", "mean_height_normalised", "fraction", "eta_seconds",
-          "steps_per_second", "mean_height", "max_velocity", "max_force"}) {
-        if (const auto it = e.find(k); it != e.end())
-            p[k] = *it;
-    }
-    return p;
 }
 
 // Completion handlers of the strand must not throw (an exception would end io.run()): a failure
@@ -90,7 +79,8 @@ ExitDecision classify_worker_exit(const WorkerExit& w) {
     if (w.summary)
         o.summary = w.summary->dump();
     o.stop_reason = string_member(w.summary, "stop_reason");
-    const auto event_message = string_member(w.error_event, "message");
+    const std::optional<std::string> event_message =
+        w.error_event ? std::optional<std::string>(w.error_event->message) : std::nullopt;
     auto fail = [&](const char* code, std::string message) {
         o.state = state::failed;
         o.error_code = code;
@@ -122,60 +112,62 @@ ExitDecision classify_worker_exit(const WorkerExit& w) {
         return d;
     }
     o.exit_code = w.code;
-    switch (w.code) {
-    case 0:
-        o.state = state::succeeded;
-        d.label = "succeeded";
-        break;
-    case 3:
-        fail("cap_reached",
-             string_member(w.summary, "stop_message")
-                 .value_or("the step or wall-clock cap was reached before the stop criterion"));
-        break;
-    case 4:
-        if (w.suspend_requested && !w.cancel_requested) {
-            // SIGTERM from outside while demd was stopping (e.g. a service manager signalling
-            // the whole group): not a user's cancel; run it again from its last checkpoint.
-            d.requeue = true;
-            d.label = "suspended";
-        } else {
-            cancelled();
-        }
-        break;
-    case 5: {
-        std::string m = "numerical blow-up";
-        if (w.summary && w.summary->contains("error")) {
-            const json& e = (*w.summary)["error"];
-            m = e.is_string() ? e.get<std::string>()
-                : e.is_object() && e.contains("message") && e["message"].is_string()
-                    ? e["message"].get<std::string>()
-                    : e.dump();
-        } else if (event_message) {
-            m = *event_message;
-        }
-        fail("blow_up", m);
-        break;
-    }
-    case 2:
-        fail("bad_input", event_message.value_or("the worker rejected the job's input"));
-        break;
-    case 1:
-        fail("internal",
-             event_message.value_or(w.stderr_tail.empty() ? "dem-worker failed (exit code 1)"
-                                                          : "dem-worker failed: " + w.stderr_tail));
-        break;
-    case worker_exit_suspended:
-        if (w.cancel_requested) {
-            cancelled();
-        } else {
-            d.requeue = true;
-            d.label = "suspended";
-        }
-        break;
-    default:
+    const std::optional<wp::Exit> exit = wp::exit_from_code(w.code);
+    if (!exit) {
         fail("worker_crashed", "dem-worker exited with unexpected code " + std::to_string(w.code) +
                                    (w.stderr_tail.empty() ? "" : ": " + w.stderr_tail));
-        break;
+    } else {
+        switch (*exit) {
+        case wp::Exit::ok:
+            o.state = state::succeeded;
+            d.label = "succeeded";
+            break;
+        case wp::Exit::cap_reached:
+            fail("cap_reached",
+                 string_member(w.summary, "stop_message")
+                     .value_or("the step or wall-clock cap was reached before the stop criterion"));
+            break;
+        case wp::Exit::cancelled:
+            if (w.suspend_requested && !w.cancel_requested) {
+                // SIGTERM from outside while demd was stopping (e.g. a service manager signalling
+                // the whole group): not a user's cancel; run it again from its last checkpoint.
+                d.requeue = true;
+                d.label = "suspended";
+            } else {
+                cancelled();
+            }
+            break;
+        case wp::Exit::blow_up: {
+            std::string m = "numerical blow-up";
+            if (w.summary && w.summary->contains("error")) {
+                const json& e = (*w.summary)["error"];
+                m = e.is_string() ? e.get<std::string>()
+                    : e.is_object() && e.contains("message") && e["message"].is_string()
+                        ? e["message"].get<std::string>()
+                        : e.dump();
+            } else if (event_message) {
+                m = *event_message;
+            }
+            fail("blow_up", m);
+            break;
+        }
+        case wp::Exit::bad_input:
+            fail("bad_input", event_message.value_or("the worker rejected the job's input"));
+            break;
+        case wp::Exit::internal:
+            fail("internal", event_message.value_or(w.stderr_tail.empty()
+                                                        ? "dem-worker failed (exit code 1)"
+                                                        : "dem-worker failed: " + w.stderr_tail));
+            break;
+        case wp::Exit::suspended:
+            if (w.cancel_requested) {
+                cancelled();
+            } else {
+                d.requeue = true;
+                d.label = "suspended";
+            }
+            break;
+        }
     }
     if (w.cancel_requested && o.state == state::failed && w.code != 0) {
         // Stopped on the way out after a cancel: it is what the user asked for.
@@ -235,7 +227,7 @@ struct Service::RunningJob {
     bool cancel_requested = false;
     bool suspend_requested = false;
     json progress;
-    std::optional<json> error_event;
+    std::optional<wp::ErrorEvent> error_event;
     std::optional<json> end_summary;
     Clock::time_point last_store{};
     Clock::time_point last_notify{};
@@ -273,7 +265,7 @@ void Service::start() {
     if (help.empty())
         throw std::runtime_error("'" + config_.worker_binary +
                                  " --help' printed nothing: is it dem-worker?");
-    worker_can_resume_ = help.find("--resume") != std::string::npos;
+    worker_can_resume_ = help.find(wp::flag::resume) != std::string::npos;
     if (!worker_can_resume_)
         log_warning("dem-worker has no --resume: jobs interrupted by a stop or crash of demd "
                     "restart from the beginning");
@@ -292,7 +284,7 @@ void Service::recover() {
             if (process_matches(pid, needles)) {
                 log_info("job " + r.id + ": worker " + std::to_string(pid) +
                          " of an earlier demd is still running: asking it to checkpoint");
-                ::kill(pid, SIGUSR1);
+                ::kill(pid, wp::suspend_signal);
                 const auto deadline = Clock::now() + to_ms(config_.shutdown_grace);
                 while (process_matches(pid, needles) && Clock::now() < deadline)
                     std::this_thread::sleep_for(std::chrono::milliseconds(50));
@@ -331,39 +323,46 @@ void Service::schedule() {
 void Service::start_job(const JobRecord& r) {
     const std::string dir = job_dir(r.id);
     store_->mark_running(r.id, now_ms());
-    int threads = config_.threads_per_worker;
-    try {
-        const json spec = json::parse(r.spec);
-        const int wanted = spec.at("run").at("threads").get<int>();
-        if (wanted > 0)
-            threads = std::min(threads, wanted);
-    } catch (const json::exception&) {
-    }
-    std::vector<std::string> argv = {config_.worker_binary,
-                                     "--spec",
-                                     dir + "/spec.json",
-                                     "--out",
-                                     dir,
-                                     "--threads",
-                                     std::to_string(threads),
-                                     "--max-spheres",
-                                     std::to_string(config_.max_spheres),
-                                     "--max-steps",
-                                     std::to_string(config_.max_steps)};
-    if (worker_can_resume_ && fs::exists(dir + "/checkpoint.bin"))
-        argv.emplace_back("--resume");
-    SpawnedWorker w;
-    try {
-        w = spawn_worker(argv, dir + "/worker.stderr", SIGUSR1);
-    } catch (const std::exception& e) {
-        log_error("job " + r.id + ": " + e.what());
+    auto fail_to_start = [&](const std::string& message) {
+        log_error("job " + r.id + ": " + message);
         JobOutcome o;
         o.state = state::failed;
         o.error_code = "worker_crashed";
-        o.error_message = std::string("cannot start dem-worker: ") + e.what();
+        o.error_message = message;
         store_->finish(r.id, o, now_ms());
         metrics_.worker_exit("spawn_failed");
         notify(r.id, "end");
+    };
+    // The stored spec was validated at submit; reading its run section again cannot fail
+    // unless the record was damaged, and then the job fails saying so.
+    int threads = config_.threads_per_worker;
+    try {
+        const int wanted = proto::parse_run_spec(json::parse(r.spec)).threads;
+        if (wanted > 0)
+            threads = std::min(threads, wanted);
+    } catch (const std::exception& e) {
+        fail_to_start(std::string("the stored spec cannot be read: ") + e.what());
+        return;
+    }
+    std::vector<std::string> argv = {config_.worker_binary,
+                                     std::string(wp::flag::spec),
+                                     dir + "/spec.json",
+                                     std::string(wp::flag::out),
+                                     dir,
+                                     std::string(wp::flag::threads),
+                                     std::to_string(threads),
+                                     std::string(wp::flag::max_spheres),
+                                     std::to_string(config_.max_spheres),
+                                     std::string(wp::flag::max_steps),
+                                     std::to_string(config_.max_steps)};
+    const bool resuming = worker_can_resume_ && fs::exists(fs::path(dir) / wp::checkpoint_file);
+    if (resuming)
+        argv.emplace_back(wp::flag::resume);
+    SpawnedWorker w;
+    try {
+        w = spawn_worker(argv, dir + "/worker.stderr", wp::suspend_signal);
+    } catch (const std::exception& e) {
+        fail_to_start(std::string("cannot start dem-worker: ") + e.what());
         return;
     }
     store_->set_worker_pid(r.id, w.pid);
@@ -381,8 +380,7 @@ void Service::start_job(const JobRecord& r) {
     }
     running_[r.id] = j;
     log_info("job " + r.id + ": started (pid " + std::to_string(w.pid) + ", attempt " +
-             std::to_string(r.attempts + 1) + (argv.back() == "--resume" ? ", resuming" : "") +
-             ")");
+             std::to_string(r.attempts + 1) + (resuming ? ", resuming" : "") + ")");
     notify(r.id, "state");
     read_worker(j);
 }
@@ -410,17 +408,11 @@ void Service::read_worker(const std::shared_ptr<RunningJob>& j) {
 }
 
 void Service::on_worker_line(RunningJob& j, const std::string& line) {
-    json e;
-    try {
-        e = json::parse(line);
-    } catch (const json::exception&) {
+    const std::optional<wp::Event> e = wp::parse_event(line);
+    if (!e)
         return; // not an event line
-    }
-    if (!e.is_object() || !e.contains("event") || !e["event"].is_string())
-        return;
-    const std::string kind = e["event"].get<std::string>();
-    if (kind == "progress") {
-        j.progress = progress_from_event(e);
+    if (const auto* p = std::get_if<wp::ProgressEvent>(&*e)) {
+        j.progress = wp::progress_json(*p);
         const auto now = Clock::now();
         if (now - j.last_store >= to_ms(config_.progress_store_interval)) {
             store_->set_progress(j.id, j.progress.dump());
@@ -428,11 +420,10 @@ void Service::on_worker_line(RunningJob& j, const std::string& line) {
         }
         if (const auto it = running_.find(j.id); it != running_.end())
             notify_progress(it->second);
-    } else if (kind == "error") {
-        j.error_event = e;
-    } else if (kind == "end") {
-        if (e.contains("summary"))
-            j.end_summary = e["summary"];
+    } else if (const auto* err = std::get_if<wp::ErrorEvent>(&*e)) {
+        j.error_event = *err;
+    } else if (const auto* end = std::get_if<wp::EndEvent>(&*e)) {
+        j.end_summary = end->summary;
     }
 }
 
@@ -850,8 +841,8 @@ void Service::shutdown(std::function<void()> done) {
     for (const auto& [id, j] : running_) {
         j->suspend_requested = true;
         log_info("job " + id + ": asking worker " + std::to_string(j->pid) +
-                 " to checkpoint and stop (SIGUSR1)");
-        signal_worker(*j, SIGUSR1);
+                 " to checkpoint and stop");
+        signal_worker(*j, wp::suspend_signal);
     }
     shutdown_timer_.expires_after(to_ms(config_.shutdown_grace));
     shutdown_timer_.async_wait([this](const boost::system::error_code& ec) {

@@ -10,6 +10,8 @@
 #include "server/daemon/job_store.hpp"
 #include "server/daemon/metrics.hpp"
 
+#include "proto/worker_protocol.hpp"
+
 #include <boost/asio/io_context.hpp>
 #include <boost/asio/posix/stream_descriptor.hpp>
 #include <boost/asio/signal_set.hpp>
@@ -62,9 +64,9 @@ struct WorkerExit {
     int code = 0;       // exit code, or the signal number when !exited
     bool core_dumped = false;
     bool cancel_requested = false;
-    bool suspend_requested = false;            // demd is stopping and asked for a checkpoint
-    std::optional<nlohmann::json> summary;     // summary.json (or the "end" event's)
-    std::optional<nlohmann::json> error_event; // the worker's {"event": "error"} line
+    bool suspend_requested = false;        // demd is stopping and asked for a checkpoint
+    std::optional<nlohmann::json> summary; // summary.json (or the "end" event's)
+    std::optional<proto::worker::ErrorEvent> error_event; // the worker's error line
     std::string stderr_tail;
 };
 

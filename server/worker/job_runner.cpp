@@ -217,7 +217,8 @@ JobOutcome run_job(const proto::JobSpec& spec, PreparedJob job, const std::strin
                    const RunOptions& options, const EventSink& on_event) {
     namespace fs = std::filesystem;
     fs::create_directories(out_dir);
-    const std::string checkpoint_path = (fs::path(out_dir) / "checkpoint.bin").string();
+    const std::string checkpoint_path =
+        (fs::path(out_dir) / proto::worker::checkpoint_file).string();
     const bool resuming = options.resume && fs::exists(checkpoint_path);
     std::ofstream log(fs::path(out_dir) / "log.txt", resuming ? std::ios::app : std::ios::trunc);
     auto say = [&](const std::string& line) { log << line << '\n' << std::flush; };
@@ -239,12 +240,9 @@ JobOutcome run_job(const proto::JobSpec& spec, PreparedJob job, const std::strin
         ", gamma_n " + std::to_string(job.gamma_n) + ", threads " + std::to_string(threads) +
         ", skin " + std::to_string(job.config.neighbour.skin));
     if (on_event)
-        on_event({{"event", "start"},
-                  {"spheres", n},
-                  {"mobile", job.n_mobile},
-                  {"dt", job.config.dt},
-                  {"threads", threads},
-                  {"max_steps", rc.max_steps}});
+        on_event(proto::worker::StartEvent{static_cast<std::int64_t>(n),
+                                           static_cast<std::int64_t>(job.n_mobile), job.config.dt,
+                                           threads, rc.max_steps});
 
     Series series;
     if (resuming) {
@@ -254,7 +252,7 @@ JobOutcome run_job(const proto::JobSpec& spec, PreparedJob job, const std::strin
         rc.wall_seconds_before = r.wall_seconds;
         say("resumed from checkpoint at step " + std::to_string(sim.step_count()));
         if (on_event)
-            on_event({{"event", "resumed"}, {"step", sim.step_count()}});
+            on_event(proto::worker::ResumedEvent{sim.step_count()});
     }
     auto last_checkpoint = std::chrono::steady_clock::now();
     using clock = std::chrono::steady_clock;
@@ -269,19 +267,20 @@ JobOutcome run_job(const proto::JobSpec& spec, PreparedJob job, const std::strin
         last_report = now;
         const double rate = s.wall_seconds > 0 ? static_cast<double>(s.step) / s.wall_seconds : 0;
         const double eta = estimate_eta(series, rc, rate);
-        on_event({{"event", "progress"},
-                  {"step", s.step},
-                  {"time", s.time},
-                  {"kinetic_energy", s.obs.kinetic_energy_per_sphere},
-                  {"mean_height", s.obs.mean_height},
-                  {"mean_height_normalised", s.mean_height_normalised},
-                  {"max_velocity", s.obs.max_velocity},
-                  {"max_force", s.obs.max_force},
-                  {"fraction", rc.max_steps > 0
-                                   ? static_cast<double>(s.step) / static_cast<double>(rc.max_steps)
-                                   : 1.0},
-                  {"steps_per_second", rate},
-                  {"eta_seconds", eta}});
+        proto::worker::ProgressEvent p;
+        p.step = s.step;
+        p.time = s.time;
+        p.kinetic_energy = s.obs.kinetic_energy_per_sphere;
+        p.mean_height = s.obs.mean_height;
+        p.mean_height_normalised = s.mean_height_normalised;
+        p.max_velocity = s.obs.max_velocity;
+        p.max_force = s.obs.max_force;
+        p.fraction = rc.max_steps > 0
+                         ? static_cast<double>(s.step) / static_cast<double>(rc.max_steps)
+                         : 1.0;
+        p.steps_per_second = rate;
+        p.eta_seconds = eta;
+        on_event(p);
     };
     cb.on_step = [&](const engine::Simulation& s, double wall, std::int64_t held) {
         const auto now = clock::now();
@@ -291,7 +290,7 @@ JobOutcome run_job(const proto::JobSpec& spec, PreparedJob job, const std::strin
         write_checkpoint(checkpoint_path, spec_text, s, held, wall, series);
         last_checkpoint = clock::now();
         if (on_event)
-            on_event({{"event", "checkpoint"}, {"step", s.step_count()}});
+            on_event(proto::worker::CheckpointEvent{s.step_count()});
     };
     const engine::RelaxationResult r = engine::relax(sim, rc, reference, initial_mean_height, cb);
 
@@ -300,16 +299,16 @@ JobOutcome run_job(const proto::JobSpec& spec, PreparedJob job, const std::strin
     if (r.reason == engine::StopReason::suspended) {
         write_checkpoint(checkpoint_path, spec_text, sim, r.held, r.wall_seconds, series);
         say("suspended at step " + std::to_string(sim.step_count()) + ": checkpoint written");
-        out.exit_code = exit_suspended;
+        out.exit = Exit::suspended;
         out.summary = {{"stop_reason", "suspended"}, {"steps", sim.step_count()}};
         return out;
     }
     const bool met_goal = r.reason == engine::StopReason::converged ||
                           (r.reason == engine::StopReason::max_steps && !rc.stop);
-    out.exit_code = met_goal                                    ? exit_ok
-                    : r.reason == engine::StopReason::cancelled ? exit_cancelled
-                    : r.reason == engine::StopReason::blow_up   ? exit_blow_up
-                                                                : exit_cap_reached;
+    out.exit = met_goal                                    ? Exit::ok
+               : r.reason == engine::StopReason::cancelled ? Exit::cancelled
+               : r.reason == engine::StopReason::blow_up   ? Exit::blow_up
+                                                           : Exit::cap_reached;
 
     // Final state by global id (the engine reorders spheres). The forces on fixed spheres are
     // their pairs' (gravity included) from the last step; pairs of two fixed spheres are not
@@ -339,7 +338,7 @@ JobOutcome run_job(const proto::JobSpec& spec, PreparedJob job, const std::strin
         {"stop_reason", engine::to_string(r.reason)},
         {"stop_message", r.message},
         {"converged", r.reason == engine::StopReason::converged},
-        {"exit_code", out.exit_code},
+        {"exit_code", proto::worker::code(out.exit)},
         {"spheres", n},
         {"mobile", job.n_mobile},
         {"fixed", n - job.n_mobile},

@@ -1,6 +1,8 @@
 // dem-worker --spec job.json --out DIR: runs one relaxation without the daemon (and is what the
-// daemon launches). Progress goes to stdout as JSON lines; exit codes in job_runner.hpp.
+// daemon launches). Progress goes to stdout as JSON lines; events, exit codes and the
+// checkpoint handshake are the worker protocol's (proto/worker_protocol.hpp).
 #include "proto/job_spec.hpp"
+#include "proto/worker_protocol.hpp"
 #include "server/worker/job_runner.hpp"
 #include "server/worker/job_setup.hpp"
 
@@ -29,8 +31,10 @@ extern "C" void on_suspend(int) {
     g_suspend.store(true);
 }
 
-void emit(const nlohmann::json& j) {
-    std::cout << j.dump() << '\n' << std::flush;
+namespace wp = dem::proto::worker;
+
+void emit(const wp::Event& e) {
+    std::cout << wp::to_line(e) << std::flush;
 }
 
 const char* usage =
@@ -43,11 +47,9 @@ const char* usage =
     "5 numerical blow-up, 6 suspended (checkpoint written), 1 internal or I/O error.\n";
 
 int bad_input(const std::string& message, const nlohmann::json& extra = nlohmann::json::object()) {
-    nlohmann::json j = {{"event", "error"}, {"code", "bad_input"}, {"message", message}};
-    j.update(extra);
-    emit(j);
+    emit(wp::ErrorEvent{"bad_input", message, extra});
     std::cerr << "dem-worker: " << message << '\n';
-    return dem::server::exit_bad_input;
+    return wp::code(wp::Exit::bad_input);
 }
 
 long long parse_count(const std::string& flag, const std::string& value) {
@@ -85,19 +87,19 @@ int main(int argc, char** argv) {
                     throw std::invalid_argument(a + " needs a value");
                 return argv[++k];
             };
-            if (a == "--spec")
+            if (a == wp::flag::spec)
                 spec_path = value();
-            else if (a == "--out")
+            else if (a == wp::flag::out)
                 out_dir = value();
-            else if (a == "--threads")
+            else if (a == wp::flag::threads)
                 threads = static_cast<int>(parse_count(a, value()));
-            else if (a == "--max-spheres")
+            else if (a == wp::flag::max_spheres)
                 limits.max_spheres = static_cast<std::size_t>(parse_count(a, value()));
-            else if (a == "--max-steps")
+            else if (a == wp::flag::max_steps)
                 limits.max_steps = parse_count(a, value());
-            else if (a == "--quiet")
+            else if (a == wp::flag::quiet)
                 quiet = true;
-            else if (a == "--resume")
+            else if (a == wp::flag::resume)
                 resume = true;
             else if (a == "--help" || a == "-h") {
                 std::cout << usage;
@@ -109,12 +111,12 @@ int main(int argc, char** argv) {
             throw std::invalid_argument("--spec and --out are required");
     } catch (const std::invalid_argument& e) {
         std::cerr << "dem-worker: " << e.what() << '\n' << usage;
-        return dem::server::exit_bad_input;
+        return wp::code(wp::Exit::bad_input);
     }
 
     std::signal(SIGTERM, on_signal);
     std::signal(SIGINT, on_signal);
-    std::signal(SIGUSR1, on_suspend);
+    std::signal(wp::suspend_signal, on_suspend);
 
     dem::proto::JobSpec spec;
     dem::server::PreparedJob job;
@@ -152,13 +154,13 @@ int main(int argc, char** argv) {
         options.suspend = &g_suspend;
         options.resume = resume;
         const auto outcome = dem::server::run_job(spec, std::move(job), out_dir, options, sink);
-        emit({{"event", "end"}, {"summary", outcome.summary}});
-        return outcome.exit_code;
+        emit(wp::EndEvent{outcome.summary});
+        return wp::code(outcome.exit);
     } catch (const std::invalid_argument& e) {
         return bad_input(e.what());
     } catch (const std::exception& e) {
-        emit({{"event", "error"}, {"code", "internal"}, {"message", e.what()}});
+        emit(wp::ErrorEvent{"internal", e.what(), nlohmann::json::object()});
         std::cerr << "dem-worker: " << e.what() << '\n';
-        return dem::server::exit_internal;
+        return wp::code(wp::Exit::internal);
     }
 }

@@ -391,7 +391,7 @@ TEST(WorkerExit, MapsExitCodesToStates) {
     EXPECT_EQ(d.outcome.error_message, std::optional<std::string>("NaN at step 12"));
     w.code = 2;
     w.summary.reset();
-    w.error_event = json{{"event", "error"}, {"message", "packing: line 3: bad"}};
+    w.error_event = dem::proto::worker::ErrorEvent{"bad_input", "packing: line 3: bad", {}};
     d = classify_worker_exit(w);
     EXPECT_EQ(d.outcome.error_code, std::optional<std::string>("bad_input"));
     EXPECT_EQ(d.outcome.error_message, std::optional<std::string>("packing: line 3: bad"));

@@ -1,5 +1,7 @@
 // dem-worker as a program: exit codes, what it writes (and does not write) for each way a run
 // can end, and the errors it gives for bad input.
+#include "proto/worker_protocol.hpp"
+
 #include <gtest/gtest.h>
 #include <nlohmann/json.hpp>
 
@@ -219,4 +221,57 @@ TEST_F(WorkerCli, UnknownOptionIsExit2) {
     const Result r = run(base_spec(), {"--frobnicate"});
     EXPECT_EQ(r.code, 2);
     EXPECT_NE(r.err.find("--frobnicate"), std::string::npos);
+}
+
+// The worker's stdout, read as the daemon reads it (proto/worker_protocol.hpp): every line is an
+// event, in the order start, progress..., end, and the values are the run's.
+TEST_F(WorkerCli, EventsParseOnTheDaemonSide) {
+    namespace wp = dem::proto::worker;
+    json spec = base_spec();
+    spec["run"]["max_steps"] = 2000;
+    spec["run"]["stop"] = nullptr;
+    spec["run"]["sample_every"] = 10;
+    const Result r = run(spec);
+    ASSERT_EQ(r.code, wp::code(wp::Exit::ok)) << r.err;
+    std::vector<wp::Event> events;
+    std::ifstream out(dir_ / "stdout");
+    for (std::string line; std::getline(out, line);) {
+        const auto e = wp::parse_event(line);
+        ASSERT_TRUE(e.has_value()) << "the daemon would drop this line: " << line;
+        events.push_back(*e);
+    }
+    ASSERT_GE(events.size(), 3u);
+    const auto* start = std::get_if<wp::StartEvent>(&events.front());
+    ASSERT_NE(start, nullptr);
+    EXPECT_EQ(start->spheres, 36);
+    EXPECT_EQ(start->threads, 1);
+    EXPECT_EQ(start->max_steps, 2000);
+    EXPECT_DOUBLE_EQ(start->dt, 1e-3);
+    const auto* end = std::get_if<wp::EndEvent>(&events.back());
+    ASSERT_NE(end, nullptr);
+    EXPECT_EQ(end->summary, summary());
+    std::int64_t last_step = -1;
+    for (std::size_t k = 1; k + 1 < events.size(); ++k) {
+        const auto* p = std::get_if<wp::ProgressEvent>(&events[k]);
+        if (p == nullptr)
+            continue;
+        EXPECT_GT(p->step, last_step);
+        last_step = p->step;
+        EXPECT_GT(p->mean_height, 0);
+        EXPECT_GE(p->fraction, 0);
+        EXPECT_LE(p->fraction, 1);
+    }
+    EXPECT_EQ(last_step, 2000) << "the last sample is always reported";
+
+    // A bad input: one error event naming the field, and exit 2.
+    spec["model"] = {{"kn", -1}};
+    const Result bad = run(spec);
+    EXPECT_EQ(bad.code, wp::code(wp::Exit::bad_input));
+    std::ifstream bad_out(dir_ / "stdout");
+    std::string line;
+    ASSERT_TRUE(std::getline(bad_out, line));
+    const auto e = wp::parse_event(line);
+    ASSERT_TRUE(e && std::holds_alternative<wp::ErrorEvent>(*e)) << line;
+    EXPECT_EQ(std::get<wp::ErrorEvent>(*e).code, "bad_input");
+    EXPECT_EQ(std::get<wp::ErrorEvent>(*e).details.at("field"), "model.kn");
 }
