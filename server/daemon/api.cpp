@@ -23,18 +23,20 @@ namespace {
 constexpr std::uint64_t default_chunk = 1u << 20;
 constexpr std::uint64_t max_chunk = 8u << 20;
 
+} // namespace
+
 // Named parameters of one call: unknown names are errors, like unknown spec fields.
 class Params {
 public:
-    Params(const json& p, std::initializer_list<const char*> allowed) : p_(p) {
+    Params(const json& p, const std::vector<std::string_view>& allowed) : p_(p) {
         for (const auto& [key, value] : p.items()) {
             bool ok = false;
-            for (const char* a : allowed)
+            for (const std::string_view a : allowed)
                 ok = ok || key == a;
             if (!ok) {
                 std::string names;
-                for (const char* a : allowed)
-                    names += std::string(names.empty() ? "" : ", ") + a;
+                for (const std::string_view a : allowed)
+                    names += (names.empty() ? "" : ", ") + std::string(a);
                 throw ApiError(ErrorCode::invalid_params,
                                "unknown parameter '" + key + "'" +
                                    (names.empty() ? " (this method takes none)"
@@ -93,7 +95,7 @@ public:
     std::string job_id() const {
         const std::string id = string("id", 256);
         if (!is_valid_id(id))
-            throw ApiError(ErrorCode::not_found, "no job " + json(id).dump(), {{"id", id}});
+            throw ApiError(ErrorCode::not_found, "no job " + quoted(id), {{"id", id}});
         return id;
     }
 
@@ -114,6 +116,8 @@ private:
 
     const json& p_;
 };
+
+namespace {
 
 std::size_t leading_number(std::string_view s) {
     std::size_t v = 0;
@@ -195,11 +199,37 @@ bool Api::authorized(const std::optional<std::string>& token) const {
     return token && constant_time_equal(*token, config_.token);
 }
 
+const std::vector<Api::Method>& Api::method_table() {
+    static const std::vector<Method> table = {
+        {"ping", {}, &Api::ping},
+        {"version", {}, &Api::version},
+        {"job.submit", {"spec", "priority", "idempotency_key"}, &Api::submit},
+        {"job.status", {"id"}, &Api::status},
+        {"job.list", {"state", "limit"}, &Api::list},
+        {"job.cancel", {"id"}, &Api::cancel},
+        {"job.files", {"id"}, &Api::files},
+        {"job.fetch", {"id", "file", "offset", "length"}, &Api::fetch},
+        {"job.watch", {"id"}, nullptr},
+        {"input.upload", {"text"}, &Api::upload},
+    };
+    return table;
+}
+
+const Api::Method* Api::find_method(std::string_view name) {
+    for (const Method& m : method_table())
+        if (m.name == name)
+            return &m;
+    return nullptr;
+}
+
 const std::vector<std::string>& Api::methods() {
-    static const std::vector<std::string> m = {
-        "ping",       "version",   "job.submit", "job.status", "job.list",
-        "job.cancel", "job.files", "job.fetch",  "job.watch",  "input.upload"};
-    return m;
+    static const std::vector<std::string> names = [] {
+        std::vector<std::string> n;
+        for (const Method& m : method_table())
+            n.emplace_back(m.name);
+        return n;
+    }();
+    return names;
 }
 
 void Api::on_strand(Reply reply, std::function<Outcome()> f) {
@@ -215,56 +245,53 @@ void Api::on_pool(Reply reply, std::function<void(Reply)> f) {
 
 void Api::call(const std::string& method, const json& params, Reply reply) {
     guarded(reply, [&] {
-        if (method == "ping") {
-            Params(params, {});
-            reply(Outcome::ok("pong"));
-        } else if (method == "version") {
-            Params(params, {});
-            reply(Outcome::ok({{"version", DEM_VERSION},
-                               {"api", 1},
-                               {"methods", methods()},
-                               {"job_files", job_file_names}}));
-        } else if (method == "job.submit") {
-            submit(params, reply);
-        } else if (method == "job.status") {
-            const std::string id = Params(params, {"id"}).job_id();
-            on_strand(reply, [this, id] { return Outcome::ok(service_.status(id)); });
-        } else if (method == "job.list") {
-            const Params p(params, {"state", "limit"});
-            const std::string st = p.opt_string("state", 32).value_or("");
-            if (!st.empty() && !is_state(st))
-                throw ApiError(ErrorCode::invalid_params,
-                               "state: '" + st +
-                                   "' is not one of queued, running, succeeded, failed, "
-                                   "cancelled",
-                               {{"field", "state"}});
-            const std::int64_t limit = p.integer("limit", 100, 1, 10000);
-            on_strand(reply, [this, st, limit] { return Outcome::ok(service_.list(st, limit)); });
-        } else if (method == "job.cancel") {
-            const std::string id = Params(params, {"id"}).job_id();
-            boost::asio::post(service_.strand(), [this, id, reply] {
-                guarded(reply, [&] { service_.cancel(id, reply); });
-            });
-        } else if (method == "job.files") {
-            files(params, reply);
-        } else if (method == "job.fetch") {
-            fetch(params, reply);
-        } else if (method == "input.upload") {
-            upload(params, reply);
-        } else if (method == "job.watch") {
-            throw ApiError(ErrorCode::invalid_request,
-                           "job.watch streams notifications: it cannot be used here (in a "
-                           "batch)");
-        } else {
+        const Method* m = find_method(method);
+        if (m == nullptr)
             throw ApiError(ErrorCode::method_not_found,
-                           "unknown method " + json(method).dump() + " (see version.methods)",
+                           "unknown method " + quoted(method) + " (see version.methods)",
                            {{"method", method}});
-        }
+        if (m->handle == nullptr)
+            throw ApiError(ErrorCode::invalid_request,
+                           method + " streams notifications: it cannot be used here (in a "
+                                    "batch)");
+        (this->*(m->handle))(Params(params, m->params), reply);
     });
 }
 
-void Api::submit(const json& params, Reply reply) {
-    const Params p(params, {"spec", "priority", "idempotency_key"});
+void Api::ping(const Params&, Reply reply) {
+    reply(Outcome::ok("pong"));
+}
+
+void Api::version(const Params&, Reply reply) {
+    reply(Outcome::ok({{"version", DEM_VERSION},
+                       {"api", 1},
+                       {"methods", methods()},
+                       {"job_files", job_file_names}}));
+}
+
+void Api::status(const Params& p, Reply reply) {
+    const std::string id = p.job_id();
+    on_strand(reply, [this, id] { return Outcome::ok(service_.status(id)); });
+}
+
+void Api::list(const Params& p, Reply reply) {
+    const std::string st = p.opt_string("state", 32).value_or("");
+    if (!st.empty() && !is_state(st))
+        throw ApiError(ErrorCode::invalid_params,
+                       "state: '" + st +
+                           "' is not one of queued, running, succeeded, failed, cancelled",
+                       {{"field", "state"}});
+    const std::int64_t limit = p.integer("limit", 100, 1, 10000);
+    on_strand(reply, [this, st, limit] { return Outcome::ok(service_.list(st, limit)); });
+}
+
+void Api::cancel(const Params& p, Reply reply) {
+    const std::string id = p.job_id();
+    boost::asio::post(service_.strand(),
+                      [this, id, reply] { guarded(reply, [&] { service_.cancel(id, reply); }); });
+}
+
+void Api::submit(const Params& p, Reply reply) {
     const json* spec = p.get("spec");
     if (spec == nullptr || !spec->is_object())
         throw ApiError(ErrorCode::invalid_params,
@@ -339,8 +366,7 @@ void Api::submit(const json& params, Reply reply) {
     });
 }
 
-void Api::upload(const json& params, Reply reply) {
-    const Params p(params, {"text"});
+void Api::upload(const Params& p, Reply reply) {
     const json* t = p.get("text");
     if (t == nullptr || !t->is_string())
         throw ApiError(ErrorCode::invalid_params,
@@ -373,8 +399,8 @@ void Api::upload(const json& params, Reply reply) {
     });
 }
 
-void Api::files(const json& params, Reply reply) {
-    const std::string id = Params(params, {"id"}).job_id();
+void Api::files(const Params& p, Reply reply) {
+    const std::string id = p.job_id();
     boost::asio::post(service_.strand(), [this, id, reply] {
         guarded(reply, [&] {
             const auto [dir, st] = service_.job_dir_and_state(id);
@@ -395,15 +421,14 @@ void Api::files(const json& params, Reply reply) {
     });
 }
 
-void Api::fetch(const json& params, Reply reply) {
-    const Params p(params, {"id", "file", "offset", "length"});
+void Api::fetch(const Params& p, Reply reply) {
     const std::string file = p.string("file", 256);
     if (!is_job_file(file)) {
         std::string names;
         for (const auto n : job_file_names)
             names += std::string(names.empty() ? "" : ", ") + std::string(n);
         throw ApiError(ErrorCode::bad_file,
-                       "file: " + json(file).dump() + " is not a job file (one of " + names + ")",
+                       "file: " + quoted(file) + " is not a job file (one of " + names + ")",
                        {{"field", "file"}, {"file", file}});
     }
     const std::string id = p.job_id();
@@ -446,7 +471,7 @@ void Api::fetch(const json& params, Reply reply) {
 void Api::watch(const json& params, Service::WatchFn on_event, Started started) {
     std::string id;
     try {
-        id = Params(params, {"id"}).job_id();
+        id = Params(params, find_method("job.watch")->params).job_id();
     } catch (const ApiError& e) {
         started(e, 0);
         return;
@@ -473,15 +498,14 @@ void Api::unwatch(std::uint64_t token) {
 void Api::open_job_file(const std::string& id, const std::string& name, Opened done) {
     if (!is_job_file(name)) {
         done(ApiError(ErrorCode::bad_file,
-                      json(name).dump() + " is not a job file (result.h5, result.xdmf, "
-                                          "summary.json, log.txt, spec.json)",
+                      quoted(name) + " is not a job file (result.h5, result.xdmf, "
+                                     "summary.json, log.txt, spec.json)",
                       {{"file", name}}),
              std::nullopt);
         return;
     }
     if (!is_valid_id(id)) {
-        done(ApiError(ErrorCode::not_found, "no job " + json(id).dump(), {{"id", id}}),
-             std::nullopt);
+        done(ApiError(ErrorCode::not_found, "no job " + quoted(id), {{"id", id}}), std::nullopt);
         return;
     }
     boost::asio::post(service_.strand(), [this, id, name, done] {

@@ -13,11 +13,13 @@
 #include <functional>
 #include <optional>
 #include <string>
+#include <string_view>
 #include <vector>
 
 namespace dem::server::daemon {
 
 class Metrics;
+class Params; // a call's named parameters, checked against its method's list (api.cpp)
 
 class Api {
 public:
@@ -27,10 +29,20 @@ public:
     // Constant-time comparison with the configured token (true when none is configured).
     bool authorized(const std::optional<std::string>& token) const;
 
-    // ping, version, job.submit, job.status, job.list, job.cancel, job.files, job.fetch,
-    // input.upload. Unknown methods answer method_not_found.
+    // One JSON-RPC method (docs/service.md): its name, the parameters it takes (any other is
+    // invalid_params) and its handler. job.watch has none: it streams notifications, so the
+    // JSON-RPC session serves it through watch().
+    struct Method {
+        std::string_view name;
+        std::vector<std::string_view> params;
+        void (Api::*handle)(const Params&, Reply);
+    };
+    static const std::vector<Method>& method_table();
+    static const Method* find_method(std::string_view name); // nullptr: no such method
+    static const std::vector<std::string>& methods();        // the table's names
+
+    // Calls the method named; an unknown one answers method_not_found.
     void call(const std::string& method, const nlohmann::json& params, Reply reply);
-    static const std::vector<std::string>& methods(); // job.watch included
 
     // job.watch / SSE: on_event(kind, job) runs on the service strand ("state", "progress",
     // "end"); started(error, token) once subscribed (token 0: the job had already ended).
@@ -46,10 +58,15 @@ public:
     void health(Reply reply);
 
 private:
-    void submit(const nlohmann::json& params, Reply reply);
-    void upload(const nlohmann::json& params, Reply reply);
-    void files(const nlohmann::json& params, Reply reply);
-    void fetch(const nlohmann::json& params, Reply reply);
+    void ping(const Params& p, Reply reply);
+    void version(const Params& p, Reply reply);
+    void submit(const Params& p, Reply reply);
+    void status(const Params& p, Reply reply);
+    void list(const Params& p, Reply reply);
+    void cancel(const Params& p, Reply reply);
+    void files(const Params& p, Reply reply);
+    void fetch(const Params& p, Reply reply);
+    void upload(const Params& p, Reply reply);
 
     // Runs f on the service strand; ApiError and other exceptions become the reply.
     void on_strand(Reply reply, std::function<Outcome()> f);

@@ -613,72 +613,20 @@ private:
 
 HttpServer::HttpServer(asio::io_context& io, Api& api, const Config& config, Metrics& metrics,
                        ConnectionLimiter& limiter)
-    : io_(io), api_(api), config_(config), metrics_(metrics), limiter_(limiter),
-      strand_(asio::make_strand(io)), acceptor_(strand_), backoff_(strand_) {}
-
-void HttpServer::listen(const Endpoint& at) {
-    const tcp::endpoint ep(asio::ip::make_address(at.host), at.port);
-    acceptor_.open(ep.protocol());
-    acceptor_.set_option(tcp::acceptor::reuse_address(true));
-    acceptor_.bind(ep);
-    acceptor_.listen(asio::socket_base::max_listen_connections);
-    port_ = acceptor_.local_endpoint().port();
-    asio::post(strand_, [this] { accept(); });
-}
-
-void HttpServer::stop_accepting() {
-    asio::post(strand_, [this] {
-        stopped_ = true;
-        boost::system::error_code ignored;
-        acceptor_.close(ignored);
-        backoff_.cancel();
-    });
-}
-
-void HttpServer::accept() {
-    if (stopped_)
-        return;
-    acceptor_.async_accept(
-        asio::make_strand(io_), [this](const boost::system::error_code& ec, tcp::socket socket) {
-            if (ec == asio::error::operation_aborted || stopped_)
-                return;
-            if (ec) {
-                log_warning("http accept: " + ec.message());
-                backoff_.expires_after(std::chrono::milliseconds(100));
-                backoff_.async_wait([this](const boost::system::error_code& e) {
-                    if (!e)
-                        accept();
-                });
-                return;
-            }
-            boost::system::error_code ignored;
-            socket.set_option(tcp::no_delay(true), ignored);
-            if (!limiter_.try_acquire()) {
-                metrics_.connection_rejected("http");
-                const ApiError e(ErrorCode::limit_exceeded,
-                                 "too many connections (limit max_connections = " +
-                                     std::to_string(limiter_.max()) + ")",
-                                 {{"limit", "max_connections"}, {"value", limiter_.max()}}, 503);
-                const std::string body = to_line(http_error_body(e));
-                auto text = std::make_shared<std::string>(
-                    "HTTP/1.1 503 Service Unavailable\r\nServer: " + std::string(server_name) +
-                    "\r\nContent-Type: application/json\r\nRetry-After: 1\r\nConnection: "
-                    "close\r\nContent-Length: " +
-                    std::to_string(body.size()) + "\r\n\r\n" + body);
-                auto s = std::make_shared<tcp::socket>(std::move(socket));
-                asio::async_write(*s, asio::buffer(*text),
-                                  [s, text](const boost::system::error_code&, std::size_t) {
-                                      boost::system::error_code e2;
-                                      s->shutdown(tcp::socket::shutdown_both, e2);
-                                      s->close(e2);
-                                  });
-            } else {
-                std::make_shared<HttpSession>(std::move(socket), api_, config_, metrics_,
-                                              ConnectionSlot(&limiter_), sessions_)
-                    ->start();
-            }
-            accept();
-        });
-}
+    : listener_(io, metrics, limiter,
+                Transport{"http",
+                          [](const ApiError& e) {
+                              const std::string body = to_line(http_error_body(e));
+                              return "HTTP/1.1 503 Service Unavailable\r\nServer: " +
+                                     std::string(server_name) +
+                                     "\r\nContent-Type: application/json\r\nRetry-After: "
+                                     "1\r\nConnection: close\r\nContent-Length: " +
+                                     std::to_string(body.size()) + "\r\n\r\n" + body;
+                          },
+                          [this, &api, &config, &metrics](tcp::socket socket, ConnectionSlot slot) {
+                              std::make_shared<HttpSession>(std::move(socket), api, config, metrics,
+                                                            std::move(slot), sessions_)
+                                  ->start();
+                          }}) {}
 
 } // namespace dem::server::daemon

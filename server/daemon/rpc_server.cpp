@@ -405,69 +405,13 @@ private:
 
 RpcServer::RpcServer(asio::io_context& io, Api& api, const Config& config, Metrics& metrics,
                      ConnectionLimiter& limiter)
-    : io_(io), api_(api), config_(config), metrics_(metrics), limiter_(limiter),
-      strand_(asio::make_strand(io)), acceptor_(strand_), backoff_(strand_) {}
-
-void RpcServer::listen(const Endpoint& at) {
-    const tcp::endpoint ep(asio::ip::make_address(at.host), at.port);
-    acceptor_.open(ep.protocol());
-    acceptor_.set_option(tcp::acceptor::reuse_address(true));
-    acceptor_.bind(ep);
-    acceptor_.listen(asio::socket_base::max_listen_connections);
-    port_ = acceptor_.local_endpoint().port();
-    asio::post(strand_, [this] { accept(); });
-}
-
-void RpcServer::stop_accepting() {
-    asio::post(strand_, [this] {
-        stopped_ = true;
-        boost::system::error_code ignored;
-        acceptor_.close(ignored);
-        backoff_.cancel();
-    });
-}
-
-void RpcServer::accept() {
-    if (stopped_)
-        return;
-    acceptor_.async_accept(
-        asio::make_strand(io_), [this](const boost::system::error_code& ec, tcp::socket socket) {
-            if (ec == asio::error::operation_aborted || stopped_)
-                return;
-            if (ec) {
-                // EMFILE/ENFILE and the like: back off instead of spinning or dying.
-                log_warning("jsonrpc accept: " + ec.message());
-                backoff_.expires_after(std::chrono::milliseconds(100));
-                backoff_.async_wait([this](const boost::system::error_code& e) {
-                    if (!e)
-                        accept();
-                });
-                return;
-            }
-            boost::system::error_code ignored;
-            socket.set_option(tcp::no_delay(true), ignored);
-            if (!limiter_.try_acquire()) {
-                metrics_.connection_rejected("jsonrpc");
-                auto s = std::make_shared<tcp::socket>(std::move(socket));
-                auto line = std::make_shared<std::string>(to_line(rpc_error(
-                    nullptr,
-                    ApiError(ErrorCode::limit_exceeded,
-                             "too many connections (limit max_connections = " +
-                                 std::to_string(limiter_.max()) + ")",
-                             {{"limit", "max_connections"}, {"value", limiter_.max()}}, 503))));
-                asio::async_write(*s, asio::buffer(*line),
-                                  [s, line](const boost::system::error_code&, std::size_t) {
-                                      boost::system::error_code e;
-                                      s->shutdown(tcp::socket::shutdown_both, e);
-                                      s->close(e);
-                                  });
-            } else {
-                std::make_shared<RpcSession>(std::move(socket), api_, config_, metrics_,
-                                             ConnectionSlot(&limiter_), sessions_)
-                    ->start();
-            }
-            accept();
-        });
-}
+    : listener_(io, metrics, limiter,
+                Transport{"jsonrpc",
+                          [](const ApiError& e) { return to_line(rpc_error(nullptr, e)); },
+                          [this, &api, &config, &metrics](tcp::socket socket, ConnectionSlot slot) {
+                              std::make_shared<RpcSession>(std::move(socket), api, config, metrics,
+                                                           std::move(slot), sessions_)
+                                  ->start();
+                          }}) {}
 
 } // namespace dem::server::daemon

@@ -8,6 +8,7 @@
 #include "server/daemon/api.hpp"
 #include "server/daemon/config.hpp"
 #include "server/daemon/connections.hpp"
+#include "server/daemon/listener.hpp"
 #include "server/daemon/metrics.hpp"
 
 #include <boost/asio/ip/tcp.hpp>
@@ -22,25 +23,14 @@ public:
     RpcServer(asio::io_context& io, Api& api, const Config& config, Metrics& metrics,
               ConnectionLimiter& limiter);
     // Binds and starts accepting; throws boost::system::system_error.
-    void listen(const Endpoint& at);
-    std::uint16_t port() const { return port_; }
-    void stop_accepting();
+    void listen(const Endpoint& at) { listener_.listen(at); }
+    std::uint16_t port() const { return listener_.port(); }
+    void stop_accepting() { listener_.stop_accepting(); }
     void close_all() { sessions_.close_all(); }
 
 private:
-    void accept();
-
-    asio::io_context& io_;
-    Api& api_;
-    const Config& config_;
-    Metrics& metrics_;
-    ConnectionLimiter& limiter_;
-    asio::strand<asio::io_context::executor_type> strand_;
-    asio::ip::tcp::acceptor acceptor_;
-    asio::steady_timer backoff_;
-    SessionTable sessions_;
-    std::uint16_t port_ = 0;
-    bool stopped_ = false;
+    SessionTable sessions_; // before listener_: its sessions are added here
+    Listener listener_;
 };
 
 } // namespace dem::server::daemon
