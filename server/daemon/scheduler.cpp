@@ -1,0 +1,95 @@
+// The queue: starts queued jobs, highest priority first, while workers are free.
+#include "server/daemon/service.hpp"
+
+#include "server/daemon/service_internal.hpp"
+#include "server/daemon/util.hpp"
+#include "server/daemon/worker_process.hpp"
+
+#include "proto/job_spec.hpp"
+
+#include <filesystem>
+#include <string>
+#include <vector>
+
+namespace dem::server::daemon {
+
+namespace fs = std::filesystem;
+using nlohmann::json;
+using Clock = std::chrono::steady_clock;
+namespace wp = proto::worker;
+
+void Service::schedule() {
+    while (!shutting_down_ && running_.size() < static_cast<std::size_t>(config_.workers)) {
+        const auto next = store_->next_queued();
+        if (!next)
+            return;
+        start_job(*next);
+    }
+}
+
+void Service::start_job(const JobRecord& r) {
+    const std::string dir = job_dir(r.id);
+    store_->mark_running(r.id, now_ms());
+    auto fail_to_start = [&](const std::string& message) {
+        log_error("job " + r.id + ": " + message);
+        JobOutcome o;
+        o.state = state::failed;
+        o.error_code = "worker_crashed";
+        o.error_message = message;
+        store_->finish(r.id, o, now_ms());
+        metrics_.worker_exit("spawn_failed");
+        notify(r.id, "end");
+    };
+    // The stored spec was validated at submit; reading its run section again cannot fail
+    // unless the record was damaged, and then the job fails saying so.
+    int threads = config_.threads_per_worker;
+    try {
+        const int wanted = proto::parse_run_spec(json::parse(r.spec)).threads;
+        if (wanted > 0)
+            threads = std::min(threads, wanted);
+    } catch (const std::exception& e) {
+        fail_to_start(std::string("the stored spec cannot be read: ") + e.what());
+        return;
+    }
+    std::vector<std::string> argv = {config_.worker_binary,
+                                     std::string(wp::flag::spec),
+                                     dir + "/spec.json",
+                                     std::string(wp::flag::out),
+                                     dir,
+                                     std::string(wp::flag::threads),
+                                     std::to_string(threads),
+                                     std::string(wp::flag::max_spheres),
+                                     std::to_string(config_.max_spheres),
+                                     std::string(wp::flag::max_steps),
+                                     std::to_string(config_.max_steps)};
+    const bool resuming = worker_can_resume_ && fs::exists(fs::path(dir) / wp::checkpoint_file);
+    if (resuming)
+        argv.emplace_back(wp::flag::resume);
+    SpawnedWorker w;
+    try {
+        w = spawn_worker(argv, dir + "/worker.stderr", wp::suspend_signal);
+    } catch (const std::exception& e) {
+        fail_to_start(std::string("cannot start dem-worker: ") + e.what());
+        return;
+    }
+    store_->set_worker_pid(r.id, w.pid);
+    auto j = std::make_shared<RunningJob>(strand_, w.stdout_fd);
+    j->id = r.id;
+    j->dir = dir;
+    j->pid = w.pid;
+    j->cancel_requested = r.cancel_requested;
+    j->last_store = Clock::now();
+    if (r.progress) {
+        try {
+            j->progress = json::parse(*r.progress);
+        } catch (const json::exception&) {
+        }
+    }
+    running_[r.id] = j;
+    log_info("job " + r.id + ": started (pid " + std::to_string(w.pid) + ", attempt " +
+             std::to_string(r.attempts + 1) + (resuming ? ", resuming" : "") + ")");
+    notify(r.id, "state");
+    read_worker(j);
+}
+
+} // namespace dem::server::daemon

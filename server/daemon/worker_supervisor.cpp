@@ -1,0 +1,216 @@
+// The running workers: their event lines, their exits (SIGCHLD and a sweep), and what each
+// exit does to its job.
+#include "server/daemon/service.hpp"
+
+#include "server/daemon/service_internal.hpp"
+#include "server/daemon/util.hpp"
+#include "server/daemon/worker_process.hpp"
+
+#include <boost/asio/post.hpp>
+#include <boost/asio/read_until.hpp>
+
+#include <sys/wait.h>
+
+#include <csignal>
+#include <filesystem>
+#include <fstream>
+
+namespace dem::server::daemon {
+
+namespace fs = std::filesystem;
+using nlohmann::json;
+using Clock = std::chrono::steady_clock;
+namespace wp = proto::worker;
+
+namespace {
+
+std::optional<json> read_json_file(const std::string& path) {
+    std::ifstream f(path);
+    if (!f)
+        return std::nullopt;
+    try {
+        return json::parse(f);
+    } catch (const json::exception&) {
+        return std::nullopt;
+    }
+}
+
+} // namespace
+
+// Only a child not yet reaped is signalled: once waitpid has returned, its pid may be reused.
+void Service::signal_worker(const RunningJob& j, int sig) {
+    if (!j.exited)
+        ::kill(j.pid, sig);
+}
+
+void Service::read_worker(const std::shared_ptr<RunningJob>& j) {
+    asio::async_read_until(
+        j->pipe, j->buf, '\n', [this, j](const boost::system::error_code& ec, std::size_t n) {
+            if (!ec) {
+                const auto data = j->buf.data();
+                std::string line(asio::buffers_begin(data),
+                                 asio::buffers_begin(data) + static_cast<std::ptrdiff_t>(n));
+                j->buf.consume(n);
+                guarded("worker output", [&] { on_worker_line(*j, line); });
+                read_worker(j);
+                return;
+            }
+            if (ec == asio::error::not_found) { // a line longer than the buffer: drop it
+                j->buf.consume(j->buf.size());
+                read_worker(j);
+                return;
+            }
+            j->eof = true;
+            guarded("worker end", [&] { maybe_finalize(j); });
+        });
+}
+
+void Service::on_worker_line(RunningJob& j, const std::string& line) {
+    const std::optional<wp::Event> e = wp::parse_event(line);
+    if (!e)
+        return; // not an event line
+    if (const auto* p = std::get_if<wp::ProgressEvent>(&*e)) {
+        j.progress = wp::progress_json(*p);
+        const auto now = Clock::now();
+        if (now - j.last_store >= to_ms(config_.progress_store_interval)) {
+            store_->set_progress(j.id, j.progress.dump());
+            j.last_store = now;
+        }
+        if (const auto it = running_.find(j.id); it != running_.end())
+            notify_progress(it->second);
+    } else if (const auto* err = std::get_if<wp::ErrorEvent>(&*e)) {
+        j.error_event = *err;
+    } else if (const auto* end = std::get_if<wp::EndEvent>(&*e)) {
+        j.end_summary = end->summary;
+    }
+}
+
+void Service::wait_sigchld() {
+    sigchld_.async_wait([this](const boost::system::error_code& ec, int) {
+        if (ec || stopped_)
+            return;
+        guarded("reap", [&] { reap(); });
+        if (!stopped_)
+            wait_sigchld();
+    });
+}
+
+void Service::sweep() {
+    // A safety net beside SIGCHLD (signals coalesce).
+    sweep_timer_.expires_after(std::chrono::seconds(1));
+    sweep_timer_.async_wait([this](const boost::system::error_code& ec) {
+        if (ec || stopped_)
+            return;
+        guarded("reap", [&] { reap(); });
+        if (!stopped_)
+            sweep();
+    });
+}
+
+void Service::reap() {
+    std::vector<std::shared_ptr<RunningJob>> jobs;
+    for (const auto& [id, j] : running_)
+        if (!j->exited)
+            jobs.push_back(j);
+    for (const auto& j : jobs) {
+        int status = 0;
+        const pid_t r = ::waitpid(j->pid, &status, WNOHANG);
+        if (r == j->pid) {
+            j->exited = true;
+            j->wait_status = status;
+            maybe_finalize(j);
+        } else if (r < 0 && errno == ECHILD) {
+            j->exited = true;
+            j->wait_status = W_EXITCODE(255, 0);
+            maybe_finalize(j);
+        }
+    }
+}
+
+void Service::maybe_finalize(const std::shared_ptr<RunningJob>& j) {
+    if (!j->exited || j->finalized)
+        return;
+    if (!j->eof) {
+        // Exited, but the pipe is still open (a grandchild holding it?): wait a little.
+        j->eof_timer.expires_after(std::chrono::seconds(2));
+        j->eof_timer.async_wait([this, j](const boost::system::error_code& ec) {
+            if (ec || j->finalized)
+                return;
+            j->eof = true;
+            boost::system::error_code ignored;
+            j->pipe.close(ignored);
+            guarded("worker end", [&] { maybe_finalize(j); });
+        });
+        return;
+    }
+    j->finalized = true;
+    finalize(j);
+}
+
+void Service::finalize(const std::shared_ptr<RunningJob>& j) {
+    boost::system::error_code ignored;
+    j->pipe.close(ignored);
+    j->kill_timer.cancel();
+    j->notify_timer.cancel();
+    j->eof_timer.cancel();
+
+    WorkerExit w;
+    w.exited = WIFEXITED(j->wait_status);
+    w.code = w.exited ? WEXITSTATUS(j->wait_status) : WTERMSIG(j->wait_status);
+    w.core_dumped = !w.exited && WCOREDUMP(j->wait_status);
+    w.cancel_requested = j->cancel_requested;
+    w.suspend_requested = j->suspend_requested;
+    w.error_event = j->error_event;
+    w.summary = read_json_file(j->dir + "/summary.json");
+    if (!w.summary)
+        w.summary = j->end_summary;
+    w.stderr_tail = file_tail(j->dir + "/worker.stderr", 600);
+    const ExitDecision d = classify_worker_exit(w);
+
+    if (!d.requeue && w.summary && w.summary->is_object()) {
+        // The last progress event can be a few hundred steps old (the worker reports at most
+        // every 250 ms): end on the summary's numbers.
+        const json& s = *w.summary;
+        if (!j->progress.is_object())
+            j->progress = json::object();
+        const std::pair<const char*, const char*> from_summary[] = {
+            {"step", "steps"},
+            {"time", "time"},
+            {"kinetic_energy", "kinetic_energy_per_sphere"},
+            {"mean_height_normalised", "final_mean_height_normalised"},
+            {"mean_height", "final_mean_height"}};
+        for (const auto& [to, from] : from_summary)
+            if (s.contains(from) && s[from].is_number())
+                j->progress[to] = s[from];
+        if (d.outcome.state == state::succeeded)
+            j->progress["fraction"] = 1.0;
+        j->progress["eta_seconds"] = 0.0;
+    }
+    if (!j->progress.is_null())
+        store_->set_progress(j->id, j->progress.dump());
+    if (d.requeue) {
+        store_->requeue(j->id);
+        log_info("job " + j->id + ": suspended, back in the queue");
+    } else {
+        store_->finish(j->id, d.outcome, now_ms());
+        log_info("job " + j->id + ": " + d.outcome.state +
+                 (d.outcome.error_message
+                      ? " (" + *d.outcome.error_code + ": " + *d.outcome.error_message + ")"
+                      : ""));
+    }
+    metrics_.worker_exit(d.label);
+    running_.erase(j->id);
+    notify(j->id, d.requeue ? "state" : "end");
+    if (!j->cancel_waiters.empty()) {
+        const auto r = store_->get(j->id);
+        for (auto& done : j->cancel_waiters)
+            done(Outcome::ok(r ? job_to_json(*r) : json(nullptr)));
+        j->cancel_waiters.clear();
+    }
+    if (shutting_down_)
+        check_shutdown_done();
+    else
+        asio::post(strand_, [this] { guarded("schedule", [&] { schedule(); }); });
+}
+
+} // namespace dem::server::daemon
