@@ -1,5 +1,6 @@
 // Byte codecs shared by demd and dem-client: base64 (job.fetch chunks), SHA-256 (file checksums)
-// and hex, random ids from the kernel, and a UTF-8 check. Pure functions over bytes; no files, no network.
+// and hex, random ids from the kernel, and a UTF-8 check. Pure functions over bytes; no files,
+// no network.
 #pragma once
 
 #include <array>
