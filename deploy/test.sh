@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
-# The project's test command: set-up, release build, every ctest label, then the unit tests
-# again in an address + undefined-behaviour sanitizer build. Fails on any failure.
+# The project's test command: set-up, release build, every ctest label, clang-tidy on the
+# changed files, then the unit tests again in an address + undefined-behaviour sanitizer build.
+# Fails on any failure.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 bash deploy/setup.sh
@@ -8,6 +9,8 @@ bash deploy/build.sh
 jobs=$(nproc 2>/dev/null || echo 2)
 echo "== tests (release): unit, physics, service"
 ctest --test-dir build --output-on-failure -j"$jobs"
+echo "== clang-tidy (.clang-tidy) on the C++ files changed in the last commits"
+bash deploy/tidy.sh
 echo "== unit tests under -fsanitize=address,undefined"
 cmake -S . -B build-asan -DCMAKE_BUILD_TYPE=Debug -DDEM_SANITIZE=ON -DDEM_BUILD_BENCH=OFF >/dev/null
 cmake --build build-asan -j"$jobs"

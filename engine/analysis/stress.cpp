@@ -19,7 +19,8 @@ void check_sizes(const ContactList& contacts, const std::vector<Vec3>& force, co
 void add_outer(Tensor3& t, const Vec3& f, const Vec3& arm, double scale) {
     for (int a = 0; a < 3; ++a)
         for (int b = 0; b < 3; ++b)
-            t[static_cast<std::size_t>(3 * a + b)] += scale * f[a] * arm[b];
+            t[3 * static_cast<std::size_t>(a) + static_cast<std::size_t>(b)] +=
+                scale * f[a] * arm[b];
 }
 
 Tensor3 symmetric(const Tensor3& t) {
