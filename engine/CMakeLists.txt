@@ -4,6 +4,7 @@ add_library(dem_engine
   simulation.cpp
   observables.cpp
   relaxation.cpp
+  protocol/tilt.cpp
   restitution.cpp
   timestep.cpp
   setup.cpp)

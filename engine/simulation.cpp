@@ -895,9 +895,28 @@ void Simulation::compute_forces() {
 }
 
 ContactForceList Simulation::evaluate_contact_forces() const {
-    // The step's law on the current state with the spring increment dt v_t left out (dt = 0) and
-    // the springs only read: the force each spring and overlap give at these positions and
-    // velocities.
+    return contact_forces(0.0);
+}
+
+ContactForceList Simulation::trial_contact_forces() const {
+    return contact_forces(cfg_.dt);
+}
+
+void Simulation::set_gravity(const Vec3& gravity) {
+    if (gravity.x == cfg_.gravity.x && gravity.y == cfg_.gravity.y && gravity.z == cfg_.gravity.z)
+        return;
+    cfg_.gravity = gravity;
+    constexpr std::uint16_t none = std::numeric_limits<std::uint16_t>::max();
+    for (std::size_t i = 0; i < p_.n_owned; ++i)
+        if (p_.fixed[i] && (i >= plan_.first_range.size() || plan_.first_range[i] == none)) {
+            p_.force[i] = p_.mass[i] * gravity;
+            p_.torque[i] = Vec3{};
+        }
+}
+
+ContactForceList Simulation::contact_forces(double spring_dt) const {
+    // The step's law on the current state with the springs only read, advanced by spring_dt v_t
+    // in a copy (0: the force each spring and overlap give at these positions and velocities).
     const ContactParams cp = cfg_.contact;
     const bool hertzian = cp.tangential_damping == TangentialDamping::hertzian;
     std::vector<double> own_m_eff; // when the step's are not at hand (released, or not made)
@@ -918,9 +937,9 @@ ContactForceList Simulation::evaluate_contact_forces() const {
     for (std::ptrdiff_t k0 = 0; k0 < n_pairs; k0 += pair_block_size) {
         const std::ptrdiff_t k1 = std::min(n_pairs, k0 + pair_block_size);
         if (hertzian)
-            pair_block<true, false>(cp, 0.0, L, k0, k1, res);
+            pair_block<true, false>(cp, spring_dt, L, k0, k1, res);
         else
-            pair_block<false, false>(cp, 0.0, L, k0, k1, res);
+            pair_block<false, false>(cp, spring_dt, L, k0, k1, res);
         for (std::ptrdiff_t q = 0; q < k1 - k0; ++q)
             if (res.touch[q] != 0)
                 out.pairs.push_back(
@@ -928,7 +947,7 @@ ContactForceList Simulation::evaluate_contact_forces() const {
     }
     for (std::size_t k = 0; k < nl_.wall_sphere.size(); ++k) {
         Vec3 spring = nl_.wall_shear[k]; // a copy: read, not advanced
-        const WallContact c = wall_contact(cfg_, p_, nl_, k, 0.0, spring);
+        const WallContact c = wall_contact(cfg_, p_, nl_, k, spring_dt, spring);
         if (c.xi > 0)
             out.walls.push_back({nl_.wall_sphere[k], nl_.wall_index[k], c.force.force});
     }

@@ -134,6 +134,15 @@ public:
     // differs from the step's own forces only by the velocities (v at the full step here, at the
     // half step in the step's force computation).
     ContactForceList evaluate_contact_forces() const;
+    // The forces the next step's law gives at the current state with the springs' increment
+    // dt v_t included and the Coulomb cap applied, nothing stored: a contact whose tangential
+    // force is at mu F_n here slides in that step.
+    ContactForceList trial_contact_forces() const;
+
+    // A load that changes with time (a tilt turns gravity): the forces of the next force
+    // computation use it. Fixed spheres that no pair touches, whose force is kept as their
+    // weight between scatter plans, get the new weight at once.
+    void set_gravity(const Vec3& gravity);
 
     const Particles& particles() const noexcept { return p_; }
     Particles& particles() noexcept { return p_; }
@@ -190,6 +199,7 @@ private:
     // its pairs whose second sphere is another part's); none else.
     void plan_halo(bool halo, const std::vector<std::vector<std::uint32_t>>& other_part_pairs);
     void read_ahead(std::span<const ScatterPlan::RemoteSphere> spheres) const;
+    ContactForceList contact_forces(double spring_dt) const;
     // `kicks` half kicks, then the drift; true when the neighbour list must be rebuilt.
     template <int kicks>
     bool kick_and_drift(double half_dt);
