@@ -3,7 +3,10 @@
 dataset but the wall-clock times, series/wall_seconds, which differ by nature). Exit 0 when every dataset is
 identical, 1 otherwise. The check behind "same bits" in commit messages:
 
-    /usr/bin/python3 bench/same_bits.py out/a/result.h5 out/b/result.h5
+    /usr/bin/python3 bench/same_bits.py out/a/result.h5 out/b/result.h5 [--common]
+
+--common: compare the datasets both files have, and list the others without failing (a newer
+build that adds datasets).
 """
 import sys
 
@@ -20,11 +23,18 @@ def datasets(f):
 
 
 def main():
-    if len(sys.argv) != 3:
+    args = [a for a in sys.argv[1:] if a != "--common"]
+    common = "--common" in sys.argv[1:]
+    if len(args) != 2:
         sys.exit(__doc__)
-    with h5py.File(sys.argv[1], "r") as a, h5py.File(sys.argv[2], "r") as b:
+    with h5py.File(args[0], "r") as a, h5py.File(args[1], "r") as b:
         da, db = datasets(a), datasets(b)
-        differ = sorted(set(da) ^ set(db))
+        differ = []
+        for name in sorted(set(da) ^ set(db)):
+            if common:
+                print(f"only in the {'first' if name in da else 'second'}: {name}")
+            else:
+                differ.append(name)
         for name in sorted(set(da) & set(db)):
             if not np.array_equal(da[name], db[name]):
                 differ.append(name)
@@ -33,7 +43,7 @@ def main():
             print(f"differs: {name}")
         if differ:
             sys.exit(1)
-        print("same bits: every dataset identical")
+        print("same bits: every dataset " + ("both have " if common else "") + "identical")
 
 
 if __name__ == "__main__":

@@ -400,8 +400,8 @@ void parse_fixed(const json& j, FixedSpec& f, std::size_t max_indices) {
     }
 }
 
-void parse_stop(const json& j, StopSpec& s) {
-    const Object o(j, "run.stop");
+void parse_stop(const json& j, StopSpec& s, const std::string& path = "run.stop") {
+    const Object o(j, path);
     o.allow(
         {"kinetic_energy_per_sphere", "max_velocity", "max_force", "check_every", "consecutive"});
     if (const json* v = o.get("kinetic_energy_per_sphere")) {
@@ -499,18 +499,136 @@ void parse_analysis(const json& j, AnalysisSpec& a) {
 
 constexpr std::size_t max_name_length = 200;
 
-std::string parse_name(const json& v) {
-    const std::string& s = string(v, "name");
+std::string parse_name(const json& v, const std::string& field = "name") {
+    const std::string& s = string(v, field);
     const bool ok =
         !s.empty() && s.size() <= max_name_length && std::all_of(s.begin(), s.end(), [](char c) {
             return (c >= 'a' && c <= 'z') || (c >= 'A' && c <= 'Z') || (c >= '0' && c <= '9') ||
                    c == '.' || c == '_' || c == '-';
         });
     if (!ok) {
-        fail("name", "must be 1 to 200 characters of A-Z a-z 0-9 . _ -, got " + quote_text(s));
+        fail(field, "must be 1 to 200 characters of A-Z a-z 0-9 . _ -, got " + quote_text(s));
     }
     return s;
 }
+
+void parse_material(const json& j, MaterialSpec& m) {
+    const Object o(j, "material");
+    o.allow({"youngs_modulus", "poisson_ratio", "density", "diameter"});
+    auto required = [&](const char* key, Range range) {
+        const json* v = o.get(key);
+        if (v == nullptr) {
+            fail(o.at(key), "missing: material needs youngs_modulus (Pa), poisson_ratio, "
+                            "density (kg/m^3) and diameter (m)");
+        }
+        return number(*v, o.at(key), range);
+    };
+    m.youngs_modulus = required("youngs_modulus", Range::positive);
+    m.poisson_ratio = required("poisson_ratio", Range::non_negative);
+    if (!(m.poisson_ratio < 0.5)) {
+        fail(o.at("poisson_ratio"), "must be in [0, 0.5), got " + format_number(m.poisson_ratio));
+    }
+    m.density = required("density", Range::positive);
+    m.diameter = required("diameter", Range::positive);
+}
+
+constexpr double degrees_per_radian = 57.29577951308232;
+
+double norm3(const std::array<double, 3>& v) {
+    return std::sqrt(v[0] * v[0] + v[1] * v[1] + v[2] * v[2]);
+}
+
+StageSpec parse_stage(const json& j, const std::string& path, const JobSpec& spec) {
+    const Object o(j, path);
+    const json* kind = o.get("kind");
+    if (kind == nullptr) {
+        fail(o.at("kind"), "missing: each stage names its kind (relax, tilt)");
+    }
+    StageSpec s;
+    const std::size_t k = choice(*kind, o.at("kind"), {"relax", "tilt"});
+    if (k == 0) {
+        s.kind = RelaxStage{};
+        o.allow({"kind", "name", "max_steps", "stop"});
+        if (const json* v = o.get("stop")) {
+            s.stop_from_run = false;
+            if (v->is_null()) {
+                s.stop.reset();
+            } else {
+                s.stop = StopSpec{};
+                parse_stop(*v, *s.stop, o.at("stop"));
+            }
+        }
+    } else {
+        TiltStage t;
+        o.allow({"kind", "name", "max_steps", "axis", "rate", "max_angle", "avalanche",
+                 "after_avalanche"});
+        if (const json* v = o.get("axis")) {
+            t.axis = numbers<3>(*v, o.at("axis"));
+        }
+        const double axis_norm = norm3(t.axis);
+        if (!(axis_norm > 0)) {
+            fail(o.at("axis"), "must not be the zero vector");
+        }
+        const double g_norm = norm3(spec.model.gravity);
+        if (!(g_norm > 0)) {
+            fail(o.at("kind"), "a tilt turns gravity, and model.gravity is zero");
+        }
+        double along = 0;
+        for (int a = 0; a < 3; ++a) {
+            along += t.axis[static_cast<std::size_t>(a)] *
+                     spec.model.gravity[static_cast<std::size_t>(a)];
+        }
+        if (std::abs(along) > 1e-9 * axis_norm * g_norm) {
+            fail(o.at("axis"),
+                 "must be normal to model.gravity (the angle between them is " +
+                     format_number(std::acos(std::clamp(along / (axis_norm * g_norm), -1.0, 1.0)) *
+                                   degrees_per_radian) +
+                     " degrees)");
+        }
+        if (const json* v = o.get("rate")) {
+            t.rate = number(*v, o.at("rate"), Range::positive);
+        }
+        if (const json* v = o.get("max_angle")) {
+            t.max_angle = number(*v, o.at("max_angle"), Range::positive);
+            if (t.max_angle > 180) {
+                fail(o.at("max_angle"), "must be at most 180 degrees, got " + describe(*v));
+            }
+        }
+        if (const json* v = o.get("avalanche")) {
+            const Object a(*v, o.at("avalanche"));
+            a.allow({"kinetic_energy_per_sphere", "precursor_kinetic_energy_per_sphere"});
+            if (const json* e = a.get("kinetic_energy_per_sphere")) {
+                t.avalanche_kinetic_energy =
+                    number(*e, a.at("kinetic_energy_per_sphere"), Range::positive);
+            }
+            if (const json* e = a.get("precursor_kinetic_energy_per_sphere")) {
+                t.precursor_kinetic_energy =
+                    number(*e, a.at("precursor_kinetic_energy_per_sphere"), Range::positive);
+            }
+        }
+        if (!(t.precursor_kinetic_energy < t.avalanche_kinetic_energy)) {
+            fail(o.at("avalanche.precursor_kinetic_energy_per_sphere"),
+                 "must be below avalanche.kinetic_energy_per_sphere (" +
+                     format_number(t.avalanche_kinetic_energy) + ")");
+        }
+        if (const json* v = o.get("after_avalanche")) {
+            t.after_avalanche = number(*v, o.at("after_avalanche"), Range::non_negative);
+        }
+        s.kind = t;
+    }
+    s.name = std::string(stage_kind(s));
+    if (const json* v = o.get("name")) {
+        s.name = parse_name(*v, o.at("name"));
+    }
+    if (const json* v = o.get("max_steps")) {
+        if (!v->is_null()) {
+            s.max_steps = integer(*v, o.at("max_steps"), 0, int64_max);
+        }
+    }
+    return s;
+}
+
+constexpr std::int64_t max_stages = 1000;
 
 // An identifier-like string: a non-empty path or input id without control characters.
 std::string parse_reference(const json& v, const std::string& field, std::size_t max_length) {
@@ -665,6 +783,28 @@ json histogram_to_json(const HistogramSpec& h) {
 
 } // namespace
 
+double hertz_kn(const MaterialSpec& m) {
+    constexpr double pi = 3.141592653589793;
+    return 2 * m.youngs_modulus /
+           ((1 - m.poisson_ratio * m.poisson_ratio) * pi * m.density * standard_gravity *
+            m.diameter);
+}
+
+SiUnits si_units(const MaterialSpec& m) {
+    constexpr double pi = 3.141592653589793;
+    const double mass = m.density * pi * m.diameter * m.diameter * m.diameter / 6;
+    SiUnits u;
+    u.length_m = m.diameter;
+    u.time_s = std::sqrt(m.diameter / standard_gravity);
+    u.force_n = mass * standard_gravity;
+    u.stress_pa = u.force_n / (m.diameter * m.diameter);
+    return u;
+}
+
+std::string_view stage_kind(const StageSpec& s) {
+    return std::holds_alternative<RelaxStage>(s.kind) ? "relax" : "tilt";
+}
+
 SpecError::SpecError(std::string field_, std::string message_)
     : std::runtime_error(field_ + ": " + message_), field(std::move(field_)),
       message(std::move(message_)) {}
@@ -695,7 +835,7 @@ JobSpec parse_job_spec(const nlohmann::json& j, const SpecLimits& limits) {
     spec.run.max_steps = std::min(spec.run.max_steps, limits.max_steps);
     const Object o(j, "");
     o.allow({"name", "packing", "length_unit", "monodisperse", "model", "container", "fixed", "run",
-             "analysis"});
+             "analysis", "material", "protocol"});
     if (const json* v = o.get("name")) {
         spec.name = parse_name(*v);
     }
@@ -719,6 +859,41 @@ JobSpec parse_job_spec(const nlohmann::json& j, const SpecLimits& limits) {
     }
     if (const json* v = o.get("analysis")) {
         parse_analysis(*v, spec.analysis);
+    }
+    if (const json* v = o.get("material"); v != nullptr && !v->is_null()) {
+        spec.material = MaterialSpec{};
+        parse_material(*v, *spec.material);
+        const double kn = hertz_kn(*spec.material);
+        if (!(std::isfinite(kn) && kn > 0)) {
+            fail("material", "derives k_n = " + format_number(kn) + ", not a usable stiffness");
+        }
+        // The stored spec repeats the derived value; any other k_n is a contradiction.
+        const json* model = o.get("model");
+        if (model != nullptr && model->contains("kn") && spec.model.kn != kn) {
+            fail("model.kn", "given with material, which derives k_n = " + format_number(kn) +
+                                 " (m g / d^(3/2)): give one of the two");
+        }
+        spec.model.kn = kn;
+    }
+    if (const json* v = o.get("protocol")) {
+        if (!v->is_array()) {
+            wrong_type("protocol", "an array of stages", *v);
+        }
+        if (v->empty()) {
+            fail("protocol", "empty: give at least one stage (absent: [{\"kind\": \"relax\"}])");
+        }
+        if (static_cast<std::int64_t>(v->size()) > max_stages) {
+            fail("protocol",
+                 std::to_string(v->size()) + " stages, more than " + std::to_string(max_stages));
+        }
+        for (std::size_t i = 0; i < v->size(); ++i) {
+            spec.protocol.push_back(parse_stage((*v)[i], item("protocol", i), spec));
+        }
+    } else {
+        StageSpec relax;
+        relax.name = "relax";
+        relax.kind = RelaxStage{};
+        spec.protocol.push_back(std::move(relax));
     }
     const json* packing = o.get("packing");
     if (packing == nullptr) {
@@ -891,6 +1066,34 @@ nlohmann::json to_json(const JobSpec& s) {
                            {"contacts", a.contacts},
                            {"stress", a.stress}};
 
+    json material = nullptr;
+    if (s.material) {
+        material = {{"youngs_modulus", s.material->youngs_modulus},
+                    {"poisson_ratio", s.material->poisson_ratio},
+                    {"density", s.material->density},
+                    {"diameter", s.material->diameter}};
+    }
+    json protocol = json::array();
+    for (const StageSpec& st : s.protocol) {
+        json o = {{"kind", std::string(stage_kind(st))},
+                  {"name", st.name},
+                  {"max_steps", st.max_steps ? json(*st.max_steps) : json(nullptr)}};
+        if (std::holds_alternative<RelaxStage>(st.kind)) {
+            if (!st.stop_from_run) {
+                o["stop"] = st.stop ? stop_to_json(*st.stop) : json(nullptr);
+            }
+        } else {
+            const TiltStage& t = std::get<TiltStage>(st.kind);
+            o["axis"] = t.axis;
+            o["rate"] = t.rate;
+            o["max_angle"] = t.max_angle;
+            o["avalanche"] = {{"kinetic_energy_per_sphere", t.avalanche_kinetic_energy},
+                              {"precursor_kinetic_energy_per_sphere", t.precursor_kinetic_energy}};
+            o["after_avalanche"] = t.after_avalanche;
+        }
+        protocol.push_back(std::move(o));
+    }
+
     return {{"name", s.name},
             {"packing", std::move(packing)},
             {"length_unit", optional_to_json(s.length_unit)},
@@ -899,7 +1102,9 @@ nlohmann::json to_json(const JobSpec& s) {
             {"container", std::move(container)},
             {"fixed", fixed},
             {"run", run},
-            {"analysis", analysis}};
+            {"analysis", analysis},
+            {"material", std::move(material)},
+            {"protocol", std::move(protocol)}};
 }
 
 } // namespace dem::proto

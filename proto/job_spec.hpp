@@ -12,6 +12,7 @@
 #include <stdexcept>
 #include <string>
 #include <string_view>
+#include <variant>
 #include <vector>
 
 #include "proto/packing_text.hpp"
@@ -130,6 +131,64 @@ struct AnalysisSpec {
     bool operator==(const AnalysisSpec&) const = default;
 };
 
+// The grains' material in SI units. Given, it sets model.kn by Hertz for two equal spheres,
+// k_n = 2 E / ((1 - nu^2) pi rho g d) in m g / d^(3/2), g = 9.81 m/s^2 (docs/experiments.md).
+struct MaterialSpec {
+    double youngs_modulus = 0; // E, Pa
+    double poisson_ratio = 0;  // nu, in [0, 0.5)
+    double density = 0;        // rho, kg/m^3
+    double diameter = 0;       // d, m
+
+    bool operator==(const MaterialSpec&) const = default;
+};
+
+constexpr double standard_gravity = 9.81; // m/s^2, the g of material and of SI units
+
+// k_n of two equal spheres of the material, in m g / d^(3/2).
+double hertz_kn(const MaterialSpec& m);
+
+// The reduced units in SI: length d, time sqrt(d/g), force m g, stress m g / d^2, with
+// m = rho pi d^3 / 6.
+struct SiUnits {
+    double length_m = 0, time_s = 0, force_n = 0, stress_pa = 0;
+};
+SiUnits si_units(const MaterialSpec& m);
+
+// ---- protocol: the stages of a job, run in order, each from the state the last one left ----
+
+// Relax until the stage's stop criteria hold (default: run.stop).
+struct RelaxStage {
+    bool operator==(const RelaxStage&) const = default;
+};
+
+// Gravity turns about `axis` (normal to gravity, right-hand rule) at `rate` degrees per unit
+// time up to `max_angle`; the avalanche angle is where the kinetic energy per mobile sphere
+// first exceeds avalanche_kinetic_energy; the stage ends after_avalanche time units later.
+struct TiltStage {
+    std::array<double, 3> axis{1, 0, 0};
+    double rate = 0.1;                      // degrees per sqrt(d/g)
+    double max_angle = 60;                  // degrees
+    double avalanche_kinetic_energy = 1e-4; // per mobile sphere, m g d
+    // A precursor: a burst of kinetic energy above this and back below it before the avalanche.
+    double precursor_kinetic_energy = 1e-6;
+    double after_avalanche = 5; // sqrt(d/g)
+
+    bool operator==(const TiltStage&) const = default;
+};
+
+struct StageSpec {
+    std::string name;                      // default: the kind
+    std::optional<std::int64_t> max_steps; // the stage's own step cap
+    // relax: its stop criteria; stop_from_run (no "stop" given): run.stop's, whatever it is.
+    bool stop_from_run = true;
+    std::optional<StopSpec> stop;
+    std::variant<RelaxStage, TiltStage> kind;
+
+    bool operator==(const StageSpec&) const = default;
+};
+
+std::string_view stage_kind(const StageSpec& s); // "relax", "tilt"
+
 struct JobSpec {
     std::string name = "job";
     PackingSource packing;
@@ -140,6 +199,8 @@ struct JobSpec {
     FixedSpec fixed;
     RunSpec run;
     AnalysisSpec analysis;
+    std::optional<MaterialSpec> material;
+    std::vector<StageSpec> protocol; // never empty after parsing: default [relax]
 
     bool operator==(const JobSpec&) const = default;
 };

@@ -55,16 +55,23 @@ std::string_view event_name(const Event& e) {
 }
 
 json progress_json(const ProgressEvent& p) {
-    return {{"step", p.step},
-            {"time", p.time},
-            {"kinetic_energy", p.kinetic_energy},
-            {"mean_height", p.mean_height},
-            {"mean_height_normalised", p.mean_height_normalised},
-            {"max_velocity", p.max_velocity},
-            {"max_force", p.max_force},
-            {"fraction", p.fraction},
-            {"steps_per_second", p.steps_per_second},
-            {"eta_seconds", p.eta_seconds}};
+    json j = {{"step", p.step},
+              {"time", p.time},
+              {"kinetic_energy", p.kinetic_energy},
+              {"mean_height", p.mean_height},
+              {"mean_height_normalised", p.mean_height_normalised},
+              {"max_velocity", p.max_velocity},
+              {"max_force", p.max_force},
+              {"fraction", p.fraction},
+              {"steps_per_second", p.steps_per_second},
+              {"eta_seconds", p.eta_seconds}};
+    if (p.stage) {
+        json s = {{"index", p.stage->index}, {"kind", p.stage->kind}, {"name", p.stage->name}};
+        if (!p.stage->quantity.empty())
+            s[p.stage->quantity] = p.stage->value;
+        j["stage"] = std::move(s);
+    }
+    return j;
 }
 
 json to_json(const Event& e) {
@@ -137,6 +144,22 @@ std::optional<Event> parse_event(std::string_view line) {
              read(j, "max_velocity", p.max_velocity) && read(j, "max_force", p.max_force) &&
              read(j, "fraction", p.fraction) && read(j, "steps_per_second", p.steps_per_second) &&
              read(j, "eta_seconds", p.eta_seconds);
+        if (const auto st = j.find("stage"); ok && st != j.end()) {
+            ok = st->is_object();
+            StageProgress s;
+            if (ok) {
+                ok = read(*st, "index", s.index) && read(*st, "kind", s.kind) &&
+                     read(*st, "name", s.name);
+                for (const auto& [key, value] : st->items())
+                    if (key != "index" && key != "kind" && key != "name") {
+                        ok = ok && value.is_number() && s.quantity.empty();
+                        s.quantity = key;
+                        if (value.is_number())
+                            s.value = value.get<double>();
+                    }
+            }
+            p.stage = s;
+        }
         return ok ? std::optional<Event>(p) : std::nullopt;
     }
     if (name == "checkpoint") {

@@ -64,6 +64,18 @@ struct ResumedEvent {
     std::int64_t step = 0;
 };
 
+// The stage a progress sample belongs to, in a job with a protocol: its index, kind and name,
+// and its main quantity ("angle" of a tilt, in degrees; none for a relax). On the wire
+// {"index": 1, "kind": "tilt", "name": "tilt", "angle": 12.5}.
+struct StageProgress {
+    std::int64_t index = 0;
+    std::string kind, name;
+    std::string quantity;
+    double value = 0;
+
+    bool operator==(const StageProgress&) const = default;
+};
+
 // A sample of the run (at most a few a second). The daemon shows these as the job's progress.
 struct ProgressEvent {
     std::int64_t step = 0;
@@ -75,7 +87,8 @@ struct ProgressEvent {
     double max_force = 0;
     double fraction = 0; // of max_steps done
     double steps_per_second = 0;
-    double eta_seconds = -1; // negative while there is no estimate
+    double eta_seconds = -1;            // negative while there is no estimate
+    std::optional<StageProgress> stage; // absent for a plain relaxation
 };
 
 // checkpoint_file was written at `step`.

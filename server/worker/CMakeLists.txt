@@ -6,7 +6,7 @@ target_link_libraries(dem_h5 PUBLIC HDF5::HDF5)
 
 # dem-worker: runs one job (docs/job-spec.md in, result.h5 and summary.json out).
 
-add_library(dem_worker_lib job_setup.cpp job_runner.cpp result_analysis.cpp)
+add_library(dem_worker_lib job_setup.cpp job_runner.cpp result_analysis.cpp stages.cpp)
 add_library(dem::worker_lib ALIAS dem_worker_lib)
 target_link_libraries(dem_worker_lib PUBLIC dem::engine dem::analysis dem::proto dem::h5)
 target_compile_definitions(dem_worker_lib PRIVATE DEM_VERSION="${PROJECT_VERSION}")

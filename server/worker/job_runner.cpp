@@ -3,6 +3,7 @@
 #include "engine/state_io.hpp"
 #include "server/worker/h5_file.hpp"
 #include "server/worker/result_analysis.hpp"
+#include "server/worker/stages.hpp"
 
 #include <omp.h>
 
@@ -72,9 +73,9 @@ struct Series {
     }
 };
 
-// checkpoint.bin: magic, the spec it belongs to, the driver's state, the series so far, and the
-// simulation state.
-constexpr std::uint64_t checkpoint_magic = 0x31544b43504d4544ULL; // "DEMPCKT1"
+// checkpoint.bin: magic, the spec it belongs to, the driver's state, the series so far, the
+// protocol's stages, the gravity of the moment (a tilt turns it) and the simulation state.
+constexpr std::uint64_t checkpoint_magic = 0x32544b43504d4544ULL; // "DEMPCKT2"
 
 void fsync_file(const std::string& path) {
     const int fd = ::open(path.c_str(), O_RDONLY);
@@ -86,7 +87,7 @@ void fsync_file(const std::string& path) {
 
 void write_checkpoint(const std::string& path, const std::string& spec_text,
                       const engine::Simulation& sim, std::int64_t held, double wall_seconds,
-                      Series& series) {
+                      Series& series, const std::vector<StageRecord>& stages, std::size_t current) {
     using namespace engine::state_io;
     const std::string tmp = path + ".tmp";
     {
@@ -97,6 +98,8 @@ void write_checkpoint(const std::string& path, const std::string& spec_text,
         put(f, wall_seconds);
         put_vec(f, series.step);
         series.for_each_column([&](std::vector<double>& v) { put_vec(f, v); });
+        save_stages(f, stages, current);
+        put(f, sim.config().gravity);
         sim.save_state(f);
         put(f, checkpoint_magic);
         f.flush();
@@ -110,10 +113,11 @@ void write_checkpoint(const std::string& path, const std::string& spec_text,
 struct Resumed {
     std::int64_t held = 0;
     double wall_seconds = 0;
+    std::size_t stage = 0;
 };
 
 Resumed read_checkpoint(const std::string& path, const std::string& spec_text,
-                        engine::Simulation& sim, Series& series) {
+                        engine::Simulation& sim, Series& series, std::vector<StageRecord>& stages) {
     using namespace engine::state_io;
     std::ifstream f(path, std::ios::binary);
     if (!f)
@@ -133,6 +137,10 @@ Resumed read_checkpoint(const std::string& path, const std::string& spec_text,
         if (v.size() != series.step.size())
             throw std::runtime_error("checkpoint series corrupt");
     });
+    r.stage = load_stages(f, stages);
+    Vec3 gravity;
+    get(f, gravity);
+    sim.set_gravity(gravity); // before the state, so that the saved forces stay as they were
     sim.restore_state(f);
     get(f, magic);
     if (magic != checkpoint_magic)
@@ -245,21 +253,23 @@ JobOutcome run_job(const proto::JobSpec& spec, PreparedJob job, const std::strin
                                            threads, rc.max_steps});
 
     Series series;
+    std::vector<StageRecord> stages(spec.protocol.size());
+    std::size_t current = 0; // the stage running, or stages.size() once all have ended
     if (resuming) {
-        const Resumed r = read_checkpoint(checkpoint_path, spec_text, sim, series);
+        const Resumed r = read_checkpoint(checkpoint_path, spec_text, sim, series, stages);
+        current = r.stage;
         rc.resumed = true;
         rc.held_at_start = r.held;
         rc.wall_seconds_before = r.wall_seconds;
-        say("resumed from checkpoint at step " + std::to_string(sim.step_count()));
+        say("resumed from checkpoint at step " + std::to_string(sim.step_count()) + ", stage " +
+            std::to_string(current));
         if (on_event)
             on_event(proto::worker::ResumedEvent{sim.step_count()});
     }
     auto last_checkpoint = std::chrono::steady_clock::now();
     using clock = std::chrono::steady_clock;
     auto last_report = clock::now() - std::chrono::seconds(10);
-    engine::RelaxationCallbacks cb;
-    cb.on_sample = [&](const engine::Sample& s) {
-        series.add(s, sim.max_overlap_fraction());
+    auto report = [&](const engine::Sample& s, const proto::worker::StageProgress& stage) {
         const auto now = clock::now();
         const bool final = s.step >= rc.max_steps;
         if (!on_event || (now - last_report < std::chrono::milliseconds(250) && !final))
@@ -280,31 +290,149 @@ JobOutcome run_job(const proto::JobSpec& spec, PreparedJob job, const std::strin
                          : 1.0;
         p.steps_per_second = rate;
         p.eta_seconds = eta;
+        if (stages.size() > 1 || !std::holds_alternative<proto::RelaxStage>(spec.protocol[0].kind))
+            p.stage = stage;
         on_event(p);
     };
-    cb.on_step = [&](const engine::Simulation& s, double wall, std::int64_t held) {
-        const auto now = clock::now();
-        if (std::chrono::duration<double>(now - last_checkpoint).count() <
-            spec.run.checkpoint_every_seconds)
-            return;
-        write_checkpoint(checkpoint_path, spec_text, s, held, wall, series);
+    // The job's series has each step once: a stage's first sample is the last one's final.
+    auto add_to_series = [&](const engine::Sample& s) {
+        if (series.step.empty() || s.step > series.step.back())
+            series.add(s, sim.max_overlap_fraction());
+    };
+    auto checkpoint_due = [&] {
+        return std::chrono::duration<double>(clock::now() - last_checkpoint).count() >=
+               spec.run.checkpoint_every_seconds;
+    };
+    auto checkpoint = [&](const engine::Simulation& s, std::int64_t held, double wall) {
+        write_checkpoint(checkpoint_path, spec_text, s, held, wall, series, stages, current);
         last_checkpoint = clock::now();
         if (on_event)
             on_event(proto::worker::CheckpointEvent{s.step_count()});
     };
-    const engine::RelaxationResult r = engine::relax(sim, rc, reference, initial_mean_height, cb);
+    auto unwrapped_by_id = [&] {
+        const engine::Particles& q = sim.particles();
+        std::vector<Vec3> x(n);
+        for (std::size_t i = 0; i < n; ++i)
+            x[static_cast<std::size_t>(q.id[i])] = q.position[i] + q.wrap_offset[i];
+        return x;
+    };
+    auto wrapped_by_id = [&] {
+        const engine::Particles& q = sim.particles();
+        std::vector<Vec3> x(n);
+        for (std::size_t i = 0; i < n; ++i)
+            x[static_cast<std::size_t>(q.id[i])] = q.position[i];
+        return x;
+    };
+
+    // The protocol: each stage from the state the last one left. A stage ends by its own rule
+    // (relax: its stop criteria, or its own max_steps; tilt: the avalanche recorded, or
+    // max_angle) and the next begins; a job cap, a cancel, a suspend or a blow-up ends the job.
+    engine::RelaxationResult r;
+    bool completed = true;
+    for (; current < stages.size(); ++current) {
+        const proto::StageSpec& st = spec.protocol[current];
+        StageRecord& rec = stages[current];
+        const bool stage_resumed = rc.resumed && rec.started;
+        if (!rec.started) {
+            rec.started = true;
+            rec.kind = std::string(proto::stage_kind(st));
+            rec.name = st.name;
+            rec.start_step = sim.step_count();
+            rec.start_position = unwrapped_by_id();
+            if (rec.kind == "tilt")
+                rec.tilt = engine::begin_tilt(sim);
+            say("stage " + std::to_string(current) + " (" + rec.kind + " '" + rec.name +
+                "') begins at step " + std::to_string(rec.start_step));
+        }
+        engine::RunControls sc = rc;
+        sc.resumed = stage_resumed;
+        if (!stage_resumed) {
+            sc.held_at_start = 0;
+        }
+        const std::int64_t stage_cap =
+            st.max_steps && *st.max_steps <= rc.max_steps - rec.start_step
+                ? rec.start_step + *st.max_steps
+                : rc.max_steps;
+        sc.max_steps = stage_cap;
+        proto::worker::StageProgress progress{
+            static_cast<std::int64_t>(current), rec.kind, rec.name, {}, 0.0};
+        bool by_rule = false;
+        if (std::holds_alternative<proto::RelaxStage>(st.kind)) {
+            proto::RunSpec stage_run = spec.run;
+            if (!st.stop_from_run)
+                stage_run.stop = st.stop;
+            sc.stop = controls_from(stage_run, options.cancel).stop;
+            engine::RelaxationCallbacks cb;
+            cb.on_sample = [&](const engine::Sample& s) {
+                add_to_series(s);
+                rec.series.add(s);
+                report(s, progress);
+            };
+            cb.on_step = [&](const engine::Simulation& s, double wall, std::int64_t held) {
+                if (checkpoint_due())
+                    checkpoint(s, held, wall);
+            };
+            r = engine::relax(sim, sc, reference, initial_mean_height, cb);
+            rec.stop_reason = engine::to_string(r.reason);
+            by_rule = r.reason == engine::StopReason::converged ||
+                      (r.reason == engine::StopReason::max_steps &&
+                       (!sc.stop || stage_cap < rc.max_steps));
+        } else {
+            const engine::TiltSettings ts = tilt_settings(std::get<proto::TiltStage>(st.kind));
+            progress.quantity = "angle";
+            engine::TiltCallbacks cb;
+            cb.on_sample = [&](const engine::TiltSample& s) {
+                add_to_series(s.sample);
+                rec.series.add(s);
+                progress.value = s.angle;
+                report(s.sample, progress);
+            };
+            cb.on_step = [&](const engine::Simulation& s, double wall) {
+                if (checkpoint_due())
+                    checkpoint(s, 0, wall);
+            };
+            const engine::TiltResult t =
+                engine::tilt(sim, ts, sc, rec.tilt, reference, initial_mean_height, cb);
+            r.reason = t.reason;
+            r.message = t.message;
+            r.steps = sim.step_count();
+            r.wall_seconds = t.wall_seconds;
+            r.held = 0;
+            r.last = t.last.sample;
+            rec.stop_reason = t.stop_reason;
+            by_rule = t.reason == engine::StopReason::converged ||
+                      (t.reason == engine::StopReason::max_steps && stage_cap < rc.max_steps);
+        }
+        rc.wall_seconds_before = r.wall_seconds;
+        rc.resumed = false;
+        if (r.reason == engine::StopReason::suspended)
+            break;
+        rec.ended = true;
+        rec.end_step = sim.step_count();
+        const engine::Observables moved =
+            engine::measure(sim.particles(), sim.config().gravity, rec.start_position);
+        rec.mean_displacement = moved.mean_displacement;
+        rec.max_displacement = moved.max_displacement;
+        rec.final_position = wrapped_by_id();
+        say("stage " + std::to_string(current) + " ends at step " + std::to_string(rec.end_step) +
+            ": " + rec.stop_reason + " (" + r.message + ")");
+        if (!by_rule) {
+            completed = false;
+            break;
+        }
+    }
 
     JobOutcome out;
     out.relaxation = r;
     if (r.reason == engine::StopReason::suspended) {
-        write_checkpoint(checkpoint_path, spec_text, sim, r.held, r.wall_seconds, series);
+        write_checkpoint(checkpoint_path, spec_text, sim, r.held, r.wall_seconds, series, stages,
+                         current);
         say("suspended at step " + std::to_string(sim.step_count()) + ": checkpoint written");
         out.exit = Exit::suspended;
         out.summary = {{"stop_reason", "suspended"}, {"steps", sim.step_count()}};
         return out;
     }
-    const bool met_goal = r.reason == engine::StopReason::converged ||
-                          (r.reason == engine::StopReason::max_steps && !rc.stop);
+    const bool met_goal = completed;
     out.exit = met_goal                                    ? Exit::ok
                : r.reason == engine::StopReason::cancelled ? Exit::cancelled
                : r.reason == engine::StopReason::blow_up   ? Exit::blow_up
@@ -335,7 +463,7 @@ JobOutcome run_job(const proto::JobSpec& spec, PreparedJob job, const std::strin
         {"name", spec.name},
         {"steps", r.steps},
         {"time", sim.time()},
-        {"stop_reason", engine::to_string(r.reason)},
+        {"stop_reason", completed ? stages.back().stop_reason : engine::to_string(r.reason)},
         {"stop_message", r.message},
         {"converged", r.reason == engine::StopReason::converged},
         {"exit_code", proto::worker::code(out.exit)},
@@ -368,6 +496,18 @@ JobOutcome run_job(const proto::JobSpec& spec, PreparedJob job, const std::strin
     };
     if (r.reason == engine::StopReason::blow_up)
         summary["error"] = {{"code", "blow_up"}, {"message", r.message}};
+    json stage_list = json::array();
+    for (const StageRecord& s : stages)
+        if (s.started)
+            stage_list.push_back(stage_summary(s));
+    summary["stages"] = std::move(stage_list);
+    if (spec.material) {
+        const proto::SiUnits u = proto::si_units(*spec.material);
+        summary["units"] = {{"length_m", u.length_m},
+                            {"time_s", u.time_s},
+                            {"force_n", u.force_n},
+                            {"stress_pa", u.stress_pa}};
+    }
 
     if (r.reason != engine::StopReason::blow_up) {
         const auto t0 = clock::now();
@@ -408,7 +548,10 @@ JobOutcome run_job(const proto::JobSpec& spec, PreparedJob job, const std::strin
             h5.write("/series/wall_seconds", series.wall_seconds);
             h5.write_attribute("/", "spec", full_spec.dump());
             h5.write_attribute("/", "engine_version", engine_version());
-            h5.write_attribute("/", "stop_reason", engine::to_string(r.reason));
+            h5.write_attribute("/", "stop_reason", summary["stop_reason"].get<std::string>());
+            for (std::size_t k = 0; k < stages.size(); ++k)
+                if (stages[k].started)
+                    write_stage(h5, k, stages[k]);
             h5.write_attribute("/", "summary", summary.dump());
             h5.write_attribute("/", "length_unit", job.length_unit);
             h5.write_attribute("/", "dt", job.config.dt);
@@ -421,7 +564,7 @@ JobOutcome run_job(const proto::JobSpec& spec, PreparedJob job, const std::strin
     write_json_atomically((fs::path(out_dir) / "summary.json").string(), summary);
     std::error_code ignored;
     fs::remove(checkpoint_path, ignored);
-    say("end: " + std::string(engine::to_string(r.reason)) + " (" + r.message + ") after " +
+    say("end: " + summary["stop_reason"].get<std::string>() + " (" + r.message + ") after " +
         std::to_string(r.steps) + " steps, " + std::to_string(r.wall_seconds) + " s");
     out.summary = std::move(summary);
     return out;

@@ -151,6 +151,9 @@ TEST(JobSpec, DefaultsFilledInWhenAbsent) {
     JobSpec expected;
     expected.packing.kind = PackingSource::Kind::path;
     expected.packing.path = "cylinder-36k.txt";
+    StageSpec relax; // the default protocol: one relax stage to run.stop
+    relax.name = "relax";
+    expected.protocol = {relax};
     EXPECT_EQ(s, expected);
 
     // The defaults are the numbers of docs/job-spec.md.
@@ -303,8 +306,12 @@ TEST(JobSpec, RoundTripEverythingChanged) {
     EXPECT_EQ(s.model.tangential_damping, ModelSpec::TangentialDamping::hertzian);
     EXPECT_EQ(s.fixed.indices, (std::vector<std::size_t>{0, 5, 17}));
     expect_round_trip(s);
-    // Every field given is written back unchanged.
-    EXPECT_EQ(to_json(s), everything_changed());
+    // Every field given is written back unchanged, and the default protocol (one relax stage
+    // to run.stop) and the absent material are written out.
+    json expected = everything_changed();
+    expected["material"] = nullptr;
+    expected["protocol"] = {{{"kind", "relax"}, {"name", "relax"}, {"max_steps", nullptr}}};
+    EXPECT_EQ(to_json(s), expected);
 }
 
 TEST(JobSpec, RoundTripBoxAndEveryPackingKind) {
@@ -707,6 +714,124 @@ TEST(JobSpecText, DuplicateKeysRejected) {
     EXPECT_NO_THROW(parse_json_strict(R"([{"a": 1}, {"a": 2}, {"x": {"a": 3}, "a": 4}])"));
 }
 
+// ---------------------------------------------------------------------------------------------
+// Material and protocol (docs/experiments.md)
+
+TEST(JobSpecMaterial, DerivesKnByHertzAndTheSiUnits) {
+    json j = minimal();
+    j["material"] = {{"youngs_modulus", 1e7},
+                     {"poisson_ratio", 0.35},
+                     {"density", 1190.0},
+                     {"diameter", 1.81e-3}};
+    const JobSpec s = parse_job_spec(j);
+    ASSERT_TRUE(s.material);
+    const double pi = 3.141592653589793;
+    const double expected = 2 * 1e7 / ((1 - 0.35 * 0.35) * pi * 1190.0 * 9.81 * 1.81e-3);
+    EXPECT_DOUBLE_EQ(s.model.kn, expected);
+    // Hertz for two equal spheres: F = E sqrt(d) xi^(3/2) / (3 (1 - nu^2)), in units of m g.
+    const double mass = 1190.0 * pi * std::pow(1.81e-3, 3) / 6;
+    EXPECT_NEAR(s.model.kn, 1e7 * 1.81e-3 * 1.81e-3 / (3 * (1 - 0.35 * 0.35) * mass * 9.81),
+                1e-9 * s.model.kn);
+    const SiUnits u = si_units(*s.material);
+    EXPECT_EQ(u.length_m, 1.81e-3);
+    EXPECT_DOUBLE_EQ(u.time_s, std::sqrt(1.81e-3 / 9.81));
+    EXPECT_DOUBLE_EQ(u.force_n, mass * 9.81);
+    EXPECT_DOUBLE_EQ(u.stress_pa, mass * 9.81 / (1.81e-3 * 1.81e-3));
+    // The stored spec shows the derived k_n and reads back to the same spec.
+    const json stored = to_json(s);
+    EXPECT_EQ(stored["model"]["kn"], s.model.kn);
+    EXPECT_EQ(parse_job_spec(stored), s);
+    EXPECT_EQ(parse_job_spec_text(stored.dump()), s);
+}
+
+TEST(JobSpecMaterial, ErrorsNameTheField) {
+    auto message = [](json material, json model = nullptr) {
+        json j = minimal();
+        j["material"] = std::move(material);
+        if (!model.is_null())
+            j["model"] = std::move(model);
+        return std::string(error_of([&] { parse_job_spec(j); }).what());
+    };
+    const json ok = {
+        {"youngs_modulus", 1e8}, {"poisson_ratio", 0.3}, {"density", 1000}, {"diameter", 0.002}};
+    EXPECT_NE(message(ok, {{"kn", 1e5}}).find("model.kn: given with material, which derives"),
+              std::string::npos);
+    json bad = ok;
+    bad.erase("density");
+    EXPECT_EQ(message(bad).rfind("material.density: missing", 0), 0u);
+    bad = ok;
+    bad["poisson_ratio"] = 0.5;
+    EXPECT_EQ(message(bad), "material.poisson_ratio: must be in [0, 0.5), got 0.5");
+    bad = ok;
+    bad["youngs_modulus"] = -1;
+    EXPECT_EQ(message(bad).rfind("material.youngs_modulus:", 0), 0u);
+    bad = ok;
+    bad["colour"] = "red";
+    EXPECT_EQ(message(bad).rfind("material.colour: unknown field", 0), 0u);
+}
+
+TEST(JobSpecProtocol, StagesWithTheirDefaults) {
+    json j = minimal();
+    j["run"] = {{"stop", {{"kinetic_energy_per_sphere", 1e-7}}}};
+    j["protocol"] = json::parse(R"([{"kind": "relax"},
+        {"kind": "tilt", "name": "toward-y", "axis": [1, 0, 0]},
+        {"kind": "relax", "stop": null, "max_steps": 500},
+        {"kind": "tilt", "rate": 0.5, "max_angle": 30, "axis": [0, 2, 0],
+         "avalanche": {"kinetic_energy_per_sphere": 1e-3}, "after_avalanche": 0}])");
+    const JobSpec s = parse_job_spec(j);
+    ASSERT_EQ(s.protocol.size(), 4u);
+    EXPECT_EQ(s.protocol[0].name, "relax");
+    EXPECT_TRUE(s.protocol[0].stop_from_run); // run.stop, whatever it becomes
+    EXPECT_FALSE(s.protocol[2].stop_from_run);
+    EXPECT_EQ(stage_kind(s.protocol[1]), "tilt");
+    EXPECT_EQ(s.protocol[1].name, "toward-y");
+    const TiltStage& t = std::get<TiltStage>(s.protocol[1].kind);
+    EXPECT_EQ(t.rate, 0.1);
+    EXPECT_EQ(t.max_angle, 60);
+    EXPECT_EQ(t.avalanche_kinetic_energy, 1e-4);
+    EXPECT_EQ(t.precursor_kinetic_energy, 1e-6);
+    EXPECT_EQ(t.after_avalanche, 5);
+    EXPECT_FALSE(s.protocol[2].stop);
+    EXPECT_EQ(s.protocol[2].max_steps, 500);
+    EXPECT_EQ(std::get<TiltStage>(s.protocol[3].kind).after_avalanche, 0);
+    expect_round_trip(s);
+}
+
+TEST(JobSpecProtocol, ErrorsNameTheStageAndField) {
+    auto message = [](const char* protocol, json gravity = {0, 0, -1}) {
+        json j = minimal();
+        j["model"] = {{"gravity", gravity}};
+        j["protocol"] = json::parse(protocol);
+        return std::string(error_of([&] { parse_job_spec(j); }).what());
+    };
+    EXPECT_EQ(message("[]").rfind("protocol: empty", 0), 0u);
+    EXPECT_EQ(message(R"({"kind": "relax"})"), "protocol: expected an array of stages, got object");
+    EXPECT_EQ(message(R"([{"name": "x"}])").rfind("protocol[0].kind: missing", 0), 0u);
+    EXPECT_EQ(message(R"([{"kind": "relax"}, {"kind": "shake"}])").rfind("protocol[1].kind:", 0),
+              0u);
+    EXPECT_EQ(message(R"([{"kind": "tilt", "axis": [0, 0, 1]}])"),
+              "protocol[0].axis: must be normal to model.gravity (the angle between them is 180 "
+              "degrees)");
+    EXPECT_EQ(message(R"([{"kind": "tilt", "axis": [0, 0, 0]}])"),
+              "protocol[0].axis: must not be the zero vector");
+    EXPECT_EQ(message(R"([{"kind": "tilt"}])", {0, 0, 0}),
+              "protocol[0].kind: a tilt turns gravity, and model.gravity is zero");
+    EXPECT_EQ(message(R"([{"kind": "tilt", "max_angle": 200}])"),
+              "protocol[0].max_angle: must be at most 180 degrees, got 200");
+    EXPECT_EQ(message(R"([{"kind": "tilt", "rate": 0}])").rfind("protocol[0].rate:", 0), 0u);
+    EXPECT_EQ(message(R"([{"kind": "relax", "name": "a b"}])").rfind("protocol[0].name: must", 0),
+              0u);
+    EXPECT_EQ(message(R"([{"kind": "tilt", "stop": null}])"), "protocol[0].stop: unknown field");
+    EXPECT_EQ(message(R"([{"kind": "relax", "stop": {"check_every": 0}}])")
+                  .rfind("protocol[0].stop.check_every:", 0),
+              0u);
+    EXPECT_EQ(message(R"([{"kind": "tilt", "avalanche": {"kinetic_energy_per_sphere": 1e-7}}])")
+                  .rfind("protocol[0].avalanche.precursor_kinetic_energy_per_sphere: must be "
+                         "below",
+                         0),
+              0u);
+}
+
 TEST(JobSpecText, NumbersBeyondADoubleAreNamedErrors) {
     // nlohmann throws out_of_range (not parse_error) for these; it must become a SpecError.
     auto message = [](std::string_view text) {
@@ -830,7 +955,9 @@ void schema_fields(const json& schema, const json& node_in, const std::string& p
     if (node.contains("properties")) {
         for (const auto& [key, value] : node["properties"].items()) {
             const std::string p = path.empty() ? key : path + "." + key;
-            if (p == "packing" || p == "run.stop") {
+            // packing, material and protocol are one field each here (their own tests check
+            // their members); run.stop's members are listed.
+            if (p == "packing" || p == "run.stop" || p == "material" || p == "protocol") {
                 out.insert(p);
                 if (p == "run.stop") {
                     schema_fields(schema, value, p, out);

@@ -93,3 +93,19 @@ TEST(WorkerProtocol, ExitCodes) {
     EXPECT_FALSE(wp::exit_from_code(-1).has_value());
     EXPECT_FALSE(wp::exit_from_code(139).has_value());
 }
+
+TEST(WorkerProtocol, ProgressNamesItsStage) {
+    wp::ProgressEvent p;
+    p.step = 10;
+    p.stage = wp::StageProgress{1, "tilt", "tilt", "angle", 12.5};
+    const json j = wp::to_json(p);
+    EXPECT_EQ(j.at("stage"),
+              (json{{"index", 1}, {"kind", "tilt"}, {"name", "tilt"}, {"angle", 12.5}}));
+    const auto back = std::get<wp::ProgressEvent>(round_trip(p));
+    ASSERT_TRUE(back.stage);
+    EXPECT_EQ(*back.stage, *p.stage);
+    p.stage = wp::StageProgress{0, "relax", "settle", "", 0};
+    EXPECT_FALSE(wp::to_json(p).at("stage").contains("angle"));
+    EXPECT_EQ(*std::get<wp::ProgressEvent>(round_trip(p)).stage, *p.stage);
+    EXPECT_FALSE(wp::parse_event(R"({"event": "progress", "stage": 3})").has_value());
+}
