@@ -162,7 +162,18 @@ std::string progress_line(const json& job, bool with_id = true) {
                   std::string(static_cast<std::size_t>(width - filled), '.').c_str(), 100 * f,
                   static_cast<long long>(num(p, "step", 0)), num(p, "kinetic_energy"),
                   num(p, "mean_height_normalised"), human_duration(num(p, "eta_seconds")).c_str());
-    return s + buf;
+    s += buf;
+    // A protocol's stage: "  stage 2 tilt 'tilt' angle 12.5"
+    if (const auto st = p.find("stage"); st != p.end() && st->is_object()) {
+        s += "  stage " + std::to_string(st->value("index", 0)) + " " + str(*st, "kind") + " '" +
+             str(*st, "name") + "'";
+        for (const auto& [key, value] : st->items())
+            if (key != "index" && key != "kind" && key != "name" && value.is_number()) {
+                std::snprintf(buf, sizeof buf, " %s %.2f", key.c_str(), value.get<double>());
+                s += buf;
+            }
+    }
+    return s;
 }
 
 void print_job(const json& job) {

@@ -275,3 +275,43 @@ TEST_F(WorkerCli, EventsParseOnTheDaemonSide) {
     EXPECT_EQ(std::get<wp::ErrorEvent>(*e).code, "bad_input");
     EXPECT_EQ(std::get<wp::ErrorEvent>(*e).details.at("field"), "model.kn");
 }
+
+// A job with a protocol names the stage in its progress, and summary.json lists the stages.
+TEST_F(WorkerCli, ProtocolStagesInProgressAndSummary) {
+    namespace wp = dem::proto::worker;
+    json spec = base_spec();
+    spec["run"]["max_steps"] = 200000;
+    spec["run"]["sample_every"] = 50;
+    spec["protocol"] = json::parse(R"([
+        {"kind": "relax", "name": "settle"},
+        {"kind": "tilt", "rate": 20, "max_angle": 10, "after_avalanche": 0}])");
+    const Result r = run(spec);
+    ASSERT_EQ(r.code, 0) << r.err;
+    std::ifstream out(dir_ / "stdout");
+    bool relax_seen = false;
+    for (std::string line; std::getline(out, line);) {
+        const auto e = wp::parse_event(line);
+        ASSERT_TRUE(e) << line;
+        if (const auto* p = std::get_if<wp::ProgressEvent>(&*e)) {
+            ASSERT_TRUE(p->stage) << line;
+            relax_seen = relax_seen || (p->stage->index == 0 && p->stage->kind == "relax" &&
+                                        p->stage->name == "settle");
+            if (p->stage->kind == "tilt") {
+                EXPECT_EQ(p->stage->quantity, "angle");
+            }
+        }
+    }
+    EXPECT_TRUE(relax_seen);
+    const json s = summary();
+    ASSERT_EQ(s.at("stages").size(), 2u);
+    EXPECT_EQ(s["stages"][0]["stop_reason"], "converged");
+    EXPECT_EQ(s["stages"][1]["start_step"], s["stages"][0]["end_step"]);
+    EXPECT_EQ(s["stages"][1]["kind"], "tilt");
+    // Spheres on a flat floor, none fixed: nothing resists rolling, so the column gives way
+    // early in the tilt, and the stage records it.
+    EXPECT_EQ(s["stages"][1]["stop_reason"], "avalanche");
+    ASSERT_TRUE(s["stages"][1]["avalanche_angle"].is_number());
+    EXPECT_GT(s["stages"][1]["avalanche_angle"].get<double>(), 0);
+    EXPECT_LT(s["stages"][1]["avalanche_angle"].get<double>(), 10);
+    EXPECT_EQ(s["stop_reason"], "avalanche");
+}
