@@ -5,6 +5,8 @@ python3-matplotlib):
   fig2-mean-height.png   normalised mean height of the mobile sphere centres vs time
   fig3-neighbours.png    n_t(r), r in 0..3 d, input vs relaxed packing
   fig4-rdf.png           g(r), input vs relaxed packing
+  tilt-K.png             for each tilt stage K: kinetic energy per mobile sphere and sliding
+                         fraction against the tilt angle, the avalanche angle and precursors
 
 usage: plot_figures.py RESULT_H5 [OUT_DIR]
 """
@@ -35,6 +37,11 @@ def main():
         g0 = f["/analysis/rdf/initial"][:]
         g1 = f["/analysis/rdf/final"][:]
         summary = json.loads(f.attrs["summary"])
+        stages = {}
+        for k in sorted(f["/stages"].keys(), key=int) if "/stages" in f else []:
+            g = f["/stages/" + k]
+            stages[int(k)] = {"kind": g.attrs["kind"],
+                              "series": {name: g["series/" + name][:] for name in g["series"]}}
 
     plt.figure(figsize=(5, 3.6))
     plt.plot(t, h, "r-")
@@ -79,6 +86,10 @@ def main():
     plt.tight_layout()
     plt.savefig(os.path.join(out, "fig4-rdf.png"), dpi=130)
 
+    for k, stage in stages.items():
+        if stage["kind"] == "tilt":
+            plot_tilt(k, stage["series"], summary["stages"][k], out)
+
     a = summary.get("analysis", {})
     print("steps %d, stop %s, mean height %+.3f %% (peak %+.3f %%), mean displacement %.3f d"
           % (summary["steps"], summary["stop_reason"],
@@ -91,6 +102,35 @@ def main():
                   a["neighbour_jump_initial"], a["neighbour_jump_final"],
                   ", ".join("%.3f" % p for p in a["g_peaks"])))
     print("figures in", out)
+
+
+def plot_tilt(k, series, record, out):
+    """Kinetic energy (log) and sliding fraction against the angle of a tilt stage."""
+    angle, energy, sliding = series["angle"], series["kinetic_energy"], series["sliding_fraction"]
+    fig, (top, bottom) = plt.subplots(2, 1, figsize=(6, 5.2), sharex=True)
+    top.semilogy(angle, energy, "r-", lw=0.8, label="kinetic energy per mobile sphere")
+    avalanche = record.get("avalanche_angle")
+    if avalanche is not None:
+        for ax in (top, bottom):
+            ax.axvline(avalanche, color="k", lw=0.8, ls="--")
+        top.text(avalanche, top.get_ylim()[1], " avalanche %.2f deg" % avalanche, va="top",
+                 fontsize=8)
+    precursors = record.get("precursors", [])
+    if precursors:
+        top.plot([p["angle"] for p in precursors], [p["kinetic_energy"] for p in precursors],
+                 "bv", ms=5, label="precursors (%d)" % len(precursors))
+    top.set_ylabel("E_k / N (m g d)")
+    top.legend(loc="upper left", fontsize=8)
+    top.set_title("Tilt (stage %d, %s): toward the avalanche" % (k, record.get("name", "")))
+    bottom.plot(angle, sliding, "g-", lw=0.8)
+    bottom.set_ylabel("sliding fraction")
+    bottom.set_xlabel("tilt angle (degrees)")
+    fig.tight_layout()
+    fig.savefig(os.path.join(out, "tilt-%d.png" % k), dpi=130)
+    plt.close(fig)
+    print("tilt stage %d: avalanche at %s degrees, %d precursors, sliding fraction before %s"
+          % (k, "%.2f" % avalanche if avalanche is not None else "none", len(precursors),
+             record.get("sliding_fraction_before")))
 
 
 if __name__ == "__main__":

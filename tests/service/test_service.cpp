@@ -325,6 +325,34 @@ TEST(Service, PackingPathsOnlyWhenAllowed) {
     fs::remove_all(dir);
 }
 
+// A job with a protocol: its progress names the stage, its summary lists the stages, and a
+// stage kind that does not exist is refused at submit.
+TEST(Service, ProtocolJobShowsItsStages) {
+    Daemon d;
+    d.start();
+    RpcConn c(d.rpc_port);
+    json spec = tiny_spec(20000, "protocol-job");
+    spec["protocol"] = json::parse(R"([
+        {"kind": "relax", "name": "drop", "max_steps": 2000, "stop": null},
+        {"kind": "tilt", "rate": 50, "max_angle": 5, "after_avalanche": 0}])");
+    const std::string id = submit(c, spec).at("id");
+    const json done = d.wait_final(id);
+    EXPECT_EQ(done.at("state"), "succeeded") << done.dump();
+    const json& stages = done.at("summary").at("stages");
+    ASSERT_EQ(stages.size(), 2u) << done.dump();
+    EXPECT_EQ(stages[0].at("name"), "drop");
+    EXPECT_EQ(stages[0].at("steps"), 2000);
+    EXPECT_EQ(stages[1].at("kind"), "tilt");
+    ASSERT_TRUE(done.at("progress").contains("stage")) << done.dump();
+    EXPECT_TRUE(done.at("progress").at("stage").contains("kind"));
+
+    json bad = tiny_spec();
+    bad["protocol"] = json::parse(R"([{"kind": "relax"}, {"kind": "shake"}])");
+    const json r = c.call("job.submit", {{"spec", bad}});
+    EXPECT_EQ(error_code_of(r), "bad_spec") << r.dump();
+    EXPECT_EQ(r.at("error").at("data").at("details").at("field"), "protocol[1].kind");
+}
+
 // ---- bad input: each gets its own code, and the daemon goes on ----
 
 TEST(Service, BadInputOverJsonRpc) {
