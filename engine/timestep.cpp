@@ -6,10 +6,17 @@
 
 namespace dem::engine {
 
-double default_time_step(const TimeStepInputs& in) {
+double expected_overlap(const TimeStepInputs& in) {
     const double collision = hertz_max_overlap(in.reference_speed, in.k_n, in.m_eff);
-    const double xi = std::max({in.initial_max_overlap, in.weight_overlap, collision, 1e-6});
-    return hertz_contact_time_at_overlap(xi, in.k_n, in.m_eff) / in.safety;
+    return std::max({in.initial_max_overlap, in.weight_overlap, collision, 1e-6});
+}
+
+double contact_time(const TimeStepInputs& in) {
+    return hertz_contact_time_at_overlap(expected_overlap(in), in.k_n, in.m_eff);
+}
+
+double default_time_step(const TimeStepInputs& in) {
+    return contact_time(in) / in.safety;
 }
 
 } // namespace dem::engine

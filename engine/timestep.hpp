@@ -18,7 +18,18 @@ struct TimeStepInputs {
     double safety = default_dt_safety;
 };
 
+// The overlap the run is expected to see (the largest of the three above, at least 1e-6 d),
+// the Hertz contact time there, and the default step, that time over the safety factor.
+double expected_overlap(const TimeStepInputs& in);
+double contact_time(const TimeStepInputs& in);
 double default_time_step(const TimeStepInputs& in);
+
+// A time step resolves the contact when it is a normal positive number and the contact time is
+// at least this many steps; fewer and the run is not a simulation of the law.
+inline constexpr double min_steps_per_contact = 5.0;
+// Below this (a billion steps per unit time sqrt(d/g)) no run reaches a unit of time within the
+// step caps: nothing falls, and a stop criterion would hold at once without meaning anything.
+inline constexpr double min_time_step = 1e-9;
 
 } // namespace dem::engine
 

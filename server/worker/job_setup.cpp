@@ -3,6 +3,8 @@
 #include "engine/restitution.hpp"
 #include "engine/timestep.hpp"
 
+#include <cmath>
+#include <cstdio>
 #include <filesystem>
 #include <stdexcept>
 
@@ -31,6 +33,55 @@ proto::PackingData load_packing(const proto::PackingSource& src, const std::stri
                                "path, text or positions");
     }
     throw std::logic_error("unknown packing kind");
+}
+
+std::string number_text(double v) {
+    char buf[32];
+    std::snprintf(buf, sizeof buf, "%.6g", v);
+    return buf;
+}
+
+// A time step that cannot resolve the contact makes no simulation (a run of zero steps that
+// "converges", or one that moves spheres to infinity at its first step): refuse it, naming what
+// makes it so. The weight alone may also overlap contacts past the blow-up limit.
+void check_time_step(const proto::JobSpec& spec, const engine::SimulationConfig& cfg,
+                     const engine::TimeStepInputs& steps, bool from_default) {
+    const double xi = engine::expected_overlap(steps);
+    const double d_min = std::cbrt(2 * steps.m_eff); // m = d^3 in reduced units
+    if (!(xi < cfg.max_overlap_fraction * d_min))
+        throw proto::SpecError(
+            "model.kn",
+            "k_n = " + number_text(spec.model.kn) + " is too soft for this packing: " +
+                "the expected overlap (the weight of its height under |g| = " +
+                number_text(std::hypot(cfg.gravity.x, std::hypot(cfg.gravity.y, cfg.gravity.z))) +
+                ", its initial overlaps, a " + "collision at the reference speed) is " +
+                number_text(xi) + " d, beyond the blow-up limit of " +
+                number_text(cfg.max_overlap_fraction * d_min) + " d");
+    const double t_c = engine::contact_time(steps);
+    const bool normal = std::isnormal(cfg.dt) && cfg.dt > 0;
+    if (normal && cfg.dt < engine::min_time_step)
+        throw proto::SpecError(
+            from_default ? "model.kn" : "run.dt",
+            std::string(from_default ? "the default time step" : "run.dt") + " is " +
+                number_text(cfg.dt) + ", below the floor of " + number_text(engine::min_time_step) +
+                " sqrt(d/g): a billion steps would not simulate one unit of time" +
+                (from_default ? " (the contact time at k_n = " + number_text(spec.model.kn) +
+                                    " is " + number_text(t_c) + ")"
+                              : ""));
+    if (normal && t_c / cfg.dt >= engine::min_steps_per_contact)
+        return;
+    const std::string why = "the Hertz contact time here is t_c = " + number_text(t_c) +
+                            " (k_n = " + number_text(spec.model.kn) + ", expected overlap " +
+                            number_text(xi) + " d), and a step must be at most t_c / " +
+                            number_text(engine::min_steps_per_contact);
+    if (from_default)
+        throw proto::SpecError(
+            "model.kn", "the default time step comes out as " + number_text(cfg.dt) +
+                            ", which runs nothing: " + why + "; check model.kn and model.gravity");
+    throw proto::SpecError(
+        "run.dt", number_text(cfg.dt) +
+                      (normal ? " cannot resolve the contact: " : " is not a usable time step: ") +
+                      why + " = " + number_text(t_c / engine::min_steps_per_contact));
 }
 
 // The spec names the two coordinates of the cylinder centre in the plane normal to its axis,
@@ -133,14 +184,16 @@ PreparedJob prepare_job(const proto::JobSpec& spec, const std::string& base_dir,
         job.n_mobile += f ? 0 : 1;
     job.particles = engine::make_particles(job.initial_position, job.diameter, job.fixed);
 
+    const double v_ref = m.restitution ? m.restitution_velocity : 0.0;
+    const engine::TimeStepInputs steps =
+        engine::time_step_inputs(job.particles, cfg.contact, cfg.gravity, v_ref);
     if (spec.run.dt) {
         cfg.dt = *spec.run.dt;
     } else {
-        const double v_ref = m.restitution ? m.restitution_velocity : 0.0;
-        cfg.dt = engine::default_time_step(
-            engine::time_step_inputs(job.particles, cfg.contact, cfg.gravity, v_ref));
+        cfg.dt = engine::default_time_step(steps);
         job.dt_from_default = true;
     }
+    check_time_step(spec, cfg, steps, job.dt_from_default);
     return job;
 }
 

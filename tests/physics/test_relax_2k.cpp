@@ -73,6 +73,25 @@ TEST(Relax2k, BitIdenticalRunsAndThreadCounts) {
     }
 }
 
+// A run that blows up (here a step far beyond the contact time, which the spec reader would
+// refuse, set on the prepared job) ends with exit 5, summary.json carrying the error, and no
+// result.h5.
+TEST(Relax2k, BlowUpWritesNoResults) {
+    proto::JobSpec spec = example_spec();
+    spec.run.max_steps = 5000;
+    server::PreparedJob job = server::prepare_job(spec, example_dir, {}, 1);
+    job.config.dt = 0.2;
+    job.config.gravity = {0, 0, -50};
+    const std::string out = temp_dir("blowup");
+    const server::JobOutcome r = server::run_job(spec, std::move(job), out, {}, {});
+    EXPECT_EQ(r.exit, server::Exit::blow_up);
+    EXPECT_EQ(r.summary["stop_reason"], "blow_up");
+    EXPECT_EQ(r.summary["error"]["code"], "blow_up");
+    EXPECT_TRUE(std::filesystem::exists(out + "/summary.json"));
+    EXPECT_FALSE(std::filesystem::exists(out + "/result.h5"));
+    std::filesystem::remove_all(out);
+}
+
 TEST(Relax2k, ReachesRestLikeThePaper) {
     const proto::JobSpec spec = example_spec();
     server::PreparedJob job = server::prepare_job(spec, example_dir, {}, 0);

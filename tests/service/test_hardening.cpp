@@ -66,5 +66,35 @@ TEST(Hardening, InvalidUtf8InThePathIsABadRequest) {
     expect_serving(d);
 }
 
+// A time step that cannot resolve the contact spun the worker at step 0 past every cap (dt
+// 1e300), or let degenerate runs pass as converged at time 0 (gravity 1e300, dt 1e-320, k_n
+// 1e300): each job now fails at once as bad input naming the field, and demd goes on.
+TEST(Hardening, DegenerateTimeStepsFailTheJobWithANamedError) {
+    Daemon d;
+    d.start();
+    RpcConn c(d.rpc_port);
+    const std::vector<std::pair<json, std::string>> cases = {
+        {{{"run", {{"dt", 1e300}}}}, "run.dt"},
+        {{{"run", {{"dt", 1e-320}}}}, "run.dt"},
+        {{{"model", {{"gravity", {0, 0, -1e300}}}}, {"run", {{"dt", nullptr}}}}, "model.kn"},
+        {{{"model", {{"kn", 1e300}}}, {"run", {{"dt", nullptr}}}}, "model.kn"},
+    };
+    for (const auto& [change, field] : cases) {
+        json spec = tiny_spec(3000, "degenerate");
+        for (const auto& [section, values] : change.items())
+            spec[section].update(values);
+        const json r = c.call("job.submit", {{"spec", spec}});
+        ASSERT_TRUE(r.contains("result")) << r.dump();
+        const auto t0 = Clock::now();
+        const json done = d.wait_final(r["result"]["id"].get<std::string>());
+        EXPECT_LT(std::chrono::duration<double>(Clock::now() - t0).count(), 20);
+        EXPECT_EQ(done.at("state"), "failed") << change.dump() << " " << done.dump();
+        EXPECT_EQ(done.at("error").at("code"), "bad_input") << done.dump();
+        EXPECT_NE(done.at("error").at("message").get<std::string>().find(field), std::string::npos)
+            << done.dump();
+    }
+    expect_serving(d);
+}
+
 } // namespace
 } // namespace demd_test

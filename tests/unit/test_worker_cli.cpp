@@ -163,15 +163,38 @@ TEST_F(WorkerCli, SigtermCancelsAndKeepsResults) {
     EXPECT_TRUE(exists("result.h5"));
 }
 
-TEST_F(WorkerCli, BlowUpIsDetectedAndNotWrittenAsResults) {
-    json spec = base_spec();
-    spec["run"]["dt"] = 0.2; // far beyond the contact time
-    spec["model"] = {{"gravity", {0, 0, -50}}};
-    const Result r = run(spec);
-    EXPECT_EQ(r.code, 5) << r.err;
-    EXPECT_FALSE(exists("result.h5"));
-    EXPECT_EQ(summary()["stop_reason"], "blow_up");
-    EXPECT_EQ(summary()["error"]["code"], "blow_up");
+// A time step that cannot resolve the contact is refused before the run, naming the field: it
+// once made runs that spun at step 0 (dt 1e300) or "converged" at time 0 (dt 0 from gravity
+// 1e300, dt 1e-320, k_n 1e300). The blow-up path itself: Relax2k.BlowUpWritesNoResults.
+TEST_F(WorkerCli, TimeStepsThatCannotResolveTheContactAreBadInput) {
+    struct Case {
+        json run, model;
+        std::string field, expect;
+    };
+    const std::vector<Case> cases = {
+        {{{"dt", 1e300}}, json::object(), "run.dt", "cannot resolve the contact"},
+        {{{"dt", 0.2}}, json::object(), "run.dt", "cannot resolve the contact"},
+        {{{"dt", 1e-320}}, json::object(), "run.dt", "is not a usable time step"},
+        {{{"dt", 1e-12}}, json::object(), "run.dt", "below the floor"},
+        {json::object(), {{"gravity", {0, 0, -1e300}}}, "model.kn", "too soft"},
+        {json::object(), {{"kn", 1e300}}, "model.kn", "below the floor"},
+        {{{"dt", 1e-3}}, {{"kn", 1e300}}, "run.dt", "cannot resolve the contact"},
+    };
+    for (const Case& c : cases) {
+        json spec = base_spec();
+        spec["run"].erase("dt"); // the default time step, unless the case gives one
+        spec["run"].update(c.run);
+        spec["model"] = c.model;
+        fs::remove_all(dir_ / "out");
+        const Result r = run(spec);
+        const std::string what = c.run.dump() + " " + c.model.dump();
+        EXPECT_EQ(r.code, 2) << what << ": " << r.err;
+        ASSERT_FALSE(r.events.empty()) << what;
+        EXPECT_EQ(r.events.back()["field"], c.field) << what;
+        EXPECT_NE(r.events.back()["message"].get<std::string>().find(c.expect), std::string::npos)
+            << what << ": " << r.events.back()["message"];
+        EXPECT_FALSE(exists("result.h5")) << what;
+    }
 }
 
 TEST_F(WorkerCli, BadInputWritesNothing) {
