@@ -16,14 +16,12 @@
 #include <fcntl.h>
 #include <unistd.h>
 
-#ifndef DEM_VERSION
-#define DEM_VERSION "0.0.0"
-#endif
+#include "dem_build_version.hpp"
 
 namespace dem::server {
 
 const char* engine_version() {
-    return DEM_VERSION;
+    return DEM_GIT_DESCRIBE;
 }
 
 namespace {

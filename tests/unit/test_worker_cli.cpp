@@ -338,3 +338,21 @@ TEST_F(WorkerCli, ProtocolStagesInProgressAndSummary) {
     EXPECT_LT(s["stages"][1]["avalanche_angle"].get<double>(), 10);
     EXPECT_EQ(s["stop_reason"], "avalanche");
 }
+
+// summary.json names the commit dem-worker was built from (git describe, taken at the build).
+TEST_F(WorkerCli, EngineVersionIsTheBuiltCommit) {
+    const std::string cmd = "git -C " + std::string(DEM_SOURCE_DIR) +
+                            " describe --always --tags 2>/dev/null > " +
+                            (dir_ / "describe").string();
+    if (std::system(cmd.c_str()) != 0)
+        GTEST_SKIP() << "the source tree is not a git checkout: no commit to compare with";
+    std::ifstream f(dir_ / "describe");
+    std::string describe;
+    std::getline(f, describe);
+    json spec = base_spec();
+    spec["run"]["max_steps"] = 10;
+    spec["run"]["stop"] = nullptr;
+    ASSERT_EQ(run(spec).code, 0);
+    const std::string version = summary().at("engine_version");
+    EXPECT_EQ(version.rfind(describe, 0), 0u) << version << " vs " << describe;
+}
