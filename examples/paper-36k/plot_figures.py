@@ -37,6 +37,7 @@ def main():
         g0 = f["/analysis/rdf/initial"][:]
         g1 = f["/analysis/rdf/final"][:]
         summary = json.loads(f.attrs["summary"])
+        protocol = json.loads(f.attrs["spec"]).get("protocol", [])
         stages = {}
         for k in sorted(f["/stages"].keys(), key=int) if "/stages" in f else []:
             g = f["/stages/" + k]
@@ -88,7 +89,7 @@ def main():
 
     for k, stage in stages.items():
         if stage["kind"] == "tilt":
-            plot_tilt(k, stage["series"], summary["stages"][k], out)
+            plot_tilt(k, stage["series"], summary["stages"][k], protocol[k], out)
 
     a = summary.get("analysis", {})
     print("steps %d, stop %s, mean height %+.3f %% (peak %+.3f %%), mean displacement %.3f d"
@@ -104,7 +105,7 @@ def main():
     print("figures in", out)
 
 
-def plot_tilt(k, series, record, out):
+def plot_tilt(k, series, record, settings, out):
     """Kinetic energy (log) and sliding fraction against the angle of a tilt stage."""
     angle, energy, sliding = series["angle"], series["kinetic_energy"], series["sliding_fraction"]
     fig, (top, bottom) = plt.subplots(2, 1, figsize=(6, 5.2), sharex=True)
@@ -113,14 +114,17 @@ def plot_tilt(k, series, record, out):
     if avalanche is not None:
         for ax in (top, bottom):
             ax.axvline(avalanche, color="k", lw=0.8, ls="--")
-        top.text(avalanche, top.get_ylim()[1], " avalanche %.2f deg" % avalanche, va="top",
-                 fontsize=8)
+        top.text(avalanche, top.get_ylim()[1], "avalanche %.2f deg " % avalanche, va="top",
+                 ha="right", fontsize=8)
+    threshold = settings.get("avalanche", {}).get("kinetic_energy_per_sphere")
+    if threshold:
+        top.axhline(threshold, color="0.5", lw=0.6, ls=":", label="avalanche threshold")
     precursors = record.get("precursors", [])
     if precursors:
         top.plot([p["angle"] for p in precursors], [p["kinetic_energy"] for p in precursors],
                  "bv", ms=5, label="precursors (%d)" % len(precursors))
     top.set_ylabel("E_k / N (m g d)")
-    top.legend(loc="upper left", fontsize=8)
+    top.legend(loc="lower right", fontsize=7)
     top.set_title("Tilt (stage %d, %s): toward the avalanche" % (k, record.get("name", "")))
     bottom.plot(angle, sliding, "g-", lw=0.8)
     bottom.set_ylabel("sliding fraction")
