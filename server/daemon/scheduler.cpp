@@ -72,7 +72,11 @@ void Service::start_job(const JobRecord& r) {
         fail_to_start(std::string("cannot start dem-worker: ") + e.what());
         return;
     }
-    store_->set_worker_pid(r.id, w.pid);
+    try {
+        store_->set_worker_pid(r.id, w.pid); // for a restarted demd to recognise the worker
+    } catch (const std::exception& e) {
+        log_warning("job " + r.id + ": cannot record its worker's pid: " + e.what());
+    }
     auto j = std::make_shared<RunningJob>(strand_, w.stdout_fd);
     j->id = r.id;
     j->dir = dir;

@@ -326,6 +326,11 @@ void Service::kill_all() {
 void Service::check_shutdown_done() {
     if (!shutting_down_ || !running_.empty() || !shutdown_done_)
         return;
+    guarded("recording ends", [&] { retry_pending_ends(); });
+    for (const PendingEnd& e : pending_ends_)
+        log_warning("job " + e.id +
+                    ": its end is not recorded; the next start of demd finds it "
+                    "running and runs it again");
     stopped_ = true;
     shutdown_timer_.cancel();
     sweep_timer_.cancel();

@@ -141,6 +141,18 @@ private:
     void recover();
     void check_shutdown_done();
 
+    // A job's end as the store must record it. When the store cannot (disk full, I/O error) it
+    // waits here, retried every second, and the daemon goes on: the worker is gone either way.
+    struct PendingEnd {
+        std::string id;
+        std::optional<std::string> progress;
+        bool requeue = false;
+        JobOutcome outcome;
+    };
+    void record_end(const PendingEnd& e);
+    void retry_pending_ends();
+    std::vector<PendingEnd> pending_ends_;
+
     asio::io_context& io_;
     Config config_;
     Metrics& metrics_;

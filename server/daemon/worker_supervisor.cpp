@@ -102,9 +102,38 @@ void Service::sweep() {
         if (ec || stopped_)
             return;
         guarded("reap", [&] { reap(); });
+        // After a store error (disk full), ends not yet recorded and jobs not yet started are
+        // retried here: nothing else may come to wake them.
+        guarded("recording ends", [&] { retry_pending_ends(); });
+        if (!shutting_down_)
+            guarded("schedule", [&] { schedule(); });
         if (!stopped_)
             sweep();
     });
+}
+
+void Service::record_end(const PendingEnd& e) {
+    if (e.progress)
+        store_->set_progress(e.id, *e.progress);
+    if (e.requeue) {
+        store_->requeue(e.id);
+        log_info("job " + e.id + ": suspended, back in the queue");
+    } else {
+        store_->finish(e.id, e.outcome, now_ms());
+        log_info("job " + e.id + ": " + e.outcome.state +
+                 (e.outcome.error_message
+                      ? " (" + *e.outcome.error_code + ": " + *e.outcome.error_message + ")"
+                      : ""));
+    }
+}
+
+void Service::retry_pending_ends() {
+    while (!pending_ends_.empty()) {
+        record_end(pending_ends_.front()); // throws while the store still fails
+        const std::string id = pending_ends_.front().id;
+        pending_ends_.erase(pending_ends_.begin());
+        notify(id, "end");
+    }
 }
 
 void Service::reap() {
@@ -186,23 +215,30 @@ void Service::finalize(const std::shared_ptr<RunningJob>& j) {
             j->progress["fraction"] = 1.0;
         j->progress["eta_seconds"] = 0.0;
     }
+    PendingEnd end{j->id, std::nullopt, d.requeue, d.outcome};
     if (!j->progress.is_null())
-        store_->set_progress(j->id, j->progress.dump());
-    if (d.requeue) {
-        store_->requeue(j->id);
-        log_info("job " + j->id + ": suspended, back in the queue");
-    } else {
-        store_->finish(j->id, d.outcome, now_ms());
-        log_info("job " + j->id + ": " + d.outcome.state +
-                 (d.outcome.error_message
-                      ? " (" + *d.outcome.error_code + ": " + *d.outcome.error_message + ")"
-                      : ""));
-    }
+        end.progress = j->progress.dump();
+    // The worker is gone: whatever the store does, the job leaves the running table, so that
+    // neither a stop nor the queue waits on it.
     metrics_.worker_exit(d.label);
     running_.erase(j->id);
-    notify(j->id, d.requeue ? "state" : "end");
+    try {
+        if (!pending_ends_.empty())
+            throw std::runtime_error("earlier ends are still waiting for the store");
+        record_end(end);
+        notify(j->id, d.requeue ? "state" : "end");
+    } catch (const std::exception& e) {
+        log_error("job " + j->id + ": its end could not be recorded (" + e.what() +
+                  "); retried every second");
+        pending_ends_.push_back(std::move(end));
+    }
     if (!j->cancel_waiters.empty()) {
-        const auto r = store_->get(j->id);
+        std::optional<JobRecord> r;
+        try {
+            r = store_->get(j->id);
+        } catch (const std::exception& e) {
+            log_error("job " + j->id + ": " + e.what());
+        }
         for (auto& done : j->cancel_waiters)
             done(Outcome::ok(r ? job_to_json(*r) : json(nullptr)));
         j->cancel_waiters.clear();

@@ -5,6 +5,12 @@
 namespace demd_test {
 namespace {
 
+std::string submit_ok(RpcConn& c, const json& spec) {
+    const json r = c.call("job.submit", {{"spec", spec}});
+    EXPECT_TRUE(r.contains("result")) << r.dump();
+    return r.value("result", json::object()).value("id", std::string());
+}
+
 void expect_serving(const Daemon& d) {
     RpcConn c(d.rpc_port);
     EXPECT_EQ(c.call("ping").at("result"), "pong");
@@ -94,6 +100,77 @@ TEST(Hardening, DegenerateTimeStepsFailTheJobWithANamedError) {
             << done.dump();
     }
     expect_serving(d);
+}
+
+// A tmpfs of `megabytes` mounted on folder/data for the life of the object (CI runs as root and
+// can mount; elsewhere the test says it cannot and skips).
+class SmallDisk {
+public:
+    SmallDisk(const std::string& folder, int megabytes) : at_(folder + "/data") {
+        fs::create_directories(at_);
+        const std::string cmd = "mount -t tmpfs -o size=" + std::to_string(megabytes) + "m tmpfs " +
+                                at_ + " 2>/dev/null";
+        mounted_ = std::system(cmd.c_str()) == 0;
+    }
+    ~SmallDisk() {
+        if (mounted_)
+            std::system(("umount -l " + at_ + " 2>/dev/null").c_str());
+    }
+    bool mounted() const { return mounted_; }
+    // Writes a file until the disk is full.
+    void fill() const {
+        std::system(("dd if=/dev/zero of=" + at_ + "/filler bs=64k 2>/dev/null").c_str());
+    }
+    void free() const { fs::remove(at_ + "/filler"); }
+
+private:
+    std::string at_;
+    bool mounted_ = false;
+};
+
+// The disk fills while a job runs and another waits: the first one's end cannot be recorded
+// ("database or disk is full"). demd must not keep the job as running with no worker (a stop
+// then waited on it forever), must start the waiting job once space is back without a new
+// submit waking it, and must stop at once on SIGTERM.
+TEST(Hardening, AFullDiskNeitherWedgesTheStopNorStallsTheQueue) {
+    const std::string folder = make_temp_dir("full-disk");
+    SmallDisk disk(folder, 24);
+    if (!disk.mounted())
+        GTEST_SKIP() << "cannot mount a tmpfs here (not root?): the full-disk test needs one";
+    {
+        Daemon d({"--workers", "1"}, folder);
+        d.start();
+        RpcConn c(d.rpc_port);
+        const std::string first = submit_ok(c, tiny_spec(60000, "first"));
+        const std::string second = submit_ok(c, tiny_spec(2000, "second"));
+        ASSERT_TRUE(wait_for([&] { return d.status(first).at("state") == "running"; }, 20));
+        disk.fill();
+        // The first job ends (its worker cannot write its results); its end is recorded once
+        // space is back.
+        ASSERT_TRUE(wait_for([&] { return worker_pids(d.job_dir(first)).empty(); }, 60));
+        std::this_thread::sleep_for(std::chrono::milliseconds(1500));
+        disk.free();
+        const json a = d.wait_final(first, 30);
+        EXPECT_TRUE(a.at("state") == "failed" || a.at("state") == "succeeded") << a.dump();
+        const json b = d.wait_final(second, 30);
+        EXPECT_EQ(b.at("state"), "succeeded") << b.dump() << "\n" << d.log();
+        expect_serving(d);
+        EXPECT_EQ(d.terminate(15), 0) << d.log();
+    }
+    {
+        // Full again, with a job running: SIGTERM ends demd promptly.
+        Daemon d({"--workers", "1"}, folder);
+        d.start();
+        RpcConn c(d.rpc_port);
+        const std::string id = submit_ok(c, tiny_spec(400000, "long"));
+        ASSERT_TRUE(wait_for([&] { return d.status(id).at("state") == "running"; }, 20));
+        disk.fill();
+        std::this_thread::sleep_for(std::chrono::milliseconds(500));
+        const auto t0 = Clock::now();
+        EXPECT_EQ(d.terminate(30), 0) << d.log();
+        EXPECT_LT(std::chrono::duration<double>(Clock::now() - t0).count(), 25);
+        disk.free();
+    }
 }
 
 } // namespace
