@@ -6,6 +6,7 @@
 #include "server/worker/job_runner.hpp"
 #include "server/worker/job_setup.hpp"
 
+#include <hdf5.h>
 #include <malloc.h>
 #include <nlohmann/json.hpp>
 
@@ -74,6 +75,10 @@ int main(int argc, char** argv) {
     // after the first such free, and arrays below it then leave holes in the heap that the peak
     // memory of a large job carried (about a third more).
     mallopt(M_MMAP_THRESHOLD, 1 << 20);
+    // Every file is closed explicitly; HDF5's own clean-up at exit would close again a file
+    // whose close failed (ENOSPC) and crash inside the library, turning an I/O error that was
+    // already reported into a segfault.
+    H5dont_atexit();
     std::string spec_path, out_dir;
     int threads = 0;
     bool quiet = false;

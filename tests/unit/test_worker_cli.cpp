@@ -356,3 +356,29 @@ TEST_F(WorkerCli, EngineVersionIsTheBuiltCommit) {
     const std::string version = summary().at("engine_version");
     EXPECT_EQ(version.rfind(describe, 0), 0u) << version << " vs " << describe;
 }
+
+// A disk that fills while result.h5 is written: an I/O error with its message (exit 1), not a
+// crash, and no partial result file left. Needs a small tmpfs (root); says why it skips.
+TEST_F(WorkerCli, FullDiskIsAnIoErrorNotACrash) {
+    const fs::path small = dir_ / "small";
+    fs::create_directories(small);
+    if (std::system(
+            ("mount -t tmpfs -o size=1200k tmpfs " + small.string() + " 2>/dev/null").c_str()) != 0)
+        GTEST_SKIP() << "cannot mount a tmpfs here (not root?): the full-disk test needs one";
+    const std::string spec = std::string(DEM_SOURCE_DIR) + "/examples/cylinder-2k/spec.json";
+    const std::string cmd = std::string(DEM_WORKER) + " --spec " + spec + " --out " +
+                            (small / "out").string() + " > " + (dir_ / "stdout").string() + " 2> " +
+                            (dir_ / "stderr").string();
+    const int status = std::system(cmd.c_str());
+    const Result r = collect(WIFEXITED(status) ? WEXITSTATUS(status) : 128 + WTERMSIG(status));
+    EXPECT_FALSE(fs::exists(small / "out" / "result.h5"));
+    EXPECT_FALSE(fs::exists(small / "out" / "result.h5.tmp"));
+    std::system(("umount -l " + small.string()).c_str());
+    EXPECT_EQ(r.code, 1) << r.err;
+    ASSERT_FALSE(r.events.empty());
+    EXPECT_EQ(r.events.back()["event"], "error");
+    EXPECT_EQ(r.events.back()["code"], "internal");
+    EXPECT_NE(r.events.back()["message"].get<std::string>().find("No space left on device"),
+              std::string::npos)
+        << r.events.back()["message"];
+}
