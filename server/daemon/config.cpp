@@ -346,7 +346,8 @@ line) and an HTTP/JSON API. Both listen on 127.0.0.1 by default. See docs/servic
   --max-batch N              requests per JSON-RPC batch (default 100)
   --max-inflight N           unanswered requests per JSON-RPC connection (default 32)
   --max-queued-jobs N        jobs waiting in the queue (default 10000)
-  --request-timeout S        seconds to receive a request once started (default 30)
+  --request-timeout S        seconds to receive a request once started, and the first one
+                             of a connection at all (default 10)
   --idle-timeout S           idle connections are closed after S seconds (default 300)
   --cancel-grace S           SIGTERM to SIGKILL of a cancelled job's worker (default 30)
   --shutdown-grace S         SIGUSR1 (checkpoint) to SIGKILL of workers at stop (default 60)

@@ -45,7 +45,7 @@ struct Config {
     std::size_t max_queued_jobs = 10'000;      // queued jobs
 
     // Deadlines and intervals (seconds unless said otherwise).
-    double request_timeout = 30;          // to receive one whole request once it has started
+    double request_timeout = 10;          // to receive a request once started, the first at all
     double idle_timeout = 300;            // idle connection (no request, no watch) is closed
     double cancel_grace = 30;             // SIGTERM -> SIGKILL for a cancelled job's worker
     double shutdown_grace = 60;           // SIGUSR1 -> SIGKILL for running workers at shutdown

@@ -45,7 +45,7 @@ public:
                 asio::post(s->socket_.get_executor(), [s] { s->close(); });
         });
         metrics_.connection_opened("jsonrpc");
-        last_activity_ = Clock::now();
+        last_activity_ = connected_at_ = Clock::now();
         asio::post(socket_.get_executor(), [self] {
             self->tick();
             self->read();
@@ -91,7 +91,6 @@ private:
     }
 
     void on_data(std::string_view chunk) {
-        last_activity_ = Clock::now();
         while (!chunk.empty() && !closed_) {
             if (discarding_) {
                 const auto nl = chunk.find('\n');
@@ -143,6 +142,9 @@ private:
 
     void handle_line(const std::string& line) {
         const auto t0 = Clock::now();
+        // Only a request counts as activity: blank lines or a trickle of bytes keep no slot.
+        last_activity_ = t0;
+        served_ = true;
         RpcLine parsed = parse_rpc_line(line, config_.max_batch);
         if (!parsed.batch) {
             auto& item = parsed.items.front();
@@ -338,6 +340,10 @@ private:
         if (closed_)
             return;
         const auto now = Clock::now();
+        if (!served_ && inflight_ == 0 && now - connected_at_ > ms(config_.request_timeout)) {
+            close(); // no whole request since it connected: it holds a slot others need
+            return;
+        }
         if (!inbuf_.empty() && now - partial_since_ > ms(config_.request_timeout)) {
             close(); // a request that does not finish arriving (slow client or attack)
             return;
@@ -398,7 +404,8 @@ private:
     std::deque<std::string> outq_;
     std::size_t out_bytes_ = 0;
     std::vector<std::shared_ptr<Watch>> watches_;
-    Clock::time_point partial_since_{}, last_activity_{}, write_started_{};
+    bool served_ = false; // a whole request came in on this connection
+    Clock::time_point connected_at_{}, partial_since_{}, last_activity_{}, write_started_{};
 };
 
 } // namespace

@@ -102,6 +102,55 @@ TEST(Hardening, DegenerateTimeStepsFailTheJobWithANamedError) {
     expect_serving(d);
 }
 
+// True when the peer closed the socket within `seconds` (reads until EOF or an error).
+bool closed_by_peer(tcp::socket& s, double seconds) {
+    const auto end = Clock::now() + std::chrono::milliseconds(static_cast<int>(seconds * 1000));
+    s.non_blocking(true);
+    std::array<char, 256> buf{};
+    while (Clock::now() < end) {
+        boost::system::error_code ec;
+        s.read_some(asio::buffer(buf), ec);
+        if (ec && ec != asio::error::would_block)
+            return true;
+        std::this_thread::sleep_for(std::chrono::milliseconds(50));
+    }
+    return false;
+}
+
+// 64 connections that never complete a request (or send a blank line now and then) held every
+// slot, /v1/health included. A connection's first request must now arrive within
+// request_timeout; a connection that has made one keeps the idle timeout.
+TEST(Hardening, ConnectionsWithoutARequestAreClosedAfterTheRequestTimeout) {
+    Daemon d({"--request-timeout", "2", "--idle-timeout", "60", "--max-connections", "9"});
+    d.start();
+    asio::io_context io;
+    auto connect = [&](std::uint16_t port) {
+        auto s = std::make_unique<tcp::socket>(io);
+        s->connect(tcp::endpoint(asio::ip::make_address("127.0.0.1"), port));
+        return s;
+    };
+    std::vector<std::unique_ptr<tcp::socket>> idle;
+    for (int k = 0; k < 4; ++k)
+        idle.push_back(connect(d.rpc_port));
+    for (int k = 0; k < 3; ++k)
+        idle.push_back(connect(d.http_port));
+    auto blank = connect(d.rpc_port); // a blank line a second: not a request
+    RpcConn served(d.rpc_port);       // made a request: stays
+    EXPECT_EQ(served.call("ping").at("result"), "pong");
+    // All nine slots are taken now; health answers again once the timeout has freed them.
+    for (int t = 0; t < 4; ++t) {
+        boost::system::error_code ignored; // it is closed part way: that is the point
+        asio::write(*blank, asio::buffer(std::string("\n")), ignored);
+        std::this_thread::sleep_for(std::chrono::milliseconds(1000));
+    }
+    for (auto& s : idle)
+        EXPECT_TRUE(closed_by_peer(*s, 3)) << "an idle connection kept its slot";
+    EXPECT_TRUE(closed_by_peer(*blank, 3)) << "blank lines kept the slot";
+    EXPECT_EQ(served.call("ping").at("result"), "pong")
+        << "a served session keeps the idle timeout";
+    EXPECT_EQ(http_request(d.http_port, http::verb::get, "/v1/health").status, 200);
+}
+
 // A tmpfs of `megabytes` mounted on folder/data for the life of the object (CI runs as root and
 // can mount; elsewhere the test says it cannot and skips).
 class SmallDisk {
