@@ -433,6 +433,11 @@ void parse_run(const json& j, RunSpec& r, const SpecLimits& limits) {
     }
     if (const json* v = o.get("max_steps")) {
         const std::string field = o.at("max_steps");
+        // The operator's limit first, so that 1e30 is named against it rather than 2^63 - 1.
+        if (v->is_number() && v->get<double>() > static_cast<double>(limits.max_steps)) {
+            fail(field, describe(*v) + " exceeds the limit of " +
+                            std::to_string(limits.max_steps) + " (limit max_steps)");
+        }
         r.max_steps = integer(*v, field, 0, int64_max);
         if (r.max_steps > limits.max_steps) {
             fail(field, std::to_string(r.max_steps) + " exceeds the limit of " +

@@ -75,6 +75,16 @@ private:
                 if (ec) {
                     if (ec == asio::error::eof) {
                         self->read_closed_ = true;
+                        // A last request without its newline before the half-close is still a
+                        // request: answer it.
+                        if (!self->inbuf_.empty() && !self->discarding_) {
+                            std::string line = std::move(self->inbuf_);
+                            self->inbuf_.clear();
+                            if (!line.empty() && line.back() == '\r')
+                                line.pop_back();
+                            if (line.find_first_not_of(" \t") != std::string::npos)
+                                self->handle_line(line);
+                        }
                         self->maybe_close_after_eof();
                     } else {
                         self->close();

@@ -151,6 +151,29 @@ TEST(Hardening, ConnectionsWithoutARequestAreClosedAfterTheRequestTimeout) {
     EXPECT_EQ(http_request(d.http_port, http::verb::get, "/v1/health").status, 200);
 }
 
+// A last JSON-RPC request without its newline, then a half-close (shutdown of the client's
+// sending side): it is answered, not dropped.
+TEST(Hardening, TheLastRpcLineBeforeAHalfCloseIsAnswered) {
+    Daemon d;
+    d.start();
+    asio::io_context io;
+    tcp::socket s(io);
+    s.connect(tcp::endpoint(asio::ip::make_address("127.0.0.1"), d.rpc_port));
+    asio::write(s, asio::buffer(std::string(R"({"jsonrpc":"2.0","id":1,"method":"ping"})"
+                                            "\n"
+                                            R"({"jsonrpc":"2.0","id":2,"method":"ping"})")));
+    s.shutdown(tcp::socket::shutdown_send);
+    std::string text;
+    boost::system::error_code ec;
+    std::array<char, 1024> buf{};
+    while (!ec) {
+        const std::size_t n = s.read_some(asio::buffer(buf), ec);
+        text.append(buf.data(), n);
+    }
+    EXPECT_NE(text.find(R"("id":1)"), std::string::npos) << text;
+    EXPECT_NE(text.find(R"("id":2)"), std::string::npos) << text;
+}
+
 // A tmpfs of `megabytes` mounted on folder/data for the life of the object (CI runs as root and
 // can mount; elsewhere the test says it cannot and skips).
 class SmallDisk {

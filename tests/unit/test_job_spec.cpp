@@ -832,6 +832,17 @@ TEST(JobSpecProtocol, ErrorsNameTheStageAndField) {
               0u);
 }
 
+TEST(JobSpecLimits, AHugeMaxStepsNamesTheLimit) {
+    json j = minimal();
+    j["run"] = {{"max_steps", 1e30}};
+    EXPECT_EQ(std::string(error_of([&] { parse_job_spec(j); }).what()),
+              "run.max_steps: 1e+30 exceeds the limit of 1000000000 (limit max_steps)");
+    j["run"] = {{"max_steps", 18446744073709551615ull}};
+    EXPECT_EQ(std::string(error_of([&] { parse_job_spec(j); }).what()).rfind(
+                  "run.max_steps: 18446744073709551615 exceeds the limit of 1000000000", 0),
+              0u);
+}
+
 TEST(JobSpecText, NumbersBeyondADoubleAreNamedErrors) {
     // nlohmann throws out_of_range (not parse_error) for these; it must become a SpecError.
     auto message = [](std::string_view text) {
