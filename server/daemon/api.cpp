@@ -391,10 +391,21 @@ void Api::upload(const Params& p, Reply reply) {
         rec.created_at = now_ms();
         const std::string path = service_.input_path(rec.id);
         std::error_code ec;
-        if (!fs::exists(path, ec))
-            write_file_atomically(path, text);
+        if (!fs::exists(path, ec)) {
+            try {
+                write_file_atomically(path, text);
+            } catch (const std::exception& e) {
+                throw storage_error("cannot store the input", e);
+            }
+        }
         boost::asio::post(service_.strand(), [this, rec, r] {
-            guarded(r, [&] { r(Outcome::ok(service_.add_input(rec), 201)); });
+            guarded(r, [&] {
+                try {
+                    r(Outcome::ok(service_.add_input(rec), 201));
+                } catch (const SqliteError& e) {
+                    throw storage_error("cannot store the input", e);
+                }
+            });
         });
     });
 }

@@ -1,5 +1,12 @@
 #include "server/daemon/errors.hpp"
 
+#include "server/daemon/sqlite.hpp"
+
+#include <sqlite3.h>
+
+#include <cerrno>
+#include <system_error>
+
 namespace dem::server::daemon {
 
 namespace {
@@ -42,6 +49,8 @@ Row row(ErrorCode c) {
         return {"method_not_allowed", -32601, 405};
     case ErrorCode::range_not_satisfiable:
         return {"range_not_satisfiable", -32602, 416};
+    case ErrorCode::no_space:
+        return {"no_space", -32009, 507};
     }
     return {"internal", -32603, 500};
 }
@@ -62,6 +71,18 @@ nlohmann::json ApiError::body() const {
     return {{"code", error_name(code)},
             {"message", message},
             {"details", details.is_null() ? nlohmann::json::object() : details}};
+}
+
+ApiError storage_error(const std::string& what, const std::exception& e) {
+    bool full = false;
+    if (const auto* s = dynamic_cast<const std::system_error*>(&e))
+        full = s->code() == std::errc::no_space_on_device || s->code().value() == EDQUOT;
+    if (const auto* q = dynamic_cast<const SqliteError*>(&e))
+        full = (q->code() & 0xff) == SQLITE_FULL;
+    if (full)
+        return ApiError(ErrorCode::no_space,
+                        what + ": the data folder's disk is full (" + e.what() + ")", {}, 507);
+    return ApiError(ErrorCode::internal, what + ": " + e.what());
 }
 
 std::string quoted(const std::string& text) {

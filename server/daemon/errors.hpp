@@ -28,6 +28,7 @@ enum class ErrorCode {
     unavailable,           // -32008 503 the daemon is shutting down
     method_not_allowed,    // -32601 405 (HTTP only: known route, other method)
     range_not_satisfiable, // -32602 416 (HTTP only)
+    no_space,              // -32009 507 the data folder's disk is full: nothing was stored
 };
 
 const char* error_name(ErrorCode c);
@@ -53,6 +54,10 @@ struct ApiError : std::runtime_error {
 // A string as a JSON literal for a message ("\"abc\""); bytes that are not UTF-8 become U+FFFD
 // instead of throwing, since the string may be a client's.
 std::string quoted(const std::string& text);
+
+// A failure to store something (a file write, the database) as the API reports it: no_space
+// when the disk is full (ENOSPC, EDQUOT, SQLITE_FULL), else internal; `what` says what.
+ApiError storage_error(const std::string& what, const std::exception& e);
 
 // {"error": {...}} (HTTP).
 nlohmann::json http_error_body(const ApiError& e);

@@ -1,5 +1,7 @@
 #include "server/daemon/files.hpp"
 
+#include <system_error>
+
 #include "server/daemon/util.hpp"
 
 #include <fcntl.h>
@@ -58,9 +60,11 @@ void FileService::stop() {
 }
 
 std::optional<OpenFile> FileService::open(const std::string& path) {
-    const int fd = ::open(path.c_str(), O_RDONLY | O_CLOEXEC);
+    // A job file that is a symbolic link (put there by someone with access to the data folder)
+    // is not served: it could point anywhere.
+    const int fd = ::open(path.c_str(), O_RDONLY | O_CLOEXEC | O_NOFOLLOW);
     if (fd < 0) {
-        if (errno == ENOENT || errno == ENOTDIR)
+        if (errno == ENOENT || errno == ENOTDIR || errno == ELOOP)
             return std::nullopt;
         throw std::runtime_error("cannot open '" + path + "': " + std::strerror(errno));
     }
@@ -157,7 +161,7 @@ void write_file_atomically(const std::string& path, std::string_view data) {
     const std::string tmp = path + ".tmp";
     const int fd = ::open(tmp.c_str(), O_WRONLY | O_CREAT | O_TRUNC | O_CLOEXEC, 0640);
     if (fd < 0)
-        throw std::runtime_error("cannot create '" + tmp + "': " + std::strerror(errno));
+        throw std::system_error(errno, std::generic_category(), "cannot create '" + tmp + "'");
     UniqueFd guard(fd);
     std::size_t done = 0;
     while (done < data.size()) {
@@ -167,20 +171,20 @@ void write_file_atomically(const std::string& path, std::string_view data) {
                 continue;
             const int e = errno;
             ::unlink(tmp.c_str());
-            throw std::runtime_error("cannot write '" + tmp + "': " + std::strerror(e));
+            throw std::system_error(e, std::generic_category(), "cannot write '" + tmp + "'");
         }
         done += static_cast<std::size_t>(n);
     }
     if (::fsync(fd) != 0) {
         const int e = errno;
         ::unlink(tmp.c_str());
-        throw std::runtime_error("cannot sync '" + tmp + "': " + std::strerror(e));
+        throw std::system_error(e, std::generic_category(), "cannot sync '" + tmp + "'");
     }
     guard = UniqueFd();
     if (::rename(tmp.c_str(), path.c_str()) != 0) {
         const int e = errno;
         ::unlink(tmp.c_str());
-        throw std::runtime_error("cannot rename '" + tmp + "': " + std::strerror(e));
+        throw std::system_error(e, std::generic_category(), "cannot rename '" + tmp + "'");
     }
     const std::string dir = std::filesystem::path(path).parent_path().string();
     const int dfd = ::open(dir.empty() ? "." : dir.c_str(), O_RDONLY | O_DIRECTORY | O_CLOEXEC);

@@ -165,8 +165,7 @@ Outcome Service::submit(const PreparedSubmit& p) {
             store_->insert(r);
         } catch (const std::exception& e) {
             fs::remove_all(dir, ec);
-            return Outcome::fail(
-                ApiError(ErrorCode::internal, std::string("cannot store the job: ") + e.what()));
+            return Outcome::fail(storage_error("cannot store the job", e));
         }
         break;
     }

@@ -245,5 +245,52 @@ TEST(Hardening, AFullDiskNeitherWedgesTheStopNorStallsTheQueue) {
     }
 }
 
+// Uploads and submits on a full disk answered 500 internal: now 507 no_space, nothing stored,
+// and they work again once there is room.
+TEST(Hardening, AFullDiskIsNoSpaceForUploadsAndSubmits) {
+    const std::string folder = make_temp_dir("no-space");
+    SmallDisk disk(folder, 8);
+    if (!disk.mounted())
+        GTEST_SKIP() << "cannot mount a tmpfs here (not root?): the full-disk test needs one";
+    Daemon d({}, folder);
+    d.start();
+    disk.fill();
+    HttpResult r = http_request(d.http_port, http::verb::post, "/v1/inputs",
+                                std::string(200000, ' ') + "0 0 0.5\n1.5 0 0.5\n");
+    EXPECT_EQ(r.status, 507) << r.body;
+    EXPECT_EQ(r.json_body().at("error").at("code"), "no_space") << r.body;
+    r = http_request(d.http_port, http::verb::post, "/v1/jobs",
+                     json{{"spec", tiny_spec(100, "full")}}.dump());
+    EXPECT_EQ(r.status, 507) << r.body;
+    EXPECT_EQ(r.json_body().at("error").at("code"), "no_space") << r.body;
+    RpcConn c(d.rpc_port);
+    const json rpc = c.call("job.submit", {{"spec", tiny_spec(100, "full")}});
+    EXPECT_EQ(rpc.at("error").at("code"), -32009) << rpc.dump();
+    EXPECT_EQ(c.call("job.list").at("result").at("jobs").size(), 0u) << "nothing was stored";
+    disk.free();
+    r = http_request(d.http_port, http::verb::post, "/v1/jobs",
+                     json{{"spec", tiny_spec(100, "room")}}.dump());
+    EXPECT_EQ(r.status, 201) << r.body;
+    expect_serving(d);
+}
+
+// A job file replaced by a symbolic link is not served (it could point anywhere).
+TEST(Hardening, JobFilesThatAreSymlinksAreNotServed) {
+    Daemon d;
+    d.start();
+    RpcConn c(d.rpc_port);
+    const std::string id = submit_ok(c, tiny_spec(200, "link"));
+    ASSERT_EQ(d.wait_final(id).at("state"), "succeeded");
+    const std::string log = d.job_dir(id) + "/log.txt";
+    fs::remove(log);
+    fs::create_symlink("/etc/passwd", log);
+    const HttpResult r =
+        http_request(d.http_port, http::verb::get, "/v1/jobs/" + id + "/files/log.txt");
+    EXPECT_EQ(r.status, 404) << r.body;
+    EXPECT_EQ(r.body.find("root:"), std::string::npos);
+    const json f = c.call("job.fetch", {{"id", id}, {"file", "log.txt"}});
+    EXPECT_TRUE(f.contains("error")) << f.dump();
+}
+
 } // namespace
 } // namespace demd_test
