@@ -155,6 +155,8 @@ void apply_setting(Config& c, const std::string& key, const std::string& value,
         c.io_threads = static_cast<int>(integer(value, w, 1, 2));
     else if (key == "max-request-bytes")
         c.max_request_bytes = bytes(value, w);
+    else if (key == "max-buffered-bytes")
+        c.max_buffered_bytes = bytes(value, w);
     else if (key == "max-line-bytes")
         c.max_line_bytes = bytes(value, w);
     else if (key == "max-connections")
@@ -339,6 +341,7 @@ line) and an HTTP/JSON API. Both listen on 127.0.0.1 by default. See docs/servic
   --allow-packing-paths      accept {"packing": {"path": ...}} specs (files on this server)
   --io-threads N             network threads, 1 or 2 (default 1)
   --max-request-bytes B      HTTP request body limit (default 64M; suffixes k, M, G)
+  --max-buffered-bytes B     HTTP bodies being received by all connections (default 256M)
   --max-line-bytes B         JSON-RPC request line limit (default 16M)
   --max-connections N        open connections, both APIs (default 64)
   --max-spheres N            spheres per job or upload (default 2000000)

@@ -35,14 +35,15 @@ struct Config {
     int io_threads = 1;
 
     // Limits, each with its own error (docs/service.md).
-    std::size_t max_request_bytes = 64u << 20; // HTTP request body
-    std::size_t max_line_bytes = 16u << 20;    // one JSON-RPC line
-    std::size_t max_connections = 64;          // open connections, both APIs together
-    std::size_t max_spheres = 2'000'000;       // spheres per job or upload
-    std::int64_t max_steps = 1'000'000'000;    // run.max_steps per job
-    std::size_t max_batch = 100;               // requests in one JSON-RPC batch
-    std::size_t max_inflight = 32;             // unanswered requests per JSON-RPC connection
-    std::size_t max_queued_jobs = 10'000;      // queued jobs
+    std::size_t max_request_bytes = 64u << 20;   // HTTP request body
+    std::size_t max_buffered_bytes = 256u << 20; // HTTP bodies being received, all connections
+    std::size_t max_line_bytes = 16u << 20;      // one JSON-RPC line
+    std::size_t max_connections = 64;            // open connections, both APIs together
+    std::size_t max_spheres = 2'000'000;         // spheres per job or upload
+    std::int64_t max_steps = 1'000'000'000;      // run.max_steps per job
+    std::size_t max_batch = 100;                 // requests in one JSON-RPC batch
+    std::size_t max_inflight = 32;               // unanswered requests per JSON-RPC connection
+    std::size_t max_queued_jobs = 10'000;        // queued jobs
 
     // Deadlines and intervals (seconds unless said otherwise).
     double request_timeout = 10;          // to receive a request once started, the first at all

@@ -30,6 +30,25 @@ private:
     std::size_t max_;
 };
 
+// Bytes held by all connections together (HTTP bodies being received), against a limit.
+class ByteBudget {
+public:
+    explicit ByteBudget(std::size_t max) : max_(max) {}
+    bool try_reserve(std::size_t n) {
+        std::size_t used = used_.load();
+        while (n <= max_ && used <= max_ - n)
+            if (used_.compare_exchange_weak(used, used + n))
+                return true;
+        return false;
+    }
+    void release(std::size_t n) { used_ -= n; }
+    std::size_t max() const { return max_; }
+
+private:
+    std::atomic<std::size_t> used_{0};
+    std::size_t max_;
+};
+
 // Holds one acquired slot; gives it back when destroyed or reset.
 class ConnectionSlot {
 public:

@@ -96,9 +96,10 @@ std::string http_date(std::int64_t ms_since_epoch) {
 class HttpSession : public std::enable_shared_from_this<HttpSession> {
 public:
     HttpSession(tcp::socket socket, Api& api, const Config& config, Metrics& metrics,
-                ConnectionSlot slot, SessionTable& table)
+                ConnectionSlot slot, SessionTable& table, ByteBudget& bodies)
         : stream_(std::move(socket)), sse_timer_(stream_.get_executor()), api_(api),
-          config_(config), metrics_(metrics), slot_(std::move(slot)), table_(table) {}
+          config_(config), metrics_(metrics), slot_(std::move(slot)), table_(table),
+          bodies_(bodies) {}
 
     void start() {
         auto self = shared_from_this();
@@ -114,6 +115,7 @@ private:
     void read() {
         if (closed_)
             return;
+        release_body();
         parser_.emplace();
         parser_->body_limit(config_.max_request_bytes);
         parser_->header_limit(64 * 1024);
@@ -125,6 +127,8 @@ private:
                     self->on_read(ec);
                     return;
                 }
+                if (!self->admit())
+                    return; // answered without reading the body
                 // A client that waits for "100 Continue" before sending a large body (curl
                 // does) gets it at once instead of after its own timeout.
                 const auto& h = self->parser_->get();
@@ -199,7 +203,51 @@ private:
         handle();
     }
 
-    std::optional<std::string> bearer_token() const {
+    // After the headers, before the body: a request that needs the token and lacks it, or whose
+    // body would pass the budget of all bodies being received, is answered at once and its body
+    // never read (the connection then closes).
+    bool admit() {
+        const auto& h = parser_->get();
+        const HttpRoute route =
+            route_request(std::string(h.method_string()), std::string(h.target()));
+        t0_ = Clock::now();
+        if (route.kind != HttpRoute::Kind::error && route.kind != HttpRoute::Kind::health &&
+            api_.token_required() && !api_.authorized(bearer_token(h))) {
+            pattern_ = route.pattern;
+            respond_error(ApiError(ErrorCode::unauthorized,
+                                   "missing or wrong token: send 'Authorization: Bearer TOKEN'"),
+                          false);
+            return false;
+        }
+        if (parser_->is_done())
+            return true;
+        const auto length = parser_->content_length();
+        const std::size_t want = length ? static_cast<std::size_t>(std::min<std::uint64_t>(
+                                              *length, config_.max_request_bytes))
+                                        : config_.max_request_bytes;
+        if (!bodies_.try_reserve(want)) {
+            pattern_ = route.pattern;
+            respond_error(ApiError(ErrorCode::limit_exceeded,
+                                   "the request bodies being received pass the limit of " +
+                                       std::to_string(bodies_.max()) +
+                                       " bytes: try again shortly (limit max_buffered_bytes)",
+                                   {{"limit", "max_buffered_bytes"}, {"value", bodies_.max()}},
+                                   503),
+                          false);
+            return false;
+        }
+        reserved_ = want;
+        return true;
+    }
+
+    void release_body() {
+        if (reserved_ > 0)
+            bodies_.release(reserved_);
+        reserved_ = 0;
+    }
+
+    template <class Fields>
+    static std::optional<std::string> bearer_token(const Fields& req_) {
         const auto it = req_.find(http::field::authorization);
         if (it == req_.end())
             return std::nullopt;
@@ -230,7 +278,7 @@ private:
             return;
         }
         if (route.kind != HttpRoute::Kind::health && api_.token_required() &&
-            !api_.authorized(bearer_token())) {
+            !api_.authorized(bearer_token(req_))) {
             respond_error(ApiError(ErrorCode::unauthorized,
                                    "missing or wrong token: send 'Authorization: Bearer TOKEN'"),
                           keep_alive_);
@@ -576,6 +624,7 @@ private:
         sse_token_ = 0;
         sse_ended_ = true;
         slot_.reset();
+        release_body();
         metrics_.connection_closed("http");
         table_.remove(table_id_);
     }
@@ -588,6 +637,8 @@ private:
     ConnectionSlot slot_;
     SessionTable& table_;
     std::uint64_t table_id_ = 0;
+    ByteBudget& bodies_;
+    std::size_t reserved_ = 0; // of bodies_, for the request being read
 
     beast::flat_buffer buffer_;
     std::optional<http::request_parser<http::string_body>> parser_;
@@ -613,7 +664,8 @@ private:
 
 HttpServer::HttpServer(asio::io_context& io, Api& api, const Config& config, Metrics& metrics,
                        ConnectionLimiter& limiter)
-    : listener_(io, metrics, limiter,
+    : bodies_(config.max_buffered_bytes),
+      listener_(io, metrics, limiter,
                 Transport{"http",
                           [](const ApiError& e) {
                               const std::string body = to_line(http_error_body(e));
@@ -625,7 +677,7 @@ HttpServer::HttpServer(asio::io_context& io, Api& api, const Config& config, Met
                           },
                           [this, &api, &config, &metrics](tcp::socket socket, ConnectionSlot slot) {
                               std::make_shared<HttpSession>(std::move(socket), api, config, metrics,
-                                                            std::move(slot), sessions_)
+                                                            std::move(slot), sessions_, bodies_)
                                   ->start();
                           }}) {}
 

@@ -27,6 +27,7 @@ public:
 
 private:
     SessionTable sessions_; // before listener_: its sessions are added here
+    ByteBudget bodies_;     // the bodies its sessions are receiving
     Listener listener_;
 };
 

@@ -174,6 +174,78 @@ TEST(Hardening, TheLastRpcLineBeforeAHalfCloseIsAnswered) {
     EXPECT_NE(text.find(R"("id":2)"), std::string::npos) << text;
 }
 
+// Sends a POST's headers (declaring a body of `length` bytes) and the first `sent` bytes of it;
+// returns the socket, left open.
+std::unique_ptr<tcp::socket> start_post(asio::io_context& io, std::uint16_t port,
+                                        const std::string& target, std::size_t length,
+                                        std::size_t sent, const std::string& extra = "") {
+    auto s = std::make_unique<tcp::socket>(io);
+    s->connect(tcp::endpoint(asio::ip::make_address("127.0.0.1"), port));
+    const std::string head =
+        "POST " + target + " HTTP/1.1\r\nHost: x\r\n" + extra +
+        "Content-Type: application/json\r\nContent-Length: " + std::to_string(length) + "\r\n\r\n";
+    asio::write(*s, asio::buffer(head + std::string(sent, ' ')));
+    return s;
+}
+
+// The status line of the answer, waiting at most `seconds` ("" when none came).
+std::string answer_status(tcp::socket& s, double seconds) {
+    const auto end = Clock::now() + std::chrono::milliseconds(static_cast<int>(seconds * 1000));
+    s.non_blocking(true);
+    std::string text;
+    std::array<char, 4096> buf{};
+    while (Clock::now() < end && text.find("\r\n") == std::string::npos) {
+        boost::system::error_code ec;
+        const std::size_t n = s.read_some(asio::buffer(buf), ec);
+        text.append(buf.data(), n);
+        if (ec && ec != asio::error::would_block)
+            break;
+        std::this_thread::sleep_for(std::chrono::milliseconds(20));
+    }
+    return text.substr(0, text.find("\r\n"));
+}
+
+// The token was checked only after the whole body had been read, and bodies were buffered
+// without a global budget (30 connections holding big bodies took demd to 1.8 GB): the token
+// is now checked after the headers, and bodies being received share max_buffered_bytes.
+TEST(Hardening, TheTokenIsCheckedBeforeTheBodyAndBodiesShareABudget) {
+    const std::string dir = make_temp_dir("budget");
+    write_file(dir + "/token", "s3cret-token-0123456789\n");
+    ::chmod((dir + "/token").c_str(), 0600);
+    Daemon d({"--token-file", dir + "/token", "--max-request-bytes", "800k", "--max-buffered-bytes",
+              "1M", "--request-timeout", "5"});
+    d.start();
+    asio::io_context io;
+    // No token: 401 at once, while most of the body is still unsent; a body announced over
+    // max_request_bytes: 413 at once.
+    auto anonymous = start_post(io, d.http_port, "/v1/jobs", 700'000, 10);
+    const std::string status = answer_status(*anonymous, 2);
+    EXPECT_NE(status.find(" 401 "), std::string::npos) << status;
+    auto huge = start_post(io, d.http_port, "/v1/jobs", 50u << 20, 10);
+    const std::string too_big = answer_status(*huge, 2);
+    EXPECT_NE(too_big.find(" 413 "), std::string::npos) << too_big;
+    const std::string auth = "Authorization: Bearer s3cret-token-0123456789\r\n";
+    // One body of 700 kB being received takes most of the 1 MB budget: a second is refused at
+    // its headers with its own limit, and admitted once the first is done.
+    auto first = start_post(io, d.http_port, "/v1/jobs", 700'000, 10, auth);
+    std::this_thread::sleep_for(std::chrono::milliseconds(200));
+    auto second = start_post(io, d.http_port, "/v1/jobs", 700'000, 10, auth);
+    const std::string refused = answer_status(*second, 2);
+    EXPECT_NE(refused.find(" 503 "), std::string::npos) << refused;
+    boost::system::error_code ignored;
+    first->close(ignored);
+    std::this_thread::sleep_for(std::chrono::milliseconds(300));
+    const HttpResult r = http_request(d.http_port, http::verb::post, "/v1/jobs",
+                                      json{{"spec", tiny_spec(100, "after")}}.dump(),
+                                      {{"Authorization", "Bearer s3cret-token-0123456789"}});
+    EXPECT_EQ(r.status, 201) << r.body;
+    const HttpResult over =
+        http_request(d.http_port, http::verb::post, "/v1/jobs", std::string(700'000, ' ') + "{}",
+                     {{"Authorization", "Bearer s3cret-token-0123456789"}});
+    EXPECT_EQ(over.status, 400) << "a whole body within the budget is read and parsed";
+    EXPECT_EQ(http_request(d.http_port, http::verb::get, "/v1/health").status, 200);
+}
+
 // A tmpfs of `megabytes` mounted on folder/data for the life of the object (CI runs as root and
 // can mount; elsewhere the test says it cannot and skips).
 class SmallDisk {
