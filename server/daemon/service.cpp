@@ -50,7 +50,22 @@ std::string Service::input_path(const std::string& id) const {
 }
 
 void Service::start() {
-    store_ = std::make_unique<JobStore>(config_.data_dir + "/demd.db");
+    // A database emptied or truncated to nothing beside job folders would start a new, empty
+    // store and hide every job: refuse, saying what was found.
+    const std::string db = config_.data_dir + "/demd.db";
+    std::error_code ec;
+    if (fs::exists(db, ec) && fs::file_size(db, ec) == 0 && !ec) {
+        std::size_t folders = 0;
+        for (const auto& entry : fs::directory_iterator(config_.data_dir + "/jobs", ec))
+            folders += entry.is_directory() ? 1 : 0;
+        if (folders > 0)
+            throw std::runtime_error(
+                db + " is empty (0 bytes) but " + config_.data_dir + "/jobs holds " +
+                std::to_string(folders) +
+                " job folder(s): the database was lost or truncated. Restore it from a backup, "
+                "or move the jobs folder aside to start with an empty store");
+    }
+    store_ = std::make_unique<JobStore>(db);
     const std::string help = run_help(config_.worker_binary);
     if (help.empty())
         throw std::runtime_error("'" + config_.worker_binary +

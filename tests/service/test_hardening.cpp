@@ -246,6 +246,34 @@ TEST(Hardening, TheTokenIsCheckedBeforeTheBodyAndBodiesShareABudget) {
     EXPECT_EQ(http_request(d.http_port, http::verb::get, "/v1/health").status, 200);
 }
 
+// A demd.db truncated to 0 bytes beside job folders started an empty store and hid every job:
+// demd now refuses to start, saying what it found, and leaves the folder as it was.
+TEST(Hardening, AnEmptyDatabaseBesideJobFoldersIsRefused) {
+    Daemon d;
+    d.start();
+    std::string id;
+    {
+        RpcConn c(d.rpc_port);
+        id = submit_ok(c, tiny_spec(200, "kept"));
+        ASSERT_EQ(d.wait_final(id).at("state"), "succeeded");
+    }
+    EXPECT_EQ(d.terminate(), 0);
+    const std::string db = d.data() + "/demd.db";
+    fs::resize_file(db, 0);
+    fs::remove(db + "-wal");
+    fs::remove(db + "-shm");
+    try {
+        d.start();
+        ADD_FAILURE() << "demd started on an empty database beside job folders";
+    } catch (const std::runtime_error&) {
+        const std::string log = d.log();
+        EXPECT_NE(log.find("is empty (0 bytes)"), std::string::npos) << log;
+        EXPECT_NE(log.find("1 job folder"), std::string::npos) << log;
+    }
+    EXPECT_EQ(fs::file_size(db), 0u);
+    EXPECT_TRUE(fs::exists(d.job_dir(id) + "/result.h5"));
+}
+
 // A tmpfs of `megabytes` mounted on folder/data for the life of the object (CI runs as root and
 // can mount; elsewhere the test says it cannot and skips).
 class SmallDisk {
