@@ -179,6 +179,8 @@ void apply_setting(Config& c, const std::string& key, const std::string& value,
         c.cancel_grace = seconds(value, w);
     else if (key == "shutdown-grace")
         c.shutdown_grace = seconds(value, w);
+    else if (key == "worker-stall-seconds")
+        c.worker_stall_seconds = seconds(value, w);
     else if (key == "progress-store-interval")
         c.progress_store_interval = seconds(value, w);
     else if (key == "watch-interval")
@@ -354,6 +356,8 @@ line) and an HTTP/JSON API. Both listen on 127.0.0.1 by default. See docs/servic
   --idle-timeout S           idle connections are closed after S seconds (default 300)
   --cancel-grace S           SIGTERM to SIGKILL of a cancelled job's worker (default 30)
   --shutdown-grace S         SIGUSR1 (checkpoint) to SIGKILL of workers at stop (default 60)
+  --worker-stall-seconds S   a worker that writes nothing for S seconds (stopped, hung) is
+                             killed and its job fails as worker_stalled (default 3600)
   --progress-store-interval S  progress written to the database at most every S (default 1)
   --watch-interval S         progress notifications at most every S per job (default 0.2)
   --help, --version

@@ -50,6 +50,7 @@ struct Config {
     double idle_timeout = 300;            // idle connection (no request, no watch) is closed
     double cancel_grace = 30;             // SIGTERM -> SIGKILL for a cancelled job's worker
     double shutdown_grace = 60;           // SIGUSR1 -> SIGKILL for running workers at shutdown
+    double worker_stall_seconds = 3600;   // a worker silent this long (stopped, hung) is killed
     double progress_store_interval = 1.0; // progress written to SQLite at most this often
     double watch_interval = 0.2;          // progress notifications at most this often per job
 };

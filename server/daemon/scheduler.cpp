@@ -82,7 +82,7 @@ void Service::start_job(const JobRecord& r) {
     j->dir = dir;
     j->pid = w.pid;
     j->cancel_requested = r.cancel_requested;
-    j->last_store = Clock::now();
+    j->last_store = j->last_output = Clock::now();
     if (r.progress) {
         try {
             j->progress = json::parse(*r.progress);

@@ -64,8 +64,10 @@ struct WorkerExit {
     int code = 0;       // exit code, or the signal number when !exited
     bool core_dumped = false;
     bool cancel_requested = false;
-    bool suspend_requested = false;        // demd is stopping and asked for a checkpoint
-    std::optional<nlohmann::json> summary; // summary.json (or the "end" event's)
+    bool suspend_requested = false; // demd is stopping and asked for a checkpoint
+    bool stalled = false;           // killed by demd: silent for worker_stall_seconds
+    double stalled_seconds = 0;
+    std::optional<nlohmann::json> summary;                // summary.json (or the "end" event's)
     std::optional<proto::worker::ErrorEvent> error_event; // the worker's error line
     std::string stderr_tail;
 };
@@ -133,6 +135,7 @@ private:
     void wait_sigchld();
     void sweep();
     void reap();
+    void kill_stalled(); // the watchdog: workers silent for worker_stall_seconds
     void maybe_finalize(const std::shared_ptr<RunningJob>& j);
     void finalize(const std::shared_ptr<RunningJob>& j);
     void notify(const std::string& id, const std::string& kind);

@@ -52,10 +52,12 @@ struct Service::RunningJob {
     int wait_status = 0;
     bool cancel_requested = false;
     bool suspend_requested = false;
+    bool stalled = false; // demd killed it after worker_stall_seconds of silence
     nlohmann::json progress;
     std::optional<proto::worker::ErrorEvent> error_event;
     std::optional<nlohmann::json> end_summary;
     std::chrono::steady_clock::time_point last_store{};
+    std::chrono::steady_clock::time_point last_output{}; // any line on its stdout
     std::chrono::steady_clock::time_point last_notify{};
     bool notify_pending = false;
     asio::steady_timer notify_timer;

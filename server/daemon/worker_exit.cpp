@@ -4,6 +4,7 @@
 #include "server/daemon/worker_process.hpp"
 
 #include <csignal>
+#include <cstdio>
 #include <string>
 
 namespace dem::server::daemon {
@@ -49,6 +50,13 @@ ExitDecision classify_worker_exit(const WorkerExit& w) {
         o.exit_code = std::nullopt;
         if (w.cancel_requested) {
             cancelled();
+        } else if (w.stalled) {
+            char seconds[32];
+            std::snprintf(seconds, sizeof seconds, "%g", w.stalled_seconds);
+            fail("worker_stalled", std::string("dem-worker wrote nothing for ") + seconds +
+                                       " s (stopped or hung) and was killed (limit "
+                                       "worker_stall_seconds)");
+            o.summary.reset();
         } else if (w.suspend_requested) {
             d.requeue = true;
             d.label = "suspended";

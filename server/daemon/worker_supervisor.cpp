@@ -66,6 +66,7 @@ void Service::read_worker(const std::shared_ptr<RunningJob>& j) {
 }
 
 void Service::on_worker_line(RunningJob& j, const std::string& line) {
+    j.last_output = Clock::now();
     const std::optional<wp::Event> e = wp::parse_event(line);
     if (!e)
         return; // not an event line
@@ -102,6 +103,7 @@ void Service::sweep() {
         if (ec || stopped_)
             return;
         guarded("reap", [&] { reap(); });
+        guarded("watchdog", [&] { kill_stalled(); });
         // After a store error (disk full), ends not yet recorded and jobs not yet started are
         // retried here: nothing else may come to wake them.
         guarded("recording ends", [&] { retry_pending_ends(); });
@@ -110,6 +112,19 @@ void Service::sweep() {
         if (!stopped_)
             sweep();
     });
+}
+
+void Service::kill_stalled() {
+    const auto now = Clock::now();
+    for (const auto& [id, j] : running_) {
+        if (j->exited || j->stalled || now - j->last_output < to_ms(config_.worker_stall_seconds))
+            continue;
+        j->stalled = true;
+        log_error("job " + id + ": its worker " + std::to_string(j->pid) + " wrote nothing for " +
+                  std::to_string(config_.worker_stall_seconds) +
+                  " s (stopped or hung): killing it");
+        signal_worker(*j, SIGKILL);
+    }
 }
 
 void Service::record_end(const PendingEnd& e) {
@@ -189,6 +204,8 @@ void Service::finalize(const std::shared_ptr<RunningJob>& j) {
     w.core_dumped = !w.exited && WCOREDUMP(j->wait_status);
     w.cancel_requested = j->cancel_requested;
     w.suspend_requested = j->suspend_requested;
+    w.stalled = j->stalled;
+    w.stalled_seconds = config_.worker_stall_seconds;
     w.error_event = j->error_event;
     w.summary = read_json_file(j->dir + "/summary.json");
     if (!w.summary)

@@ -274,6 +274,27 @@ TEST(Hardening, AnEmptyDatabaseBesideJobFoldersIsRefused) {
     EXPECT_TRUE(fs::exists(d.job_dir(id) + "/result.h5"));
 }
 
+// A SIGSTOPped worker's job stayed running for ever: the watchdog kills a worker that writes
+// nothing for worker_stall_seconds, and the job fails as worker_stalled.
+TEST(Hardening, AStoppedWorkerIsKilledAndItsJobFailsAsStalled) {
+    Daemon d({"--worker-stall-seconds", "2"});
+    d.start();
+    RpcConn c(d.rpc_port);
+    const std::string id = submit_ok(c, tiny_spec(100'000'000, "stopped"));
+    ASSERT_TRUE(wait_for([&] { return !worker_pids(d.job_dir(id)).empty(); }, 20));
+    for (const pid_t pid : worker_pids(d.job_dir(id)))
+        ::kill(pid, SIGSTOP);
+    const auto t0 = Clock::now();
+    const json done = d.wait_final(id, 30);
+    EXPECT_LT(std::chrono::duration<double>(Clock::now() - t0).count(), 10);
+    EXPECT_EQ(done.at("state"), "failed") << done.dump();
+    EXPECT_EQ(done.at("error").at("code"), "worker_stalled") << done.dump();
+    EXPECT_NE(done.at("error").at("message").get<std::string>().find("worker_stall_seconds"),
+              std::string::npos);
+    EXPECT_TRUE(wait_for([&] { return worker_pids(d.job_dir(id)).empty(); }, 10));
+    expect_serving(d);
+}
+
 // A tmpfs of `megabytes` mounted on folder/data for the life of the object (CI runs as root and
 // can mount; elsewhere the test says it cannot and skips).
 class SmallDisk {
