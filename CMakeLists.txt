@@ -22,15 +22,30 @@ add_compile_options(-Wall -Wextra -Wpedantic -Wshadow -Wconversion -Wno-sign-con
 if(DEM_NATIVE)
   add_compile_options(-march=native -ffp-contract=off)
 endif()
+option(DEM_FUZZ "Build the libFuzzer targets of tests/fuzz (needs clang)" OFF)
+if(DEM_FUZZ)
+  add_compile_options(-fsanitize=fuzzer-no-link,address,undefined -fno-omit-frame-pointer -g)
+  add_link_options(-fsanitize=address,undefined)
+endif()
 if(DEM_SANITIZE)
   add_compile_options(-fsanitize=address,undefined -fno-omit-frame-pointer -fno-sanitize-recover=all)
   add_link_options(-fsanitize=address,undefined)
 endif()
 
-find_package(OpenMP REQUIRED)
 find_package(nlohmann_json 3 REQUIRED)
-find_package(HDF5 REQUIRED COMPONENTS C)
 find_package(Threads REQUIRED)
+
+if(DEM_FUZZ)
+  # The fuzz targets read what clients send: the spec and packing readers (proto) and the
+  # daemon's request handling. The engine and the worker are not built.
+  add_subdirectory(proto)
+  add_subdirectory(server/daemon)
+  add_subdirectory(tests/fuzz)
+  return()
+endif()
+
+find_package(OpenMP REQUIRED)
+find_package(HDF5 REQUIRED COMPONENTS C)
 
 add_subdirectory(engine)
 add_subdirectory(proto)

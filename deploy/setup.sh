@@ -5,6 +5,7 @@ set -euo pipefail
 
 packages=(
   build-essential cmake pkg-config git clang-tidy
+  clang-16 libfuzzer-16-dev libclang-rt-16-dev
   nlohmann-json3-dev libhdf5-dev hdf5-tools
   libgtest-dev libgmock-dev googletest libbenchmark-dev
   libboost-dev libsqlite3-dev sqlite3 libssl-dev

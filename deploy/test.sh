@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # The project's test command: set-up, release build, every ctest label, clang-tidy on the
-# changed files, then the unit tests again in an address + undefined-behaviour sanitizer build.
-# Fails on any failure.
+# changed files, the unit tests again in an address + undefined-behaviour sanitizer build, then
+# each libFuzzer target for 60 s (deploy/fuzz.sh). Fails on any failure.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 bash deploy/setup.sh
@@ -16,3 +16,5 @@ cmake -S . -B build-asan -DCMAKE_BUILD_TYPE=Debug -DDEM_SANITIZE=ON -DDEM_BUILD_
 cmake --build build-asan -j"$jobs"
 ASAN_OPTIONS=detect_leaks=1 UBSAN_OPTIONS=print_stacktrace=1 \
   ctest --test-dir build-asan -L unit --output-on-failure -j"$jobs"
+echo "== fuzzing (libFuzzer, address + undefined): each target for 60 s"
+bash deploy/fuzz.sh 60

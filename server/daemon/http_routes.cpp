@@ -163,6 +163,8 @@ HttpRoute route_request(std::string_view verb, std::string_view target) {
                     bool ok = !value->empty() && value->size() < 12;
                     for (const char c : *value) {
                         ok = ok && c >= '0' && c <= '9';
+                        if (!ok)
+                            break; // (a long value would overflow n before the check)
                         n = n * 10 + (c - '0');
                     }
                     if (!ok) {

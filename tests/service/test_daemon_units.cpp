@@ -356,6 +356,12 @@ TEST(HttpRoutes, Errors) {
     EXPECT_EQ(route_request("GET", "/v1/jobs/x/files/%FF").error->code, ErrorCode::invalid_request);
     EXPECT_EQ(route_request("GET", "/v1/jobs?state=%C0%AF").error->code,
               ErrorCode::invalid_request);
+    // Found by fuzz_http_request: a long limit overflowed the parse (UB) before it was refused.
+    EXPECT_EQ(route_request("GET", "/v1/jobs?limit=1/qozzzzzzzzzzzzzzzzzzzzzzzzzbs?qtate=run5")
+                  .error->code,
+              ErrorCode::invalid_params);
+    EXPECT_EQ(route_request("GET", "/v1/jobs?limit=99999999999999999999999").error->code,
+              ErrorCode::invalid_params);
     EXPECT_EQ(percent_decode("a%20b+c", true), std::optional<std::string>("a b c"));
     EXPECT_EQ(percent_decode("a%2", false), std::nullopt);
 }
