@@ -7,8 +7,10 @@
 
 #include <omp.h>
 
+#include <cerrno>
 #include <chrono>
 #include <cmath>
+#include <cstring>
 #include <filesystem>
 #include <fstream>
 #include <stdexcept>
@@ -101,8 +103,13 @@ void write_checkpoint(const std::string& path, const std::string& spec_text,
         sim.save_state(f);
         put(f, checkpoint_magic);
         f.flush();
-        if (!f)
-            throw std::runtime_error("cannot write checkpoint " + tmp);
+        if (!f) {
+            const int e = errno;
+            std::error_code ignored;
+            std::filesystem::remove(tmp, ignored);
+            throw std::runtime_error("cannot write checkpoint " + tmp + ": " +
+                                     (e != 0 ? std::strerror(e) : "write failed"));
+        }
     }
     fsync_file(tmp);
     std::filesystem::rename(tmp, path);

@@ -363,9 +363,17 @@ TEST_F(WorkerCli, FullDiskIsAnIoErrorNotACrash) {
     const fs::path small = dir_ / "small";
     fs::create_directories(small);
     if (std::system(
-            ("mount -t tmpfs -o size=1200k tmpfs " + small.string() + " 2>/dev/null").c_str()) != 0)
+            ("mount -t tmpfs -o size=800k tmpfs " + small.string() + " 2>/dev/null").c_str()) != 0)
         GTEST_SKIP() << "cannot mount a tmpfs here (not root?): the full-disk test needs one";
-    const std::string spec = std::string(DEM_SOURCE_DIR) + "/examples/cylinder-2k/spec.json";
+    // The 2k example for 2,000 steps, no checkpoint on the way: the disk fills in result.h5.
+    std::ifstream in(std::string(DEM_SOURCE_DIR) + "/examples/cylinder-2k/spec.json");
+    json s = json::parse(in);
+    s["packing"]["path"] = std::string(DEM_SOURCE_DIR) + "/examples/cylinder-2k/cylinder-2k.txt";
+    s["run"]["max_steps"] = 2000;
+    s["run"]["stop"] = nullptr;
+    s["run"]["checkpoint_every_seconds"] = 1e6;
+    const std::string spec = (dir_ / "full-disk.json").string();
+    std::ofstream(spec) << s.dump();
     const std::string cmd = std::string(DEM_WORKER) + " --spec " + spec + " --out " +
                             (small / "out").string() + " > " + (dir_ / "stdout").string() + " 2> " +
                             (dir_ / "stderr").string();
