@@ -69,6 +69,20 @@ struct UsageError : std::runtime_error {
     using std::runtime_error::runtime_error;
 };
 
+// An option's integer value, or a usage error naming the option and what was given.
+std::int64_t integer_option(const std::string& option, const std::string& value) {
+    std::size_t used = 0;
+    long long v = 0;
+    try {
+        v = std::stoll(value, &used);
+    } catch (const std::exception&) {
+        used = 0;
+    }
+    if (value.empty() || used != value.size())
+        throw UsageError(option + ": expected an integer, got '" + value + "'");
+    return v;
+}
+
 struct Options {
     std::string server;
     bool json_output = false;
@@ -260,7 +274,7 @@ private:
             if (a == "--packing")
                 packing_file = value();
             else if (a == "--priority")
-                priority = std::stoll(value());
+                priority = integer_option(a, value());
             else if (a == "--idempotency-key")
                 key = value();
             else if (a == "--wait")
@@ -366,7 +380,7 @@ private:
             if (a == "--state")
                 params["state"] = o_.args[++k];
             else if (a == "--limit")
-                params["limit"] = std::stoll(o_.args[++k]);
+                params["limit"] = integer_option(a, o_.args[++k]);
             else
                 throw UsageError("list: unknown option '" + a + "'");
         }

@@ -602,6 +602,13 @@ TEST(Service, ClientExitCodes) {
     EXPECT_EQ(run_client({"status", "0123456789abcdef"}, env).code, 5);
     EXPECT_EQ(run_client({"--server", "127.0.0.1:1", "ping"}).code, 6);
     EXPECT_EQ(run_client({"frobnicate"}, env).code, 64);
+    write_file(dir + "/good.json", tiny_spec().dump());
+    const ClientResult priority =
+        run_client({"submit", dir + "/good.json", "--priority", "abc"}, env);
+    EXPECT_EQ(priority.code, 64);
+    EXPECT_NE(priority.err.find("--priority: expected an integer, got 'abc'"), std::string::npos)
+        << priority.err;
+    EXPECT_EQ(run_client({"list", "--limit", "5x"}, env).code, 64);
     // A job that cannot meet its stop criterion in 200 steps: failed (cap_reached), exit 3.
     json capped = tiny_spec(200, "capped");
     capped["run"]["stop"] = {
