@@ -7,6 +7,7 @@
 
 #include <omp.h>
 
+#include <algorithm>
 #include <cerrno>
 #include <chrono>
 #include <cmath>
@@ -274,12 +275,62 @@ JobOutcome run_job(const proto::JobSpec& spec, PreparedJob job, const std::strin
     auto last_checkpoint = std::chrono::steady_clock::now();
     using clock = std::chrono::steady_clock;
     auto last_report = clock::now() - std::chrono::seconds(10);
-    auto report = [&](const engine::Sample& s, const proto::worker::StageProgress& stage) {
+    // The job's progress, stages weighing equally: a relax stage with a kinetic-energy criterion
+    // by the energy's way from its peak down to the threshold on a log scale (the steps when
+    // they are further along); a tilt by its angle over max_angle, then its time after the
+    // avalanche; else by steps over the stage's cap. It never goes back.
+    double energy_peak = 0, reported_fraction = 0;
+    std::int64_t last_reported_step = -1;
+    std::size_t peak_stage = stages.size();
+    auto job_fraction = [&](const engine::Sample& s, const proto::worker::StageProgress& stage) {
+        const std::size_t k = static_cast<std::size_t>(stage.index);
+        const proto::StageSpec& st = spec.protocol[k];
+        const StageRecord& rec = stages[k];
+        if (peak_stage != k) {
+            peak_stage = k;
+            energy_peak = 0;
+        }
+        const std::int64_t cap = st.max_steps && *st.max_steps <= rc.max_steps - rec.start_step
+                                     ? rec.start_step + *st.max_steps
+                                     : rc.max_steps;
+        double f = cap > rec.start_step ? static_cast<double>(s.step - rec.start_step) /
+                                              static_cast<double>(cap - rec.start_step)
+                                        : 1.0;
+        if (std::holds_alternative<proto::RelaxStage>(st.kind)) {
+            const std::optional<proto::StopSpec>& stop = st.stop_from_run ? spec.run.stop : st.stop;
+            const double e = s.obs.kinetic_energy_per_sphere;
+            energy_peak = std::max(energy_peak, e);
+            if (stop && stop->kinetic_energy_per_sphere) {
+                const double target = *stop->kinetic_energy_per_sphere;
+                // (Only once the packing has moved: at rest from the start it has no way yet.)
+                if (energy_peak > target)
+                    f = std::max(f, e <= target ? 0.99
+                                                : std::log(energy_peak / e) /
+                                                      std::log(energy_peak / target));
+            }
+        } else {
+            const proto::TiltStage& t = std::get<proto::TiltStage>(st.kind);
+            const engine::TiltState& ts = rec.tilt;
+            f = std::max(f, ts.avalanche_angle
+                                ? 0.95 + 0.05 * std::min(1.0, (s.time - ts.avalanche_time) /
+                                                                  std::max(t.after_avalanche, 1e-9))
+                                : 0.95 * stage.value / t.max_angle);
+        }
+        f = std::clamp(f, 0.0, 1.0);
+        const double whole = (static_cast<double>(k) + f) / static_cast<double>(stages.size());
+        reported_fraction = std::max(reported_fraction, whole);
+        return reported_fraction;
+    };
+    auto report = [&](const engine::Sample& s, const proto::worker::StageProgress& stage,
+                      bool force = false) {
+        const double fraction = job_fraction(s, stage); // every sample: it tracks the peak
         const auto now = clock::now();
-        const bool final = s.step >= rc.max_steps;
-        if (!on_event || (now - last_report < std::chrono::milliseconds(250) && !final))
+        const bool final = force || s.step >= rc.max_steps;
+        if (!on_event || (now - last_report < std::chrono::milliseconds(250) && !final) ||
+            s.step == last_reported_step)
             return;
         last_report = now;
+        last_reported_step = s.step;
         const double rate = s.wall_seconds > 0 ? static_cast<double>(s.step) / s.wall_seconds : 0;
         const double eta = estimate_eta(series, rc, rate);
         proto::worker::ProgressEvent p;
@@ -290,9 +341,7 @@ JobOutcome run_job(const proto::JobSpec& spec, PreparedJob job, const std::strin
         p.mean_height_normalised = s.mean_height_normalised;
         p.max_velocity = s.obs.max_velocity;
         p.max_force = s.obs.max_force;
-        p.fraction = rc.max_steps > 0
-                         ? static_cast<double>(s.step) / static_cast<double>(rc.max_steps)
-                         : 1.0;
+        p.fraction = fraction;
         p.steps_per_second = rate;
         p.eta_seconds = eta;
         if (stages.size() > 1 || !std::holds_alternative<proto::RelaxStage>(spec.protocol[0].kind))
@@ -425,6 +474,19 @@ JobOutcome run_job(const proto::JobSpec& spec, PreparedJob job, const std::strin
             completed = false;
             break;
         }
+    }
+
+    // The last sample, always reported: the run's end (a convergence, a stage's end) comes at
+    // any time, not only at max_steps.
+    if (r.reason != engine::StopReason::suspended && !stages.empty()) {
+        const std::size_t k = std::min(current, stages.size() - 1);
+        proto::worker::StageProgress last{
+            static_cast<std::int64_t>(k), stages[k].kind, stages[k].name, {}, 0.0};
+        if (stages[k].kind == "tilt" && !stages[k].series.angle.empty()) {
+            last.quantity = "angle";
+            last.value = stages[k].series.angle.back();
+        }
+        report(r.last, last, true);
     }
 
     JobOutcome out;

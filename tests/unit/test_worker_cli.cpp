@@ -390,3 +390,25 @@ TEST_F(WorkerCli, FullDiskIsAnIoErrorNotACrash) {
               std::string::npos)
         << r.events.back()["message"];
 }
+
+// The progress fraction of a relaxation follows the kinetic energy toward its threshold (log
+// scale), never goes back, and is near 1 when the run converges (it was steps over max_steps:
+// "29 %" and then done).
+TEST_F(WorkerCli, ProgressFractionFollowsTheKineticEnergy) {
+    json spec = base_spec();
+    spec["run"]["max_steps"] = 2'000'000;
+    const Result r = run(spec);
+    ASSERT_EQ(r.code, 0) << r.err;
+    double last = 0;
+    int progress = 0;
+    for (const auto& e : r.events) {
+        if (e["event"] != "progress")
+            continue;
+        ++progress;
+        const double f = e["fraction"];
+        EXPECT_GE(f, last) << e.dump();
+        last = f;
+    }
+    ASSERT_GT(progress, 0);
+    EXPECT_GE(last, 0.9) << "converged after " << summary()["steps"] << " of 2,000,000 steps";
+}
