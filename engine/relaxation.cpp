@@ -45,6 +45,16 @@ bool any_criterion(const std::optional<StopCriteria>& c) {
 
 } // namespace
 
+std::optional<Interruption> interruption(const Simulation& sim, const RunControls& controls) {
+    if (!sim.blow_up().empty())
+        return Interruption{StopReason::blow_up, sim.blow_up()};
+    if (controls.cancel && controls.cancel->load(std::memory_order_relaxed))
+        return Interruption{StopReason::cancelled, "cancelled"};
+    if (controls.suspend && controls.suspend->load(std::memory_order_relaxed))
+        return Interruption{StopReason::suspended, "suspended for a checkpoint"};
+    return std::nullopt;
+}
+
 RelaxationResult relax(Simulation& sim, const RunControls& controls,
                        const std::vector<Vec3>& reference_by_id, double initial_mean_height,
                        const RelaxationCallbacks& callbacks) {
@@ -92,12 +102,8 @@ RelaxationResult relax(Simulation& sim, const RunControls& controls,
     if (!controls.resumed && sim.step_count() % controls.sample_every == 0)
         emit(sample());
     for (;;) {
-        if (!sim.blow_up().empty())
-            return finish(StopReason::blow_up, sim.blow_up());
-        if (controls.cancel && controls.cancel->load(std::memory_order_relaxed))
-            return finish(StopReason::cancelled, "cancelled");
-        if (controls.suspend && controls.suspend->load(std::memory_order_relaxed))
-            return finish(StopReason::suspended, "suspended for a checkpoint");
+        if (auto stop = interruption(sim, controls))
+            return finish(stop->reason, std::move(stop->message));
         if (sim.step_count() >= controls.max_steps)
             return finish(StopReason::max_steps, stopping
                                                      ? "step cap reached before the stop criterion"

@@ -66,6 +66,14 @@ struct RelaxationResult {
     Sample last;
 };
 
+// What ends any driver's loop before its next steps, in this order: a blow-up, a cancel, a
+// suspend; nullopt when none holds. The message says why.
+struct Interruption {
+    StopReason reason;
+    std::string message;
+};
+std::optional<Interruption> interruption(const Simulation& sim, const RunControls& controls);
+
 // `reference_by_id`: unwrapped initial positions by global id (displacements, and the initial mean
 // height that normalises the height series is `initial_mean_height`).
 RelaxationResult relax(Simulation& sim, const RunControls& controls,

@@ -127,12 +127,8 @@ TiltResult tilt(Simulation& sim, const TiltSettings& settings, const RunControls
     if (!controls.resumed && sim.step_count() % controls.sample_every == 0)
         emit(sample());
     for (;;) {
-        if (!sim.blow_up().empty())
-            return finish(StopReason::blow_up, sim.blow_up(), "blow_up");
-        if (controls.cancel && controls.cancel->load(std::memory_order_relaxed))
-            return finish(StopReason::cancelled, "cancelled", "cancelled");
-        if (controls.suspend && controls.suspend->load(std::memory_order_relaxed))
-            return finish(StopReason::suspended, "suspended for a checkpoint", "suspended");
+        if (auto stop = interruption(sim, controls))
+            return finish(stop->reason, std::move(stop->message), to_string(stop->reason));
         if (state.avalanche_angle && sim.time() - state.avalanche_time >= settings.after_avalanche)
             return finish(StopReason::converged, "avalanche recorded", "avalanche");
         if (!state.avalanche_angle && state.reached_max_angle)

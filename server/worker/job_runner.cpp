@@ -4,6 +4,7 @@
 #include "server/worker/h5_file.hpp"
 #include "server/worker/result_analysis.hpp"
 #include "server/worker/stages.hpp"
+#include "server/worker/vec3_rows.hpp"
 
 #include <omp.h>
 
@@ -208,23 +209,6 @@ void write_json_atomically(const std::string& path, const json& j) {
     std::filesystem::rename(tmp, path);
 }
 
-std::vector<double> flatten(const std::vector<Vec3>& v, double scale = 1.0) {
-    std::vector<double> out;
-    out.reserve(3 * v.size());
-    for (const Vec3& x : v) {
-        out.push_back(x.x * scale);
-        out.push_back(x.y * scale);
-        out.push_back(x.z * scale);
-    }
-    return out;
-}
-
-void write_rows3(H5File& f, const std::string& path, const std::vector<Vec3>& v,
-                 double scale = 1.0) {
-    const std::vector<double> flat = flatten(v, scale);
-    f.write_rows(path, flat.data(), v.size(), 3);
-}
-
 } // namespace
 
 JobOutcome run_job(const proto::JobSpec& spec, PreparedJob job, const std::string& out_dir,
@@ -279,6 +263,12 @@ JobOutcome run_job(const proto::JobSpec& spec, PreparedJob job, const std::strin
     // by the energy's way from its peak down to the threshold on a log scale (the steps when
     // they are further along); a tilt by its angle over max_angle, then its time after the
     // avalanche; else by steps over the stage's cap. It never goes back.
+    // The step at which stage k ends by its own cap: its max_steps after its start, or the job's.
+    auto stage_cap_of = [&](std::size_t k) {
+        const std::optional<std::int64_t>& own = spec.protocol[k].max_steps;
+        const std::int64_t start = stages[k].start_step;
+        return own && *own <= rc.max_steps - start ? start + *own : rc.max_steps;
+    };
     double energy_peak = 0, reported_fraction = 0;
     std::int64_t last_reported_step = -1;
     std::size_t peak_stage = stages.size();
@@ -290,9 +280,7 @@ JobOutcome run_job(const proto::JobSpec& spec, PreparedJob job, const std::strin
             peak_stage = k;
             energy_peak = 0;
         }
-        const std::int64_t cap = st.max_steps && *st.max_steps <= rc.max_steps - rec.start_step
-                                     ? rec.start_step + *st.max_steps
-                                     : rc.max_steps;
+        const std::int64_t cap = stage_cap_of(k);
         double f = cap > rec.start_step ? static_cast<double>(s.step - rec.start_step) /
                                               static_cast<double>(cap - rec.start_step)
                                         : 1.0;
@@ -403,10 +391,7 @@ JobOutcome run_job(const proto::JobSpec& spec, PreparedJob job, const std::strin
         if (!stage_resumed) {
             sc.held_at_start = 0;
         }
-        const std::int64_t stage_cap =
-            st.max_steps && *st.max_steps <= rc.max_steps - rec.start_step
-                ? rec.start_step + *st.max_steps
-                : rc.max_steps;
+        const std::int64_t stage_cap = stage_cap_of(current);
         sc.max_steps = stage_cap;
         proto::worker::StageProgress progress{
             static_cast<std::int64_t>(current), rec.kind, rec.name, {}, 0.0};

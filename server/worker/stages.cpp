@@ -1,6 +1,7 @@
 #include "server/worker/stages.hpp"
 
 #include "engine/state_io.hpp"
+#include "server/worker/vec3_rows.hpp"
 
 #include <stdexcept>
 
@@ -66,14 +67,7 @@ void write_stage(H5File& h5, std::size_t k, const StageRecord& s) {
         h5.write(g + "/series/angle", s.series.angle);
         h5.write(g + "/series/sliding_fraction", s.series.sliding_fraction);
     }
-    std::vector<double> flat;
-    flat.reserve(3 * s.final_position.size());
-    for (const Vec3& x : s.final_position) {
-        flat.push_back(x.x);
-        flat.push_back(x.y);
-        flat.push_back(x.z);
-    }
-    h5.write_rows(g + "/final/position", flat.data(), s.final_position.size(), 3);
+    write_rows3(h5, g + "/final/position", s.final_position);
     h5.write_attribute(g, "kind", s.kind);
     h5.write_attribute(g, "name", s.name);
     h5.write_attribute(g, "stop_reason", s.stop_reason);
