@@ -2,6 +2,7 @@ add_library(dem_engine
   particles.cpp
   neighbour_list.cpp
   simulation.cpp
+  loads.cpp
   observables.cpp
   relaxation.cpp
   protocol/tilt.cpp

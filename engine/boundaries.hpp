@@ -1,5 +1,6 @@
 // Boundaries: the periodic box (domain) and rigid walls. A wall acts on a sphere with the same
-// contact law as a sphere of infinite radius and mass (m_eff = m of the sphere).
+// contact law as a sphere of infinite radius and mass (m_eff = m of the sphere); a moving wall
+// (a piston) translates with its velocity, which enters the contact's relative velocity.
 #pragma once
 
 #include "engine/vec3.hpp"
@@ -28,6 +29,7 @@ struct Wall {
     Vec3 normal;
     int axis = 2;
     double radius = 0;
+    Vec3 velocity; // translation per unit time (Simulation::set_wall_velocity)
 };
 
 // Signed distance of a sphere centre from the wall surface (positive inside the domain) and
@@ -49,11 +51,11 @@ inline WallGap wall_gap(const Wall& w, const Vec3& x) noexcept {
 }
 
 inline Wall plane_wall(const Vec3& point, const Vec3& inward_normal) {
-    return {Wall::Kind::plane, point, (1.0 / norm(inward_normal)) * inward_normal, 2, 0};
+    return {Wall::Kind::plane, point, (1.0 / norm(inward_normal)) * inward_normal, 2, 0, {}};
 }
 
 inline Wall cylinder_wall(const Vec3& point_on_axis, int axis, double radius) {
-    return {Wall::Kind::cylinder, point_on_axis, Vec3{}, axis, radius};
+    return {Wall::Kind::cylinder, point_on_axis, Vec3{}, axis, radius, {}};
 }
 
 } // namespace dem::engine

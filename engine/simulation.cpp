@@ -44,9 +44,16 @@ Simulation::Simulation(Particles particles, SimulationConfig config)
     min_radius_ = std::numeric_limits<double>::max();
     for (std::size_t i = 0; i < p_.n_owned; ++i)
         min_radius_ = std::min(min_radius_, p_.radius[i]);
+    rebuild();
+    compute_forces();
+}
+
+void Simulation::rebuild() {
     rebuild_neighbours(p_, cfg_.domain, cfg_.walls, cfg_.neighbour, nl_);
     find_mobile_end();
-    compute_forces();
+    wall_point_at_build_.resize(cfg_.walls.size());
+    for (std::size_t k = 0; k < cfg_.walls.size(); ++k)
+        wall_point_at_build_[k] = cfg_.walls[k].point;
 }
 
 void Simulation::find_mobile_end() {
@@ -169,10 +176,11 @@ void Simulation::run_steps(std::int64_t n) {
     // pass over the spheres instead of two, the same bits).
     const double half_dt = 0.5 * cfg_.dt;
     for (std::int64_t s = 0; s < n; ++s) {
-        const bool moved = s == 0 ? kick_and_drift<1>(half_dt) : kick_and_drift<2>(half_dt);
+        bool moved = s == 0 ? kick_and_drift<1>(half_dt) : kick_and_drift<2>(half_dt);
+        if (walls_move_ || deforming_)
+            moved |= move_boundaries();
         if (force_rebuild_ || moved) {
-            rebuild_neighbours(p_, cfg_.domain, cfg_.walls, cfg_.neighbour, nl_);
-            find_mobile_end();
+            rebuild();
             force_rebuild_ = false;
         }
         compute_forces(); // updates the ghosts first
@@ -294,7 +302,9 @@ WallContact wall_contact(const SimulationConfig& cfg, const Particles& p, const 
     WallContact c;
     c.xi = p.radius[i] - gap.distance;
     if (c.xi > 0) {
-        const Vec3 v_rel = p.velocity[i] - p.radius[i] * cross(p.angular_velocity[i], gap.normal);
+        const Wall& w = cfg.walls[nl.wall_index[k]];
+        const Vec3 v_rel =
+            p.velocity[i] - w.velocity - p.radius[i] * cross(p.angular_velocity[i], gap.normal);
         c.force = contact_force(cfg.contact, gap.normal, c.xi, v_rel, p.mass[i], dt, spring);
     }
     return c;
@@ -902,16 +912,17 @@ ContactForceList Simulation::trial_contact_forces() const {
     return contact_forces(cfg_.dt);
 }
 
-void Simulation::set_gravity(const Vec3& gravity) {
-    if (gravity.x == cfg_.gravity.x && gravity.y == cfg_.gravity.y && gravity.z == cfg_.gravity.z)
-        return;
-    cfg_.gravity = gravity;
-    constexpr std::uint16_t none = std::numeric_limits<std::uint16_t>::max();
-    for (std::size_t i = 0; i < p_.n_owned; ++i)
-        if (p_.fixed[i] && (i >= plan_.first_range.size() || plan_.first_range[i] == none)) {
-            p_.force[i] = p_.mass[i] * gravity;
-            p_.torque[i] = Vec3{};
-        }
+Vec3 Simulation::wall_force(std::size_t wall) const {
+    Vec3 sum;
+    for (std::size_t k = 0; k < nl_.wall_sphere.size(); ++k) {
+        if (nl_.wall_index[k] != wall)
+            continue;
+        Vec3 spring = nl_.wall_shear[k]; // a copy: read, not advanced
+        const WallContact c = wall_contact(cfg_, p_, nl_, k, 0.0, spring);
+        if (c.xi > 0)
+            sum += c.force.force;
+    }
+    return sum;
 }
 
 ContactForceList Simulation::contact_forces(double spring_dt) const {
@@ -1012,14 +1023,50 @@ std::vector<int> Simulation::contact_counts() const {
 namespace dem::engine {
 
 namespace {
-constexpr std::uint64_t state_magic = 0x32544154534d4544ULL; // "DEMSTAT2" (1: with incidence rows)
+constexpr std::uint64_t state_magic = 0x33544154534d4544ULL; // "DEMSTAT3" (2: without loads)
+
+void put_wall(std::ostream& out, const Wall& w) {
+    using namespace state_io;
+    put(out, static_cast<std::int32_t>(w.kind));
+    put(out, w.point);
+    put(out, w.normal);
+    put(out, static_cast<std::int32_t>(w.axis));
+    put(out, w.radius);
+    put(out, w.velocity);
 }
+
+Wall get_wall(std::istream& in) {
+    using namespace state_io;
+    Wall w;
+    std::int32_t kind = 0, axis = 0;
+    get(in, kind);
+    get(in, w.point);
+    get(in, w.normal);
+    get(in, axis);
+    get(in, w.radius);
+    get(in, w.velocity);
+    if ((kind != 0 && kind != 1) || axis < 0 || axis > 2)
+        throw std::runtime_error("simulation state corrupt: wall");
+    w.kind = static_cast<Wall::Kind>(kind);
+    w.axis = axis;
+    return w;
+}
+} // namespace
 
 void Simulation::save_state(std::ostream& out) const {
     using namespace state_io;
     put(out, state_magic);
     put(out, step_);
     put(out, time_);
+    // The loads of the moment (engine/loads.cpp).
+    put(out, cfg_.gravity);
+    put(out, static_cast<std::uint64_t>(cfg_.walls.size()));
+    for (const Wall& w : cfg_.walls)
+        put_wall(out, w);
+    put_vec(out, wall_point_at_build_);
+    put(out, cfg_.domain.lo);
+    put(out, cfg_.domain.hi);
+    put(out, cell_rate_);
     // Without the halo copies, which the plan remakes.
     const std::size_t ghosts = ghosts_without_halo(), n = p_.n_owned + ghosts;
     put(out, static_cast<std::uint64_t>(p_.n_owned));
@@ -1049,6 +1096,25 @@ void Simulation::restore_state(std::istream& in) {
         throw std::runtime_error("not a simulation state");
     get(in, step_);
     get(in, time_);
+    get(in, cfg_.gravity);
+    std::uint64_t n_walls = 0;
+    get(in, n_walls);
+    if (n_walls > 1'000'000)
+        throw std::runtime_error("simulation state corrupt: " + std::to_string(n_walls) + " walls");
+    cfg_.walls.clear();
+    for (std::uint64_t k = 0; k < n_walls; ++k)
+        cfg_.walls.push_back(get_wall(in));
+    get_vec(in, wall_point_at_build_);
+    if (wall_point_at_build_.size() != cfg_.walls.size())
+        throw std::runtime_error("simulation state inconsistent: walls");
+    get(in, cfg_.domain.lo);
+    get(in, cfg_.domain.hi);
+    Vec3 rate;
+    get(in, rate);
+    set_cell_strain_rate(rate);
+    walls_move_ = false;
+    for (const Wall& w : cfg_.walls)
+        walls_move_ = walls_move_ || w.velocity.x != 0 || w.velocity.y != 0 || w.velocity.z != 0;
     get(in, n_owned);
     for_each_sphere_array(p_, [&](auto& v) { get_vec(in, v); });
     get_vec(in, p_.ghost_owner);

@@ -139,10 +139,26 @@ public:
     // force is at mu F_n here slides in that step.
     ContactForceList trial_contact_forces() const;
 
-    // A load that changes with time (a tilt turns gravity): the forces of the next force
-    // computation use it. Fixed spheres that no pair touches, whose force is kept as their
-    // weight between scatter plans, get the new weight at once.
+    // Loads that change with time (engine/loads.cpp), for the stages of engine/protocol.
+    // Gravity (a tilt turns it, a tap modulates it): the forces of the next force computation
+    // use it. Fixed spheres that no pair touches, whose force is kept as their weight between
+    // scatter plans, get the new weight at once.
     void set_gravity(const Vec3& gravity);
+    // A wall added to the boundaries (a piston); its pairs are listed at the next step's
+    // neighbour build. Returns its index.
+    std::size_t add_wall(const Wall& wall);
+    // The wall translates at `velocity` from the next step on (its point advances by dt v a
+    // step, and its contacts see the velocity); the neighbour list is rebuilt when it has moved
+    // more than half the skin since the last build.
+    void set_wall_velocity(std::size_t wall, const Vec3& velocity);
+    // The force of one wall on the spheres at the current state (springs read, not advanced),
+    // summed in list order: the same bits for any thread count.
+    Vec3 wall_force(std::size_t wall) const;
+    // Affine deformation of the periodic cell at true strain rate `rate` (d ln L / dt per axis;
+    // negative compresses) from the next step on: each step the cell and every centre (fixed
+    // ones too) are scaled about the domain's lower corner by exp(rate dt); velocities are kept
+    // (they are relative to the affine flow). An axis with a rate must be periodic.
+    void set_cell_strain_rate(const Vec3& rate);
 
     const Particles& particles() const noexcept { return p_; }
     Particles& particles() noexcept { return p_; }
@@ -204,6 +220,12 @@ private:
     template <int kicks>
     bool kick_and_drift(double half_dt);
 
+    // Moves the walls that have a velocity and deforms the cell by one step; true when the
+    // neighbour list must be rebuilt for it.
+    bool move_boundaries();
+    // A neighbour build (and what depends on it: the mobile range, the walls' points at build).
+    void rebuild();
+
     Particles p_;
     SimulationConfig cfg_;
     NeighbourList nl_;
@@ -217,6 +239,11 @@ private:
     ScatterPlan plan_;
     std::size_t mobile_end_ = 0; // one past the last mobile sphere (mobile ones come first)
     bool mobile_first_ = false;  // no fixed sphere below mobile_end_
+    std::vector<Vec3> wall_point_at_build_; // per wall, its point at the last build
+    bool walls_move_ = false;               // some wall has a velocity
+    Vec3 cell_rate_;                        // d ln L / dt per axis
+    Vec3 cell_step_scale_{1, 1, 1};         // exp(rate dt): the scaling of one step
+    bool deforming_ = false;
 };
 
 } // namespace dem::engine

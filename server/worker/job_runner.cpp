@@ -76,8 +76,8 @@ struct Series {
 };
 
 // checkpoint.bin: magic, the spec it belongs to, the driver's state, the series so far, the
-// protocol's stages, the gravity of the moment (a tilt turns it) and the simulation state.
-constexpr std::uint64_t checkpoint_magic = 0x32544b43504d4544ULL; // "DEMPCKT2"
+// protocol's stages and the simulation state (with its loads: gravity, walls, cell).
+constexpr std::uint64_t checkpoint_magic = 0x33544b43504d4544ULL; // "DEMPCKT3"
 
 void fsync_file(const std::string& path) {
     const int fd = ::open(path.c_str(), O_RDONLY);
@@ -101,8 +101,7 @@ void write_checkpoint(const std::string& path, const std::string& spec_text,
         put_vec(f, series.step);
         series.for_each_column([&](std::vector<double>& v) { put_vec(f, v); });
         save_stages(f, stages, current);
-        put(f, sim.config().gravity);
-        sim.save_state(f);
+        sim.save_state(f); // with the loads of the moment (a tilt turns gravity)
         put(f, checkpoint_magic);
         f.flush();
         if (!f) {
@@ -145,9 +144,6 @@ Resumed read_checkpoint(const std::string& path, const std::string& spec_text,
             throw std::runtime_error("checkpoint series corrupt");
     });
     r.stage = load_stages(f, stages);
-    Vec3 gravity;
-    get(f, gravity);
-    sim.set_gravity(gravity); // before the state, so that the saved forces stay as they were
     sim.restore_state(f);
     get(f, magic);
     if (magic != checkpoint_magic)
