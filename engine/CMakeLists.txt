@@ -5,7 +5,6 @@ add_library(dem_engine
   loads.cpp
   observables.cpp
   relaxation.cpp
-  protocol/tilt.cpp
   restitution.cpp
   timestep.cpp
   setup.cpp)
@@ -15,3 +14,4 @@ target_link_libraries(dem_engine PUBLIC OpenMP::OpenMP_CXX)
 # -fno-math-errno lets sqrt vectorise (the engine never reads errno).
 target_compile_options(dem_engine PRIVATE -fno-math-errno $<$<CONFIG:Release>:-O3>)
 add_subdirectory(analysis)
+add_subdirectory(protocol)

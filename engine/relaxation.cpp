@@ -28,7 +28,9 @@ namespace {
 // Steps between two reads of the wall clock (and of the cancel and suspend flags).
 constexpr std::int64_t wall_clock_every = 16;
 
-bool criteria_hold(const StopCriteria& c, const Observables& o) {
+} // namespace
+
+bool stop_criteria_hold(const StopCriteria& c, const Observables& o) {
     if (c.kinetic_energy_per_sphere &&
         !(o.kinetic_energy_per_sphere < *c.kinetic_energy_per_sphere))
         return false;
@@ -39,11 +41,9 @@ bool criteria_hold(const StopCriteria& c, const Observables& o) {
     return true;
 }
 
-bool any_criterion(const std::optional<StopCriteria>& c) {
+bool any_stop_criterion(const std::optional<StopCriteria>& c) {
     return c && (c->kinetic_energy_per_sphere || c->max_velocity || c->max_force);
 }
-
-} // namespace
 
 std::optional<Interruption> interruption(const Simulation& sim, const RunControls& controls) {
     if (!sim.blow_up().empty())
@@ -65,7 +65,7 @@ RelaxationResult relax(Simulation& sim, const RunControls& controls,
                std::chrono::duration<double>(clock::now() - start).count();
     };
     const Vec3 g = sim.config().gravity;
-    const bool stopping = any_criterion(controls.stop);
+    const bool stopping = any_stop_criterion(controls.stop);
     const std::int64_t check_every = stopping ? controls.stop->check_every : 0;
 
     auto sample = [&] {
@@ -132,7 +132,7 @@ RelaxationResult relax(Simulation& sim, const RunControls& controls,
             if (sampled)
                 emit(s);
             if (check) {
-                held = criteria_hold(*controls.stop, s.obs) ? held + 1 : 0;
+                held = stop_criteria_hold(*controls.stop, s.obs) ? held + 1 : 0;
                 if (held >= controls.stop->consecutive)
                     return finish(StopReason::converged, "stop criterion met");
             }

@@ -66,6 +66,11 @@ struct RelaxationResult {
     Sample last;
 };
 
+// Every criterion of `c` that is set holds for these observables.
+bool stop_criteria_hold(const StopCriteria& c, const Observables& o);
+// Some criterion is set (none: the stop rule never holds, the run goes to its cap).
+bool any_stop_criterion(const std::optional<StopCriteria>& c);
+
 // What ends any driver's loop before its next steps, in this order: a blow-up, a cancel, a
 // suspend; nullopt when none holds. The message says why.
 struct Interruption {

@@ -18,7 +18,7 @@ add_library(dem_worker_lib job_setup.cpp job_runner.cpp result_analysis.cpp stag
 add_dependencies(dem_worker_lib dem_git_version)
 target_include_directories(dem_worker_lib PRIVATE ${DEM_GENERATED_DIR})
 add_library(dem::worker_lib ALIAS dem_worker_lib)
-target_link_libraries(dem_worker_lib PUBLIC dem::engine dem::analysis dem::proto dem::h5)
+target_link_libraries(dem_worker_lib PUBLIC dem::engine dem::analysis dem::protocol dem::proto dem::h5)
 target_compile_definitions(dem_worker_lib PRIVATE DEM_VERSION="${PROJECT_VERSION}")
 
 add_executable(dem-worker worker_main.cpp)

@@ -1,0 +1,378 @@
+#include "engine/protocol/compress.hpp"
+
+#include "engine/observables.hpp"
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <limits>
+#include <stdexcept>
+#include <variant>
+
+namespace dem::engine {
+
+namespace {
+
+constexpr double pi = 3.141592653589793;
+// Steps between two control updates (and reads of the wall clock and the flags).
+constexpr std::int64_t chunk_steps = 16;
+// The servo: full strain rate while the stress is more than this fraction of the target away,
+// proportional to the error within it (a first-order approach: no overshoot when quasi-static).
+constexpr double servo_band = 0.05;
+// "At the target stress": within this fraction of it (the hold's stop rule also asks for it).
+constexpr double stress_tolerance = 0.01;
+
+template <class... F>
+struct overloaded : F... {
+    using F::operator()...;
+};
+
+double sphere_volume(const Particles& p) {
+    double v = 0;
+    for (std::size_t i = 0; i < p.n_owned; ++i)
+        v += 4.0 / 3.0 * pi * p.radius[i] * p.radius[i] * p.radius[i];
+    return v;
+}
+
+bool isotropic(const CompressSettings& s) {
+    return s.mode == CompressSettings::Mode::isotropic;
+}
+
+// The piston's height above the bottom, or the cell's length along x.
+double height(const Simulation& sim, const CompressSettings& s, const CompressState& st) {
+    if (isotropic(s))
+        return sim.config().domain.length().x;
+    return dot(sim.config().walls[st.piston_wall].point, st.piston.up) - st.piston.bottom;
+}
+
+double strain(const Simulation& sim, const CompressSettings& s, const CompressState& st) {
+    return 1 - height(sim, s, st) / (isotropic(s) ? st.length0.x : st.height0);
+}
+
+double enclosed_volume(const Simulation& sim, const CompressSettings& s, const CompressState& st) {
+    if (isotropic(s)) {
+        const Vec3 l = sim.config().domain.length();
+        return l.x * l.y * l.z;
+    }
+    return st.piston.area * height(sim, s, st);
+}
+
+// Piston: its force on the spheres along -up over its area; isotropic: the contacts' pressure.
+double stress(const Simulation& sim, const CompressSettings& s, const CompressState& st) {
+    if (isotropic(s)) {
+        const StressVoigt t = contact_stress(sim, enclosed_volume(sim, s, st));
+        return (t[0] + t[1] + t[2]) / 3;
+    }
+    return -dot(sim.wall_force(st.piston_wall), st.piston.up) / st.piston.area;
+}
+
+} // namespace
+
+PistonGeometry piston_geometry(const Container& container, const Vec3& gravity) {
+    const double g = norm(gravity);
+    if (!(g > 0))
+        throw std::invalid_argument("a piston needs gravity (it closes the top it points from)");
+    const Vec3 up = (-1.0 / g) * gravity;
+    // The axis gravity is along, and its sign (+1: gravity points to -axis).
+    int axis = -1;
+    for (int a = 0; a < 3; ++a)
+        if (std::abs(up[a]) > 1 - 1e-12)
+            axis = a;
+    if (axis < 0)
+        throw std::invalid_argument("a piston needs gravity along an axis of the container");
+    const double sign = up[axis] > 0 ? 1.0 : -1.0;
+    PistonGeometry out;
+    out.up = Vec3{};
+    out.up[axis] = sign;
+    std::visit(
+        overloaded{[&](const CylinderContainer& c) {
+                       if (c.axis != axis || sign < 0)
+                           throw std::invalid_argument(
+                               "a piston in a cylinder needs gravity along -axis (towards its "
+                               "bottom)");
+                       if (c.top)
+                           throw std::invalid_argument(
+                               "a piston needs an open top: the cylinder has a lid");
+                       out.bottom = c.bottom;
+                       out.area = pi * c.radius * c.radius;
+                   },
+                   [&](const BoxContainer& b) {
+                       if (b.periodic[static_cast<std::size_t>(axis)])
+                           throw std::invalid_argument(
+                               "a piston needs a bottom: the box is periodic along gravity");
+                       out.bottom = sign > 0 ? b.lo[axis] : -b.hi[axis];
+                       out.area = 1;
+                       for (int a = 0; a < 3; ++a)
+                           if (a != axis)
+                               out.area *= b.hi[a] - b.lo[a];
+                   }},
+        container);
+    return out;
+}
+
+StressVoigt contact_stress(const Simulation& sim, double volume) {
+    const ContactForceList forces = sim.evaluate_contact_forces();
+    const Particles& p = sim.particles();
+    const std::vector<Wall>& walls = sim.config().walls;
+    double s[3][3] = {};
+    const auto add = [&](const Vec3& f, const Vec3& l) {
+        for (int a = 0; a < 3; ++a)
+            for (int b = 0; b < 3; ++b)
+                s[a][b] += f[a] * l[b];
+    };
+    for (const PairContactForce& c : forces.pairs)
+        add(c.force, p.position[c.first] - p.position[c.second]);
+    for (const WallContactForce& c : forces.walls) {
+        const WallGap gap = wall_gap(walls[c.wall], p.position[c.sphere]);
+        add(c.force, gap.distance * gap.normal);
+    }
+    const double inv = volume > 0 ? 1 / volume : 0;
+    return {inv * s[0][0],
+            inv * s[1][1],
+            inv * s[2][2],
+            inv * 0.5 * (s[1][2] + s[2][1]),
+            inv * 0.5 * (s[0][2] + s[2][0]),
+            inv * 0.5 * (s[0][1] + s[1][0])};
+}
+
+CompressState begin_compress(Simulation& sim, const CompressSettings& settings,
+                             const Container& container) {
+    CompressState st;
+    st.start_step = sim.step_count();
+    st.start_time = sim.time();
+    if (isotropic(settings)) {
+        const Domain& d = sim.config().domain;
+        if (!(d.periodic[0] && d.periodic[1] && d.periodic[2]))
+            throw std::invalid_argument(
+                "isotropic compression needs a box periodic on all three axes");
+        st.length0 = d.length();
+        return st;
+    }
+    st.piston = piston_geometry(container, sim.config().gravity);
+    const Particles& p = sim.particles();
+    double top = -std::numeric_limits<double>::infinity();
+    for (std::size_t i = 0; i < p.n_owned; ++i)
+        top = std::max(top, dot(p.position[i], st.piston.up) + p.radius[i]);
+    st.height0 = top - st.piston.bottom;
+    if (!(st.height0 > 0))
+        throw std::invalid_argument("the packing's top is not above the container's bottom");
+    st.piston_wall = sim.add_wall(plane_wall(top * st.piston.up, -st.piston.up));
+    return st;
+}
+
+std::optional<double> tangent_modulus(const CompressState& st) {
+    // A parabola fitted to the branch's last tenth of strain (least squares, in strain measured
+    // from the end), its slope at the end: a straight line there would give the mean slope of
+    // the tenth, a few per cent below the end's on a Hertz curve.
+    const std::vector<double>& e = st.loading_strain;
+    const std::vector<double>& s = st.loading_stress;
+    const std::size_t n = e.size();
+    if (n < 3)
+        return std::nullopt;
+    const double end = e.back();
+    std::size_t first = n - 3;
+    while (first > 0 && e[first - 1] >= 0.9 * end)
+        --first;
+    // Normal equations of s = a + b u + c u^2, u = e - end; the slope at the end is b.
+    double m[3][4] = {};
+    for (std::size_t k = first; k < n; ++k) {
+        const double u = e[k] - end;
+        const double basis[3] = {1, u, u * u};
+        for (int r = 0; r < 3; ++r) {
+            for (int c = 0; c < 3; ++c)
+                m[r][c] += basis[r] * basis[c];
+            m[r][3] += basis[r] * s[k];
+        }
+    }
+    for (int col = 0; col < 3; ++col) { // Gauss-Jordan with partial pivoting
+        int pivot = col;
+        for (int r = col + 1; r < 3; ++r)
+            if (std::abs(m[r][col]) > std::abs(m[pivot][col]))
+                pivot = r;
+        if (!(std::abs(m[pivot][col]) > 0))
+            return std::nullopt;
+        for (int c = 0; c < 4; ++c)
+            std::swap(m[col][c], m[pivot][c]);
+        for (int r = 0; r < 3; ++r) {
+            if (r == col)
+                continue;
+            const double f = m[r][col] / m[col][col];
+            for (int c = col; c < 4; ++c)
+                m[r][c] -= f * m[col][c];
+        }
+    }
+    const double slope = m[1][3] / m[1][1];
+    return std::isfinite(slope) ? std::optional<double>(slope) : std::nullopt;
+}
+
+CompressResult compress(Simulation& sim, const CompressSettings& settings,
+                        const RunControls& controls, CompressState& state,
+                        const std::vector<Vec3>& reference_by_id, double initial_mean_height,
+                        const CompressCallbacks& callbacks) {
+    using clock = std::chrono::steady_clock;
+    using Phase = CompressState::Phase;
+    const auto start = clock::now();
+    auto elapsed = [&] {
+        return controls.wall_seconds_before +
+               std::chrono::duration<double>(clock::now() - start).count();
+    };
+    const bool stopping = any_stop_criterion(controls.stop);
+    const std::int64_t check_every = stopping ? controls.stop->check_every : 0;
+    const double spheres = sphere_volume(sim.particles());
+
+    auto sample = [&] {
+        CompressSample c;
+        Sample& s = c.sample;
+        s.step = sim.step_count();
+        s.time = sim.time();
+        s.obs = measure(sim.particles(), sim.config().gravity, reference_by_id);
+        s.mean_height_normalised =
+            initial_mean_height != 0 ? s.obs.mean_height / initial_mean_height : 1.0;
+        s.wall_seconds = elapsed();
+        c.strain = strain(sim, settings, state);
+        const double volume = enclosed_volume(sim, settings, state);
+        c.stress_tensor = contact_stress(sim, volume);
+        c.stress = isotropic(settings)
+                       ? (c.stress_tensor[0] + c.stress_tensor[1] + c.stress_tensor[2]) / 3
+                       : stress(sim, settings, state);
+        c.packing_fraction = volume > 0 ? spheres / volume : 0;
+        const std::vector<int> counts = sim.contact_counts();
+        const Particles& p = sim.particles();
+        double sum = 0;
+        for (std::size_t i = 0; i < p.n_owned; ++i)
+            if (!p.fixed[i])
+                sum += counts[i];
+        c.contact_number = s.obs.n_mobile > 0 ? sum / static_cast<double>(s.obs.n_mobile) : 0;
+        return c;
+    };
+
+    CompressResult result;
+    std::int64_t last_sampled = controls.resumed ? sim.step_count() : -1;
+    auto emit = [&](const CompressSample& c) {
+        last_sampled = c.sample.step;
+        if (state.phase == Phase::loading) {
+            state.loading_strain.push_back(c.strain);
+            state.loading_stress.push_back(c.stress);
+        }
+        if (callbacks.on_sample)
+            callbacks.on_sample(c);
+    };
+    // At rest at the end (the piston stays where it is; the cell keeps its size).
+    auto halt = [&] {
+        if (isotropic(settings))
+            sim.set_cell_strain_rate(Vec3{});
+        else
+            sim.set_wall_velocity(state.piston_wall, Vec3{});
+    };
+    auto finish = [&](StopReason reason, std::string message, std::string stop_reason) {
+        if (reason != StopReason::suspended)
+            halt();
+        result.reason = reason;
+        result.message = std::move(message);
+        result.stop_reason = std::move(stop_reason);
+        result.wall_seconds = elapsed();
+        result.last = sample();
+        if (last_sampled != result.last.sample.step && reason != StopReason::suspended)
+            emit(result.last);
+        return result;
+    };
+    const auto at_target_stress = [&](double sigma) {
+        return std::abs(sigma - *settings.target_stress) <=
+               stress_tolerance * *settings.target_stress;
+    };
+    // The strain rate of the next `steps` steps (positive compresses), and the phase changes the
+    // stress and strain of now call for.
+    auto control = [&](std::int64_t steps) {
+        const double sigma = stress(sim, settings, state);
+        const double eps = strain(sim, settings, state);
+        state.last_stress = sigma;
+        const double rate = settings.strain_rate;
+        const double span = static_cast<double>(steps) * sim.config().dt;
+        double r = 0;
+        if (state.phase == Phase::unloading) {
+            if (!(sigma > 0)) {
+                state.residual_strain = eps;
+                state.phase = Phase::done;
+            } else {
+                r = -rate;
+            }
+        } else if (settings.target_strain) {
+            const double target = *settings.target_strain;
+            if (state.phase == Phase::loading && eps >= target * (1 - 1e-9)) {
+                state.phase = Phase::holding;
+                state.strain_at_target = eps;
+            }
+            // Lands on the target: the last chunk's rate takes exactly the strain left.
+            if (state.phase == Phase::loading)
+                r = std::min(rate, std::log((1 - eps) / (1 - target)) / span);
+        } else {
+            const double target = *settings.target_stress;
+            r = rate * std::clamp((target - sigma) / (servo_band * target), -1.0, 1.0);
+            if (state.phase == Phase::loading && at_target_stress(sigma)) {
+                state.phase = Phase::holding;
+                state.strain_at_target = eps;
+            }
+        }
+        if (isotropic(settings)) {
+            sim.set_cell_strain_rate(Vec3{-r, -r, -r});
+        } else {
+            const double h = height(sim, settings, state);
+            sim.set_wall_velocity(state.piston_wall, (-r * h) * state.piston.up);
+        }
+    };
+    // The hold's stop rule at a check: the criteria and the target both hold.
+    auto check_hold = [&](const Observables& obs) {
+        const bool on_target =
+            settings.target_strain ? true : at_target_stress(stress(sim, settings, state));
+        state.held = stop_criteria_hold(*controls.stop, obs) && on_target ? state.held + 1 : 0;
+        if (state.held < controls.stop->consecutive)
+            return;
+        state.loaded_strain = strain(sim, settings, state);
+        state.loaded_stress = stress(sim, settings, state);
+        state.phase = settings.unload ? Phase::unloading : Phase::done;
+    };
+
+    if (!controls.resumed && sim.step_count() % controls.sample_every == 0)
+        emit(sample());
+    for (;;) {
+        if (auto stop = interruption(sim, controls))
+            return finish(stop->reason, std::move(stop->message), to_string(stop->reason));
+        if (state.phase == Phase::done)
+            return finish(StopReason::converged,
+                          settings.unload ? "unloaded to zero stress" : "target held at rest",
+                          settings.unload ? "unloaded" : "held");
+        if (sim.step_count() >= controls.max_steps)
+            return finish(StopReason::max_steps, "step cap reached before the stage's end",
+                          "max_steps");
+        if (sim.step_count() % chunk_steps == 0 && elapsed() > controls.max_wall_seconds)
+            return finish(StopReason::max_wall_seconds, "wall-clock cap reached",
+                          "max_wall_seconds");
+
+        const std::int64_t now = sim.step_count();
+        const auto next_multiple = [now](std::int64_t every) { return (now / every + 1) * every; };
+        std::int64_t until = std::min(controls.max_steps, next_multiple(chunk_steps));
+        until = std::min(until, next_multiple(controls.sample_every));
+        if (stopping)
+            until = std::min(until, next_multiple(check_every));
+        control(until - now);
+        if (state.phase == Phase::done)
+            continue;
+        sim.run_steps(until - now);
+        const std::int64_t step = sim.step_count();
+        const bool check = stopping && state.phase == Phase::holding && step % check_every == 0;
+        const bool sampled = step % controls.sample_every == 0;
+        if (check || sampled) {
+            sim.check_finite();
+            if (!sim.blow_up().empty())
+                continue;
+            if (sampled)
+                emit(sample());
+            if (check)
+                check_hold(measure(sim.particles(), sim.config().gravity, {}));
+        }
+        if (callbacks.on_step)
+            callbacks.on_step(sim, elapsed());
+    }
+}
+
+} // namespace dem::engine
