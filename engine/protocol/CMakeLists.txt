@@ -1,7 +1,8 @@
 # The stages after (and besides) the relaxation: tilt, compress, tap (docs/experiments.md).
 add_library(dem_protocol
   tilt.cpp
-  compress.cpp)
+  compress.cpp
+  tap.cpp)
 add_library(dem::protocol ALIAS dem_protocol)
 target_include_directories(dem_protocol PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(dem_protocol PUBLIC dem::engine dem::analysis)

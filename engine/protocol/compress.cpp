@@ -68,7 +68,8 @@ double stress(const Simulation& sim, const CompressSettings& s, const CompressSt
 
 } // namespace
 
-PistonGeometry piston_geometry(const Container& container, const Vec3& gravity) {
+PistonGeometry piston_geometry(const Container& container, const Vec3& gravity,
+                               double fixed_shell) {
     const double g = norm(gravity);
     if (!(g > 0))
         throw std::invalid_argument("a piston needs gravity (it closes the top it points from)");
@@ -94,7 +95,8 @@ PistonGeometry piston_geometry(const Container& container, const Vec3& gravity) 
                            throw std::invalid_argument(
                                "a piston needs an open top: the cylinder has a lid");
                        out.bottom = c.bottom;
-                       out.area = pi * c.radius * c.radius;
+                       const double r = c.radius - fixed_shell;
+                       out.area = r > 0 ? pi * r * r : 0.0;
                    },
                    [&](const BoxContainer& b) {
                        if (b.periodic[static_cast<std::size_t>(axis)])
@@ -102,11 +104,16 @@ PistonGeometry piston_geometry(const Container& container, const Vec3& gravity) 
                                "a piston needs a bottom: the box is periodic along gravity");
                        out.bottom = sign > 0 ? b.lo[axis] : -b.hi[axis];
                        out.area = 1;
-                       for (int a = 0; a < 3; ++a)
+                       for (int a = 0; a < 3; ++a) {
+                           const bool walled = b.walls && !b.periodic[static_cast<std::size_t>(a)];
                            if (a != axis)
-                               out.area *= b.hi[a] - b.lo[a];
+                               out.area *= std::max(0.0, b.hi[a] - b.lo[a] -
+                                                             (walled ? 2 * fixed_shell : 0.0));
+                       }
                    }},
         container);
+    if (!(out.area > 0))
+        throw std::invalid_argument("the fixed shell leaves the piston no area to bear on");
     return out;
 }
 
@@ -148,7 +155,7 @@ CompressState begin_compress(Simulation& sim, const CompressSettings& settings,
         st.length0 = d.length();
         return st;
     }
-    st.piston = piston_geometry(container, sim.config().gravity);
+    st.piston = piston_geometry(container, sim.config().gravity, settings.fixed_shell);
     const Particles& p = sim.particles();
     double top = -std::numeric_limits<double>::infinity();
     for (std::size_t i = 0; i < p.n_owned; ++i)

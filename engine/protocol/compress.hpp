@@ -27,18 +27,24 @@ struct CompressSettings {
     std::optional<double> target_strain; // engineering strain; exactly one of the two targets
     std::optional<double> target_stress; // m g / d^2 (piston: force over area; isotropic: p)
     bool unload = false;                 // after the hold, back to zero stress
+    // The depth of the fixed spheres' shell at the side walls (d): walls act on mobile spheres
+    // only, so the piston bears on the packing inside the shell, and its area is that one's.
+    double fixed_shell = 0;
 };
 
 // Where the piston is: the vertical (along -gravity), the bottom's height along it, and the
-// cross-section it covers.
+// cross-section it bears on: the container's inside the fixed shell (a cylinder of radius
+// R - shell; a box less the shell at each walled side, periodic sides whole).
 struct PistonGeometry {
     Vec3 up{0, 0, 1};
     double bottom = 0;
     double area = 0;
 };
 // Throws std::invalid_argument when the container has no open top under gravity along one of
-// its axes (a cylinder along gravity without a lid; a box with gravity along a non-periodic axis).
-PistonGeometry piston_geometry(const Container& container, const Vec3& gravity);
+// its axes (a cylinder along gravity without a lid; a box with gravity along a non-periodic
+// axis), or the shell leaves no cross-section.
+PistonGeometry piston_geometry(const Container& container, const Vec3& gravity,
+                               double fixed_shell = 0);
 
 // The stress of the contacts the engine integrates (every contact but those of two fixed
 // spheres), sigma = (1/V) sum_c f_c (x) l_c with the force on the first sphere and its branch

@@ -8,3 +8,4 @@ target_compile_definitions(test_checkpoint PRIVATE DEM_WORKER="$<TARGET_FILE:dem
 add_dependencies(test_checkpoint dem-worker)
 dem_test(test_tilt physics SOURCES test_tilt.cpp LIBS dem::protocol)
 dem_test(test_compress physics SOURCES test_compress.cpp LIBS dem::protocol)
+dem_test(test_tap physics SOURCES test_tap.cpp LIBS dem::worker_lib)

@@ -234,6 +234,17 @@ TEST(CompressPiston, RefusesAContainerWithoutAnOpenTopAlongGravity) {
     CylinderContainer open;
     open.radius = 2;
     EXPECT_NEAR(piston_geometry(open, {0, 0, -1}).area, 4 * 3.14159265358979323846, 1e-12);
+    // Walls act on mobile spheres only: inside a fixed shell the piston bears on the core.
+    CylinderContainer vessel;
+    vessel.radius = 15.2;
+    EXPECT_NEAR(piston_geometry(vessel, {0, 0, -1}, 4).area,
+                3.14159265358979323846 * 11.2 * 11.2, 1e-9);
+    BoxContainer walled;
+    walled.lo = {0, 0, 0};
+    walled.hi = {10, 12, 20};
+    walled.periodic = {true, false, false};
+    EXPECT_NEAR(piston_geometry(walled, {0, 0, -1}, 2).area, 10 * 8, 1e-12);
+    EXPECT_THROW(piston_geometry(vessel, {0, 0, -1}, 16), std::invalid_argument);
     EXPECT_THROW(piston_geometry(open, {1, 0, -1}), std::invalid_argument);
     BoxContainer periodic_z;
     periodic_z.periodic = {false, false, true};
