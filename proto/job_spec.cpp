@@ -435,8 +435,8 @@ void parse_run(const json& j, RunSpec& r, const SpecLimits& limits) {
         const std::string field = o.at("max_steps");
         // The operator's limit first, so that 1e30 is named against it rather than 2^63 - 1.
         if (v->is_number() && v->get<double>() > static_cast<double>(limits.max_steps)) {
-            fail(field, describe(*v) + " exceeds the limit of " +
-                            std::to_string(limits.max_steps) + " (limit max_steps)");
+            fail(field, describe(*v) + " exceeds the limit of " + std::to_string(limits.max_steps) +
+                            " (limit max_steps)");
         }
         r.max_steps = integer(*v, field, 0, int64_max);
         if (r.max_steps > limits.max_steps) {
@@ -543,83 +543,198 @@ double norm3(const std::array<double, 3>& v) {
     return std::sqrt(v[0] * v[0] + v[1] * v[1] + v[2] * v[2]);
 }
 
+TiltStage parse_tilt(const Object& o, const JobSpec& spec) {
+    TiltStage t;
+    if (const json* v = o.get("axis")) {
+        t.axis = numbers<3>(*v, o.at("axis"));
+    }
+    const double axis_norm = norm3(t.axis);
+    if (!(axis_norm > 0)) {
+        fail(o.at("axis"), "must not be the zero vector");
+    }
+    const double g_norm = norm3(spec.model.gravity);
+    if (!(g_norm > 0)) {
+        fail(o.at("kind"), "a tilt turns gravity, and model.gravity is zero");
+    }
+    double along = 0;
+    for (int a = 0; a < 3; ++a) {
+        along +=
+            t.axis[static_cast<std::size_t>(a)] * spec.model.gravity[static_cast<std::size_t>(a)];
+    }
+    if (std::abs(along) > 1e-9 * axis_norm * g_norm) {
+        fail(o.at("axis"),
+             "must be normal to model.gravity (the angle between them is " +
+                 format_number(std::acos(std::clamp(along / (axis_norm * g_norm), -1.0, 1.0)) *
+                               degrees_per_radian) +
+                 " degrees)");
+    }
+    if (const json* v = o.get("rate")) {
+        t.rate = number(*v, o.at("rate"), Range::positive);
+    }
+    if (const json* v = o.get("max_angle")) {
+        t.max_angle = number(*v, o.at("max_angle"), Range::positive);
+        if (t.max_angle > 180) {
+            fail(o.at("max_angle"), "must be at most 180 degrees, got " + describe(*v));
+        }
+    }
+    if (const json* v = o.get("avalanche")) {
+        const Object a(*v, o.at("avalanche"));
+        a.allow({"kinetic_energy_per_sphere", "precursor_kinetic_energy_per_sphere"});
+        if (const json* e = a.get("kinetic_energy_per_sphere")) {
+            t.avalanche_kinetic_energy =
+                number(*e, a.at("kinetic_energy_per_sphere"), Range::positive);
+        }
+        if (const json* e = a.get("precursor_kinetic_energy_per_sphere")) {
+            t.precursor_kinetic_energy =
+                number(*e, a.at("precursor_kinetic_energy_per_sphere"), Range::positive);
+        }
+    }
+    if (!(t.precursor_kinetic_energy < t.avalanche_kinetic_energy)) {
+        fail(o.at("avalanche.precursor_kinetic_energy_per_sphere"),
+             "must be below avalanche.kinetic_energy_per_sphere (" +
+                 format_number(t.avalanche_kinetic_energy) + ")");
+    }
+    if (const json* v = o.get("after_avalanche")) {
+        t.after_avalanche = number(*v, o.at("after_avalanche"), Range::non_negative);
+    }
+    return t;
+}
+
+// The axis gravity points along, or -1 when it is zero or oblique.
+int gravity_axis(const ModelSpec& m) {
+    int axis = -1, nonzero = 0;
+    for (int a = 0; a < 3; ++a) {
+        if (m.gravity[static_cast<std::size_t>(a)] != 0) {
+            axis = a;
+            ++nonzero;
+        }
+    }
+    return nonzero == 1 ? axis : -1;
+}
+
+CompressStage parse_compress(const Object& o, const JobSpec& spec) {
+    CompressStage c;
+    if (const json* v = o.get("mode")) {
+        c.mode = choice(*v, o.at("mode"), {"piston", "isotropic"}) == 0
+                     ? CompressStage::Mode::piston
+                     : CompressStage::Mode::isotropic;
+    }
+    if (const json* v = o.get("strain_rate")) {
+        c.strain_rate = number(*v, o.at("strain_rate"), Range::positive);
+        if (c.strain_rate > 1) {
+            fail(o.at("strain_rate"), "must be at most 1 per unit time (faster is an impact, not "
+                                      "a compression), got " +
+                                          describe(*v));
+        }
+    }
+    const json* strain = o.get("target_strain");
+    const json* stress = o.get("target_stress");
+    if ((strain == nullptr || strain->is_null()) == (stress == nullptr || stress->is_null())) {
+        fail(o.path(), "give exactly one of target_strain and target_stress");
+    }
+    if (strain != nullptr && !strain->is_null()) {
+        c.target_strain = number(*strain, o.at("target_strain"), Range::positive);
+        if (!(*c.target_strain < 1)) {
+            fail(o.at("target_strain"), "must be below 1 (1 - L/L0), got " + describe(*strain));
+        }
+    } else {
+        c.target_stress = number(*stress, o.at("target_stress"), Range::positive);
+    }
+    if (const json* v = o.get("unload")) {
+        c.unload = boolean(*v, o.at("unload"));
+    }
+    const ContainerSpec& box = spec.container;
+    if (c.mode == CompressStage::Mode::isotropic) {
+        if (box.type != ContainerSpec::Type::box ||
+            !(box.periodic[0] && box.periodic[1] && box.periodic[2])) {
+            fail(o.at("mode"), "isotropic compression needs a box periodic on all three axes "
+                               "(container.type \"box\", periodic [true, true, true])");
+        }
+        return c;
+    }
+    const int axis = gravity_axis(spec.model);
+    if (axis < 0) {
+        fail(o.at("mode"), "a piston moves against gravity, which must point along x, y or z "
+                           "(model.gravity is " +
+                               describe(json(spec.model.gravity)) + ")");
+    }
+    if (box.type == ContainerSpec::Type::cylinder) {
+        if (box.axis != axis || spec.model.gravity[static_cast<std::size_t>(axis)] > 0) {
+            fail(o.at("mode"), "a piston in a cylinder needs gravity along -" +
+                                   std::string(axis_name(box.axis)) + ", towards its bottom");
+        }
+        if (box.top) {
+            fail(o.at("mode"), "a piston needs an open top, and the cylinder has a lid "
+                               "(container.top)");
+        }
+    } else if (box.periodic[static_cast<std::size_t>(axis)]) {
+        fail(o.at("mode"), "a piston needs a bottom, and the box is periodic along gravity");
+    }
+    return c;
+}
+
+TapStage parse_tap(const Object& o, const JobSpec& spec) {
+    TapStage t;
+    if (const json* v = o.get("taps")) {
+        t.taps = integer(*v, o.at("taps"), 1, 1'000'000);
+    }
+    if (const json* v = o.get("gamma")) {
+        t.gamma = number(*v, o.at("gamma"), Range::positive);
+    }
+    if (const json* v = o.get("frequency")) {
+        t.frequency = number(*v, o.at("frequency"), Range::positive);
+    }
+    if (!(norm3(spec.model.gravity) > 0)) {
+        fail(o.at("kind"), "a tap moves the vessel against gravity, and model.gravity is zero");
+    }
+    return t;
+}
+
 StageSpec parse_stage(const json& j, const std::string& path, const JobSpec& spec) {
     const Object o(j, path);
     const json* kind = o.get("kind");
     if (kind == nullptr) {
-        fail(o.at("kind"), "missing: each stage names its kind (relax, tilt)");
+        fail(o.at("kind"), "missing: each stage names its kind (relax, tilt, compress, tap)");
     }
     StageSpec s;
-    const std::size_t k = choice(*kind, o.at("kind"), {"relax", "tilt"});
-    if (k == 0) {
-        s.kind = RelaxStage{};
+    const std::size_t k = choice(*kind, o.at("kind"), {"relax", "tilt", "compress", "tap"});
+    switch (k) {
+    case 0:
         o.allow({"kind", "name", "max_steps", "stop"});
-        if (const json* v = o.get("stop")) {
-            s.stop_from_run = false;
-            if (v->is_null()) {
-                s.stop.reset();
-            } else {
-                s.stop = StopSpec{};
-                parse_stop(*v, *s.stop, o.at("stop"));
-            }
-        }
-    } else {
-        TiltStage t;
+        s.kind = RelaxStage{};
+        break;
+    case 1:
         o.allow({"kind", "name", "max_steps", "axis", "rate", "max_angle", "avalanche",
                  "after_avalanche"});
-        if (const json* v = o.get("axis")) {
-            t.axis = numbers<3>(*v, o.at("axis"));
+        s.kind = parse_tilt(o, spec);
+        break;
+    case 2:
+        o.allow({"kind", "name", "max_steps", "stop", "mode", "strain_rate", "target_strain",
+                 "target_stress", "unload"});
+        s.kind = parse_compress(o, spec);
+        break;
+    default:
+        o.allow({"kind", "name", "max_steps", "stop", "taps", "gamma", "frequency"});
+        s.kind = parse_tap(o, spec);
+        break;
+    }
+    if (const json* v = o.get("stop")) {
+        s.stop_from_run = false;
+        if (v->is_null()) {
+            s.stop.reset();
+        } else {
+            s.stop = StopSpec{};
+            parse_stop(*v, *s.stop, o.at("stop"));
         }
-        const double axis_norm = norm3(t.axis);
-        if (!(axis_norm > 0)) {
-            fail(o.at("axis"), "must not be the zero vector");
+    }
+    if (std::holds_alternative<TapStage>(s.kind)) {
+        const std::optional<StopSpec>& stop = s.stop_from_run ? spec.run.stop : s.stop;
+        if (!stop || !(stop->kinetic_energy_per_sphere || stop->max_velocity || stop->max_force)) {
+            fail(o.at("stop"), std::string("a tap stage relaxes after each tap and needs a stop "
+                                           "criterion (") +
+                                   (s.stop_from_run ? "run.stop has none" : "this one has none") +
+                                   ")");
         }
-        const double g_norm = norm3(spec.model.gravity);
-        if (!(g_norm > 0)) {
-            fail(o.at("kind"), "a tilt turns gravity, and model.gravity is zero");
-        }
-        double along = 0;
-        for (int a = 0; a < 3; ++a) {
-            along += t.axis[static_cast<std::size_t>(a)] *
-                     spec.model.gravity[static_cast<std::size_t>(a)];
-        }
-        if (std::abs(along) > 1e-9 * axis_norm * g_norm) {
-            fail(o.at("axis"),
-                 "must be normal to model.gravity (the angle between them is " +
-                     format_number(std::acos(std::clamp(along / (axis_norm * g_norm), -1.0, 1.0)) *
-                                   degrees_per_radian) +
-                     " degrees)");
-        }
-        if (const json* v = o.get("rate")) {
-            t.rate = number(*v, o.at("rate"), Range::positive);
-        }
-        if (const json* v = o.get("max_angle")) {
-            t.max_angle = number(*v, o.at("max_angle"), Range::positive);
-            if (t.max_angle > 180) {
-                fail(o.at("max_angle"), "must be at most 180 degrees, got " + describe(*v));
-            }
-        }
-        if (const json* v = o.get("avalanche")) {
-            const Object a(*v, o.at("avalanche"));
-            a.allow({"kinetic_energy_per_sphere", "precursor_kinetic_energy_per_sphere"});
-            if (const json* e = a.get("kinetic_energy_per_sphere")) {
-                t.avalanche_kinetic_energy =
-                    number(*e, a.at("kinetic_energy_per_sphere"), Range::positive);
-            }
-            if (const json* e = a.get("precursor_kinetic_energy_per_sphere")) {
-                t.precursor_kinetic_energy =
-                    number(*e, a.at("precursor_kinetic_energy_per_sphere"), Range::positive);
-            }
-        }
-        if (!(t.precursor_kinetic_energy < t.avalanche_kinetic_energy)) {
-            fail(o.at("avalanche.precursor_kinetic_energy_per_sphere"),
-                 "must be below avalanche.kinetic_energy_per_sphere (" +
-                     format_number(t.avalanche_kinetic_energy) + ")");
-        }
-        if (const json* v = o.get("after_avalanche")) {
-            t.after_avalanche = number(*v, o.at("after_avalanche"), Range::non_negative);
-        }
-        s.kind = t;
     }
     s.name = std::string(stage_kind(s));
     if (const json* v = o.get("name")) {
@@ -807,7 +922,13 @@ SiUnits si_units(const MaterialSpec& m) {
 }
 
 std::string_view stage_kind(const StageSpec& s) {
-    return std::holds_alternative<RelaxStage>(s.kind) ? "relax" : "tilt";
+    constexpr std::string_view names[] = {"relax", "tilt", "compress", "tap"};
+    static_assert(std::size(names) == std::variant_size_v<decltype(StageSpec::kind)>);
+    return names[s.kind.index()];
+}
+
+std::string_view to_string(CompressStage::Mode m) {
+    return m == CompressStage::Mode::piston ? "piston" : "isotropic";
 }
 
 SpecError::SpecError(std::string field_, std::string message_)
@@ -1083,18 +1204,30 @@ nlohmann::json to_json(const JobSpec& s) {
         json o = {{"kind", std::string(stage_kind(st))},
                   {"name", st.name},
                   {"max_steps", st.max_steps ? json(*st.max_steps) : json(nullptr)}};
-        if (std::holds_alternative<RelaxStage>(st.kind)) {
-            if (!st.stop_from_run) {
-                o["stop"] = st.stop ? stop_to_json(*st.stop) : json(nullptr);
+        if (!std::holds_alternative<TiltStage>(st.kind) && !st.stop_from_run) {
+            o["stop"] = st.stop ? stop_to_json(*st.stop) : json(nullptr);
+        }
+        if (const auto* tilt = std::get_if<TiltStage>(&st.kind)) {
+            o["axis"] = tilt->axis;
+            o["rate"] = tilt->rate;
+            o["max_angle"] = tilt->max_angle;
+            o["avalanche"] = {
+                {"kinetic_energy_per_sphere", tilt->avalanche_kinetic_energy},
+                {"precursor_kinetic_energy_per_sphere", tilt->precursor_kinetic_energy}};
+            o["after_avalanche"] = tilt->after_avalanche;
+        } else if (const auto* compress = std::get_if<CompressStage>(&st.kind)) {
+            o["mode"] = std::string(to_string(compress->mode));
+            o["strain_rate"] = compress->strain_rate;
+            if (compress->target_strain) {
+                o["target_strain"] = *compress->target_strain;
+            } else {
+                o["target_stress"] = *compress->target_stress;
             }
-        } else {
-            const TiltStage& t = std::get<TiltStage>(st.kind);
-            o["axis"] = t.axis;
-            o["rate"] = t.rate;
-            o["max_angle"] = t.max_angle;
-            o["avalanche"] = {{"kinetic_energy_per_sphere", t.avalanche_kinetic_energy},
-                              {"precursor_kinetic_energy_per_sphere", t.precursor_kinetic_energy}};
-            o["after_avalanche"] = t.after_avalanche;
+            o["unload"] = compress->unload;
+        } else if (const auto* tap = std::get_if<TapStage>(&st.kind)) {
+            o["taps"] = tap->taps;
+            o["gamma"] = tap->gamma;
+            o["frequency"] = tap->frequency;
         }
         protocol.push_back(std::move(o));
     }

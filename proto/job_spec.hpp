@@ -176,18 +176,46 @@ struct TiltStage {
     bool operator==(const TiltStage&) const = default;
 };
 
+// Compress at a true strain rate (sqrt(g/d)) to a target strain (engineering) or to a target
+// stress (m g / d^2) that a servo holds until the stage's stop holds; unload then goes back to
+// zero stress at the same rate. piston: a flat wall normal to gravity placed on the highest
+// sphere of a vessel or box with an open top; isotropic: a box periodic on all three axes,
+// scaled affinely.
+struct CompressStage {
+    enum class Mode { piston, isotropic };
+    Mode mode = Mode::piston;
+    double strain_rate = 1e-4;
+    std::optional<double> target_strain; // exactly one of the two targets
+    std::optional<double> target_stress;
+    bool unload = false;
+
+    bool operator==(const CompressStage&) const = default;
+};
+
+// `taps` times: the vessel moves through one period of a sinusoid of amplitude
+// A = gamma g / (2 pi f)^2 against gravity, then the packing relaxes to the stage's stop.
+struct TapStage {
+    std::int64_t taps = 1;
+    double gamma = 1;       // peak acceleration over g
+    double frequency = 0.4; // sqrt(g/d): about 30 Hz for 1.8 mm grains
+
+    bool operator==(const TapStage&) const = default;
+};
+
 struct StageSpec {
     std::string name;                      // default: the kind
     std::optional<std::int64_t> max_steps; // the stage's own step cap
-    // relax: its stop criteria; stop_from_run (no "stop" given): run.stop's, whatever it is.
+    // relax, compress, tap: their stop criteria (compress: the hold's end; tap: the relaxation
+    // after each tap); stop_from_run (no "stop" given): run.stop's, whatever it is.
     bool stop_from_run = true;
     std::optional<StopSpec> stop;
-    std::variant<RelaxStage, TiltStage> kind;
+    std::variant<RelaxStage, TiltStage, CompressStage, TapStage> kind;
 
     bool operator==(const StageSpec&) const = default;
 };
 
-std::string_view stage_kind(const StageSpec& s); // "relax", "tilt"
+std::string_view stage_kind(const StageSpec& s);   // "relax", "tilt", "compress", "tap"
+std::string_view to_string(CompressStage::Mode m); // "piston", "isotropic"
 
 struct JobSpec {
     std::string name = "job";

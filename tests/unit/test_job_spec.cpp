@@ -832,14 +832,106 @@ TEST(JobSpecProtocol, ErrorsNameTheStageAndField) {
               0u);
 }
 
+TEST(JobSpecProtocol, CompressAndTapWithTheirDefaults) {
+    json j = minimal();
+    j["protocol"] = json::parse(R"([{"kind": "relax"},
+        {"kind": "compress", "target_stress": 50, "unload": true},
+        {"kind": "compress", "name": "to-1pc", "target_strain": 0.01, "strain_rate": 1e-3,
+         "stop": {"kinetic_energy_per_sphere": 1e-7}},
+        {"kind": "tap", "taps": 5, "gamma": 2.5}])");
+    const JobSpec s = parse_job_spec(j);
+    ASSERT_EQ(s.protocol.size(), 4u);
+    EXPECT_EQ(stage_kind(s.protocol[1]), "compress");
+    EXPECT_EQ(s.protocol[1].name, "compress");
+    EXPECT_TRUE(s.protocol[1].stop_from_run);
+    const CompressStage& c = std::get<CompressStage>(s.protocol[1].kind);
+    EXPECT_EQ(c.mode, CompressStage::Mode::piston);
+    EXPECT_EQ(c.strain_rate, 1e-4);
+    EXPECT_EQ(c.target_stress, 50);
+    EXPECT_FALSE(c.target_strain);
+    EXPECT_TRUE(c.unload);
+    const CompressStage& c2 = std::get<CompressStage>(s.protocol[2].kind);
+    EXPECT_EQ(c2.target_strain, 0.01);
+    EXPECT_FALSE(c2.unload);
+    ASSERT_TRUE(s.protocol[2].stop);
+    EXPECT_EQ(s.protocol[2].stop->kinetic_energy_per_sphere, 1e-7);
+    EXPECT_EQ(stage_kind(s.protocol[3]), "tap");
+    const TapStage& t = std::get<TapStage>(s.protocol[3].kind);
+    EXPECT_EQ(t.taps, 5);
+    EXPECT_EQ(t.gamma, 2.5);
+    EXPECT_EQ(t.frequency, 0.4);
+    expect_round_trip(s);
+
+    // Isotropic needs a fully periodic box.
+    json iso = minimal();
+    iso["container"] = {{"type", "box"}, {"periodic", {true, true, true}}};
+    iso["model"] = {{"gravity", {0, 0, 0}}};
+    iso["protocol"] =
+        json::parse(R"([{"kind": "compress", "mode": "isotropic", "target_strain": 0.005}])");
+    const JobSpec si = parse_job_spec(iso);
+    EXPECT_EQ(std::get<CompressStage>(si.protocol[0].kind).mode, CompressStage::Mode::isotropic);
+    expect_round_trip(si);
+}
+
+TEST(JobSpecProtocol, CompressAndTapErrorsNameTheField) {
+    auto message = [](const char* protocol, json model = json::object(),
+                      json container = json::object()) {
+        json j = minimal();
+        if (!model.empty()) {
+            j["model"] = model;
+        }
+        if (!container.empty()) {
+            j["container"] = container;
+        }
+        j["protocol"] = json::parse(protocol);
+        return std::string(error_of([&] { parse_job_spec(j); }).what());
+    };
+    EXPECT_EQ(message(R"([{"kind": "compress"}])"),
+              "protocol[0]: give exactly one of target_strain and target_stress");
+    EXPECT_EQ(message(R"([{"kind": "compress", "target_strain": 0.1, "target_stress": 5}])"),
+              "protocol[0]: give exactly one of target_strain and target_stress");
+    EXPECT_EQ(message(R"([{"kind": "compress", "target_strain": 1.5}])"),
+              "protocol[0].target_strain: must be below 1 (1 - L/L0), got 1.5");
+    EXPECT_EQ(message(R"([{"kind": "compress", "target_stress": -2}])"),
+              "protocol[0].target_stress: must be > 0, got -2");
+    EXPECT_EQ(message(R"([{"kind": "compress", "target_stress": 2, "mode": "shear"}])"),
+              "protocol[0].mode: must be \"piston\" or \"isotropic\", got \"shear\"");
+    EXPECT_EQ(message(R"([{"kind": "compress", "target_stress": 2, "strain_rate": 3}])")
+                  .rfind("protocol[0].strain_rate: must be at most 1", 0),
+              0u);
+    EXPECT_EQ(message(R"([{"kind": "compress", "target_stress": 2, "mode": "isotropic"}])")
+                  .rfind("protocol[0].mode: isotropic compression needs a box periodic", 0),
+              0u);
+    EXPECT_EQ(message(R"([{"kind": "compress", "target_stress": 2}])", {{"gravity", {1, 0, -1}}})
+                  .rfind("protocol[0].mode: a piston moves against gravity", 0),
+              0u);
+    EXPECT_EQ(message(R"([{"kind": "compress", "target_stress": 2}])", json::object(),
+                      {{"type", "cylinder"}, {"top", 30}}),
+              "protocol[0].mode: a piston needs an open top, and the cylinder has a lid "
+              "(container.top)");
+    EXPECT_EQ(message(R"([{"kind": "compress", "target_stress": 2}])", json::object(),
+                      {{"type", "box"}, {"periodic", {false, false, true}}}),
+              "protocol[0].mode: a piston needs a bottom, and the box is periodic along gravity");
+    EXPECT_EQ(message(R"([{"kind": "compress", "target_stress": 2, "taps": 3}])"),
+              "protocol[0].taps: unknown field");
+    EXPECT_EQ(message(R"([{"kind": "tap", "taps": 0}])"), "protocol[0].taps: must be >= 1, got 0");
+    EXPECT_EQ(message(R"([{"kind": "tap", "gamma": 0}])"), "protocol[0].gamma: must be > 0, got 0");
+    EXPECT_EQ(message(R"([{"kind": "tap"}])", {{"gravity", {0, 0, 0}}}),
+              "protocol[0].kind: a tap moves the vessel against gravity, and model.gravity is "
+              "zero");
+    EXPECT_EQ(message(R"([{"kind": "tap", "stop": null}])"),
+              "protocol[0].stop: a tap stage relaxes after each tap and needs a stop criterion "
+              "(this one has none)");
+}
+
 TEST(JobSpecLimits, AHugeMaxStepsNamesTheLimit) {
     json j = minimal();
     j["run"] = {{"max_steps", 1e30}};
     EXPECT_EQ(std::string(error_of([&] { parse_job_spec(j); }).what()),
               "run.max_steps: 1e+30 exceeds the limit of 1000000000 (limit max_steps)");
     j["run"] = {{"max_steps", 18446744073709551615ull}};
-    EXPECT_EQ(std::string(error_of([&] { parse_job_spec(j); }).what()).rfind(
-                  "run.max_steps: 18446744073709551615 exceeds the limit of 1000000000", 0),
+    EXPECT_EQ(std::string(error_of([&] { parse_job_spec(j); }).what())
+                  .rfind("run.max_steps: 18446744073709551615 exceeds the limit of 1000000000", 0),
               0u);
 }
 
