@@ -268,39 +268,23 @@ JobOutcome run_job(const proto::JobSpec& spec, PreparedJob job, const std::strin
     double energy_peak = 0, reported_fraction = 0;
     std::int64_t last_reported_step = -1;
     std::size_t peak_stage = stages.size();
+    // A stage's own stop rule: run.stop unless it gives one (relax, compress, tap).
+    auto stop_of = [&](const proto::StageSpec& st) {
+        return st.stop_from_run ? spec.run.stop : st.stop;
+    };
     auto job_fraction = [&](const engine::Sample& s, const proto::worker::StageProgress& stage) {
         const std::size_t k = static_cast<std::size_t>(stage.index);
-        const proto::StageSpec& st = spec.protocol[k];
         const StageRecord& rec = stages[k];
         if (peak_stage != k) {
             peak_stage = k;
             energy_peak = 0;
         }
         const std::int64_t cap = stage_cap_of(k);
-        double f = cap > rec.start_step ? static_cast<double>(s.step - rec.start_step) /
-                                              static_cast<double>(cap - rec.start_step)
-                                        : 1.0;
-        if (std::holds_alternative<proto::RelaxStage>(st.kind)) {
-            const std::optional<proto::StopSpec>& stop = st.stop_from_run ? spec.run.stop : st.stop;
-            const double e = s.obs.kinetic_energy_per_sphere;
-            energy_peak = std::max(energy_peak, e);
-            if (stop && stop->kinetic_energy_per_sphere) {
-                const double target = *stop->kinetic_energy_per_sphere;
-                // (Only once the packing has moved: at rest from the start it has no way yet.)
-                if (energy_peak > target)
-                    f = std::max(f, e <= target ? 0.99
-                                                : std::log(energy_peak / e) /
-                                                      std::log(energy_peak / target));
-            }
-        } else {
-            const proto::TiltStage& t = std::get<proto::TiltStage>(st.kind);
-            const engine::TiltState& ts = rec.tilt;
-            f = std::max(f, ts.avalanche_angle
-                                ? 0.95 + 0.05 * std::min(1.0, (s.time - ts.avalanche_time) /
-                                                                  std::max(t.after_avalanche, 1e-9))
-                                : 0.95 * stage.value / t.max_angle);
-        }
-        f = std::clamp(f, 0.0, 1.0);
+        const double steps = cap > rec.start_step ? static_cast<double>(s.step - rec.start_step) /
+                                                        static_cast<double>(cap - rec.start_step)
+                                                  : 1.0;
+        const double f = stage_fraction(spec.protocol[k], rec, s, stage, stop_of(spec.protocol[k]),
+                                        steps, energy_peak);
         const double whole = (static_cast<double>(k) + f) / static_cast<double>(stages.size());
         reported_fraction = std::max(reported_fraction, whole);
         return reported_fraction;
@@ -364,9 +348,24 @@ JobOutcome run_job(const proto::JobSpec& spec, PreparedJob job, const std::strin
 
     // The protocol: each stage from the state the last one left. A stage ends by its own rule
     // (relax: its stop criteria, or its own max_steps; tilt: the avalanche recorded, or
-    // max_angle) and the next begins; a job cap, a cancel, a suspend or a blow-up ends the job.
+    // max_angle; compress: the target held, or unloaded; tap: every tap relaxed) and the next
+    // begins; a job cap, a cancel, a suspend or a blow-up ends the job.
     engine::RelaxationResult r;
     bool completed = true;
+    StageContext context{sim,
+                         reference,
+                         initial_mean_height,
+                         job.container,
+                         spec.analysis.interior_margin,
+                         spec.fixed.boundary_distance,
+                         [&](const engine::Sample& s, const proto::worker::StageProgress& p) {
+                             add_to_series(s);
+                             report(s, p);
+                         },
+                         [&](const engine::Simulation& s, double wall, std::int64_t held) {
+                             if (checkpoint_due())
+                                 checkpoint(s, held, wall);
+                         }};
     for (; current < stages.size(); ++current) {
         const proto::StageSpec& st = spec.protocol[current];
         StageRecord& rec = stages[current];
@@ -377,8 +376,7 @@ JobOutcome run_job(const proto::JobSpec& spec, PreparedJob job, const std::strin
             rec.name = st.name;
             rec.start_step = sim.step_count();
             rec.start_position = unwrapped_by_id();
-            if (rec.kind == "tilt")
-                rec.tilt = engine::begin_tilt(sim);
+            begin_stage(st, rec, context);
             say("stage " + std::to_string(current) + " (" + rec.kind + " '" + rec.name +
                 "') begins at step " + std::to_string(rec.start_step));
         }
@@ -389,55 +387,25 @@ JobOutcome run_job(const proto::JobSpec& spec, PreparedJob job, const std::strin
         }
         const std::int64_t stage_cap = stage_cap_of(current);
         sc.max_steps = stage_cap;
-        proto::worker::StageProgress progress{
-            static_cast<std::int64_t>(current), rec.kind, rec.name, {}, 0.0};
-        bool by_rule = false;
-        if (std::holds_alternative<proto::RelaxStage>(st.kind)) {
+        if (!std::holds_alternative<proto::TiltStage>(st.kind)) {
             proto::RunSpec stage_run = spec.run;
-            if (!st.stop_from_run)
-                stage_run.stop = st.stop;
+            stage_run.stop = stop_of(st);
             sc.stop = controls_from(stage_run, options.cancel).stop;
-            engine::RelaxationCallbacks cb;
-            cb.on_sample = [&](const engine::Sample& s) {
-                add_to_series(s);
-                rec.series.add(s);
-                report(s, progress);
-            };
-            cb.on_step = [&](const engine::Simulation& s, double wall, std::int64_t held) {
-                if (checkpoint_due())
-                    checkpoint(s, held, wall);
-            };
-            r = engine::relax(sim, sc, reference, initial_mean_height, cb);
-            rec.stop_reason = engine::to_string(r.reason);
-            by_rule = r.reason == engine::StopReason::converged ||
-                      (r.reason == engine::StopReason::max_steps &&
-                       (!sc.stop || stage_cap < rc.max_steps));
-        } else {
-            const engine::TiltSettings ts = tilt_settings(std::get<proto::TiltStage>(st.kind));
-            progress.quantity = "angle";
-            engine::TiltCallbacks cb;
-            cb.on_sample = [&](const engine::TiltSample& s) {
-                add_to_series(s.sample);
-                rec.series.add(s);
-                progress.value = s.angle;
-                report(s.sample, progress);
-            };
-            cb.on_step = [&](const engine::Simulation& s, double wall) {
-                if (checkpoint_due())
-                    checkpoint(s, 0, wall);
-            };
-            const engine::TiltResult t =
-                engine::tilt(sim, ts, sc, rec.tilt, reference, initial_mean_height, cb);
-            r.reason = t.reason;
-            r.message = t.message;
-            r.steps = sim.step_count();
-            r.wall_seconds = t.wall_seconds;
-            r.held = 0;
-            r.last = t.last.sample;
-            rec.stop_reason = t.stop_reason;
-            by_rule = t.reason == engine::StopReason::converged ||
-                      (t.reason == engine::StopReason::max_steps && stage_cap < rc.max_steps);
         }
+        const StageOutcome o = run_stage(st, current, rec, context, sc);
+        r.reason = o.reason;
+        r.message = o.message;
+        r.steps = sim.step_count();
+        r.wall_seconds = o.wall_seconds;
+        r.held = o.held;
+        r.last = o.last;
+        rec.stop_reason = o.stop_reason;
+        // A relax without a stop rule ends by its steps, as asked; any stage by its own cap.
+        const bool relax_without_stop =
+            std::holds_alternative<proto::RelaxStage>(st.kind) && !sc.stop;
+        const bool by_rule = o.reason == engine::StopReason::converged ||
+                             (o.reason == engine::StopReason::max_steps &&
+                              (relax_without_stop || stage_cap < rc.max_steps));
         rc.wall_seconds_before = r.wall_seconds;
         rc.resumed = false;
         if (r.reason == engine::StopReason::suspended)
@@ -461,13 +429,7 @@ JobOutcome run_job(const proto::JobSpec& spec, PreparedJob job, const std::strin
     // any time, not only at max_steps.
     if (r.reason != engine::StopReason::suspended && !stages.empty()) {
         const std::size_t k = std::min(current, stages.size() - 1);
-        proto::worker::StageProgress last{
-            static_cast<std::int64_t>(k), stages[k].kind, stages[k].name, {}, 0.0};
-        if (stages[k].kind == "tilt" && !stages[k].series.angle.empty()) {
-            last.quantity = "angle";
-            last.value = stages[k].series.angle.back();
-        }
-        report(r.last, last, true);
+        report(r.last, last_progress(spec.protocol[k], k, stages[k]), true);
     }
 
     JobOutcome out;
@@ -560,7 +522,14 @@ JobOutcome run_job(const proto::JobSpec& spec, PreparedJob job, const std::strin
     if (r.reason != engine::StopReason::blow_up) {
         const auto t0 = clock::now();
         sim.release_build_buffers(); // the job steps no more: room for the analysis
-        const AnalysisResults analysis = analyse(spec.analysis, job, sim, x);
+        // The final packing in the cell as the stages left it (an isotropic compression scales
+        // it; walls added by a stage, a piston, are not part of the container's analysis).
+        engine::Container final_container = job.container;
+        if (auto* box = std::get_if<engine::BoxContainer>(&final_container)) {
+            box->lo = sim.config().domain.lo;
+            box->hi = sim.config().domain.hi;
+        }
+        const AnalysisResults analysis = analyse(spec.analysis, job, sim, x, final_container);
         summary["analysis"] = analysis.headline();
         summary["analysis_seconds"] = std::chrono::duration<double>(clock::now() - t0).count();
         const json full_spec = proto::to_json(spec);

@@ -69,7 +69,8 @@ void write_vec3(H5File& h5, const std::string& path, const std::vector<Vec3>& v)
 } // namespace
 
 AnalysisResults analyse(const proto::AnalysisSpec& spec, const PreparedJob& job,
-                        const engine::Simulation& sim, const std::vector<Vec3>& final_position) {
+                        const engine::Simulation& sim, const std::vector<Vec3>& final_position,
+                        const engine::Container& final_container) {
     AnalysisResults r;
     r.with_contacts = spec.contacts;
     r.with_stress = spec.stress;
@@ -82,19 +83,19 @@ AnalysisResults analyse(const proto::AnalysisSpec& spec, const PreparedJob& job,
     const Vec3 g = job.config.gravity;
 
     r.interior_initial = an::interior(initial, job.container, spec.interior_margin, g);
-    r.interior_final = an::interior(relaxed, job.container, spec.interior_margin, g);
+    r.interior_final = an::interior(relaxed, final_container, spec.interior_margin, g);
     const int rdf_bins = static_cast<int>(spec.rdf.bins);
     const int nt_bins = static_cast<int>(spec.neighbours.bins);
     r.rdf_initial = an::radial_distribution(initial, job.container, r.interior_initial,
                                             spec.rdf.r_max, rdf_bins);
-    r.rdf_final =
-        an::radial_distribution(relaxed, job.container, r.interior_final, spec.rdf.r_max, rdf_bins);
+    r.rdf_final = an::radial_distribution(relaxed, final_container, r.interior_final,
+                                          spec.rdf.r_max, rdf_bins);
     r.nt_initial = an::radial_distribution(initial, job.container, r.interior_initial,
                                            spec.neighbours.r_max, nt_bins);
-    r.nt_final = an::radial_distribution(relaxed, job.container, r.interior_final,
+    r.nt_final = an::radial_distribution(relaxed, final_container, r.interior_final,
                                          spec.neighbours.r_max, nt_bins);
     r.jump_initial = an::neighbour_jump(initial, job.container, r.interior_initial);
-    r.jump_final = an::neighbour_jump(relaxed, job.container, r.interior_final);
+    r.jump_final = an::neighbour_jump(relaxed, final_container, r.interior_final);
     r.fraction_initial = an::packing_fraction(initial, r.interior_initial.region);
     r.fraction_final = an::packing_fraction(relaxed, r.interior_final.region);
     r.g_peaks = {peak(r.rdf_final, 0.9, 1.25), peak(r.rdf_final, 1.6, 1.85),
@@ -104,7 +105,7 @@ AnalysisResults analyse(const proto::AnalysisSpec& spec, const PreparedJob& job,
     // (and a fixed sphere and a wall) the static Hertz force of the overlap. The engine's forces
     // first: their evaluation's scratch is gone before the contact list is made.
     EngineForces ef = engine_forces(sim);
-    r.contacts = an::find_contacts(relaxed, job.container);
+    r.contacts = an::find_contacts(relaxed, final_container);
     const std::size_t m = r.contacts.size();
     std::vector<Vec3> force(m);
     r.normal_force.resize(m);

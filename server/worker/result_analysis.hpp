@@ -36,10 +36,12 @@ struct AnalysisResults {
     void write(H5File& h5) const;
 };
 
-// `final_position` and `tangential` by global id; the simulation for its contact forces.
+// `final_position` by global id; the simulation for its contact forces. The initial packing is
+// analysed in job.container, the final one in `final_container` (the cell a compression left).
 AnalysisResults analyse(const proto::AnalysisSpec& spec, const PreparedJob& job,
                         const engine::Simulation& sim,
-                        const std::vector<engine::Vec3>& final_position);
+                        const std::vector<engine::Vec3>& final_position,
+                        const engine::Container& final_container);
 
 // Writes result.xdmf beside result.h5: the final particles with diameter, fixed flag,
 // velocity, contact number and per-sphere pressure as point data, and the contacts as lines.

@@ -210,62 +210,98 @@ TEST(Checkpoint, SuspendWritesACheckpointAndExits6) {
     fs::remove_all(root);
 }
 
-// A protocol (relax, then tilt) killed with SIGKILL in the middle of the tilt and resumed ends
-// with the same bits as the uninterrupted run, its stage records included.
-TEST(Checkpoint, WorkerKilledMidTiltResumesToTheSameBits) {
+// A protocol (relax, then `stage`) killed with SIGKILL in the middle of the stage and resumed
+// ends with the same bits as the uninterrupted run, its stage records included.
+void expect_killed_mid_stage_resumes(const std::string& name, proto::StageSpec stage,
+                                     const std::vector<std::string>& stage_datasets) {
     const std::string root =
-        (fs::temp_directory_path() / ("dem-ckpt-tilt-" + std::to_string(getpid()))).string();
+        (fs::temp_directory_path() / ("dem-ckpt-" + name + "-" + std::to_string(getpid())))
+            .string();
     fs::remove_all(root);
     proto::JobSpec spec = example_spec();
     spec.packing.path = example_dir + "/cylinder-2k.txt";
     spec.run.stop = proto::StopSpec{1e-6, std::nullopt, std::nullopt, 100, 3};
     spec.run.checkpoint_every_seconds = 0.05;
     spec.run.threads = 1;
-    proto::StageSpec relax, tilt;
+    proto::StageSpec relax;
     relax.name = "settle";
-    proto::TiltStage t;
-    t.rate = 3;
-    t.max_angle = 40;
-    t.after_avalanche = 2;
-    tilt.name = "tilt";
-    tilt.kind = t;
-    spec.protocol = {relax, tilt};
+    stage.name = name;
+    const std::string kind(proto::stage_kind(stage));
+    spec.protocol = {relax, stage};
     const std::string spec_path = write_spec(root, spec);
 
     ASSERT_EQ(run_worker({"--spec", spec_path, "--out", root + "/straight"}), 0);
 
     pid_t pid = 0;
     run_worker({"--spec", spec_path, "--out", root + "/killed"}, &pid, false);
-    const auto tilting = [&] {
+    const auto in_stage = [&] {
         std::ifstream log(root + "/killed/log.txt");
         std::stringstream s;
         s << log.rdbuf();
-        return s.str().find("stage 1 (tilt") != std::string::npos;
+        return s.str().find("stage 1 (" + kind) != std::string::npos;
     };
-    for (int i = 0; i < 3000 && !tilting(); ++i)
+    for (int i = 0; i < 3000 && !in_stage(); ++i)
         std::this_thread::sleep_for(std::chrono::milliseconds(5));
     std::this_thread::sleep_for(std::chrono::milliseconds(150));
     kill(pid, SIGKILL);
     int status = 0;
     waitpid(pid, &status, 0);
-    ASSERT_TRUE(tilting()) << "the tilt never began";
+    ASSERT_TRUE(in_stage()) << "the " << kind << " never began";
     ASSERT_TRUE(WIFSIGNALED(status)) << "the worker finished before it could be killed";
     ASSERT_TRUE(fs::exists(root + "/killed/checkpoint.bin"));
     ASSERT_EQ(run_worker({"--spec", spec_path, "--out", root + "/killed", "--resume"}), 0);
 
     auto a = server::H5File::open_read(root + "/straight/result.h5");
     auto b = server::H5File::open_read(root + "/killed/result.h5");
-    for (const char* path :
-         {"/particles/final/position", "/particles/final/velocity", "/particles/final/force",
-          "/series/step", "/series/kinetic_energy", "/series/mean_height", "/stages/0/series/step",
-          "/stages/0/final/position", "/stages/1/series/step", "/stages/1/series/angle",
-          "/stages/1/series/sliding_fraction", "/stages/1/series/kinetic_energy",
-          "/stages/1/final/position", "/analysis/stress/sigma"})
+    std::vector<std::string> paths = {
+        "/particles/final/position", "/particles/final/velocity",
+        "/particles/final/force",    "/series/step",
+        "/series/kinetic_energy",    "/series/mean_height",
+        "/stages/0/series/step",     "/stages/0/final/position",
+        "/stages/1/series/step",     "/stages/1/series/kinetic_energy",
+        "/stages/1/final/position",  "/analysis/stress/sigma"};
+    for (const std::string& d : stage_datasets)
+        paths.push_back("/stages/1/series/" + d);
+    for (const std::string& path : paths)
         EXPECT_EQ(a.read_doubles(path), b.read_doubles(path)) << path;
     std::ifstream fa(root + "/straight/summary.json"), fb(root + "/killed/summary.json");
     const nlohmann::json sa = nlohmann::json::parse(fa), sb = nlohmann::json::parse(fb);
     EXPECT_EQ(sa.at("stages"), sb.at("stages"));
     EXPECT_EQ(sa.at("stages").size(), 2u);
-    EXPECT_EQ(sa.at("stages")[1].at("kind"), "tilt");
+    EXPECT_EQ(sa.at("stages")[1].at("kind"), kind);
     fs::remove_all(root);
+}
+
+TEST(Checkpoint, WorkerKilledMidTiltResumesToTheSameBits) {
+    proto::StageSpec tilt;
+    proto::TiltStage t;
+    t.rate = 3;
+    t.max_angle = 40;
+    t.after_avalanche = 2;
+    tilt.kind = t;
+    expect_killed_mid_stage_resumes("tilt", tilt, {"angle", "sliding_fraction"});
+}
+
+TEST(Checkpoint, WorkerKilledMidCompressionResumesToTheSameBits) {
+    proto::StageSpec compress;
+    proto::CompressStage c;
+    c.strain_rate = 5e-4;
+    c.target_stress = 30;
+    c.unload = true;
+    compress.kind = c;
+    expect_killed_mid_stage_resumes(
+        "compress", compress,
+        {"strain", "stress", "stress_tensor", "packing_fraction", "contact_number"});
+}
+
+TEST(Checkpoint, WorkerKilledMidTapsResumesToTheSameBits) {
+    proto::StageSpec tap;
+    proto::TapStage t;
+    t.taps = 2;
+    t.gamma = 2;
+    t.frequency = 0.5;
+    tap.kind = t;
+    expect_killed_mid_stage_resumes(
+        "tap", tap,
+        {"tap", "vessel_displacement", "packing_fraction", "contact_number", "tap_step"});
 }
