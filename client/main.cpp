@@ -177,13 +177,14 @@ std::string progress_line(const json& job, bool with_id = true) {
                   static_cast<long long>(num(p, "step", 0)), num(p, "kinetic_energy"),
                   num(p, "mean_height_normalised"), human_duration(num(p, "eta_seconds")).c_str());
     s += buf;
-    // A protocol's stage: "  stage 2 tilt 'tilt' angle 12.5"
+    // A protocol's stage: "  stage 2 tilt 'tilt' angle 12.5", "  stage 1 compress 'piston' strain
+    // 0.0031"
     if (const auto st = p.find("stage"); st != p.end() && st->is_object()) {
         s += "  stage " + std::to_string(st->value("index", 0)) + " " + str(*st, "kind") + " '" +
              str(*st, "name") + "'";
         for (const auto& [key, value] : st->items())
             if (key != "index" && key != "kind" && key != "name" && value.is_number()) {
-                std::snprintf(buf, sizeof buf, " %s %.2f", key.c_str(), value.get<double>());
+                std::snprintf(buf, sizeof buf, " %s %.4g", key.c_str(), value.get<double>());
                 s += buf;
             }
     }

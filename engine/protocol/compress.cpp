@@ -1,5 +1,6 @@
 #include "engine/protocol/compress.hpp"
 
+#include "engine/analysis/packing_fraction.hpp"
 #include "engine/observables.hpp"
 
 #include <algorithm>
@@ -16,9 +17,9 @@ namespace {
 constexpr double pi = 3.141592653589793;
 // Steps between two control updates (and reads of the wall clock and the flags).
 constexpr std::int64_t chunk_steps = 16;
-// The servo: full strain rate while the stress is more than this fraction of the target away,
-// proportional to the error within it (a first-order approach: no overshoot when quasi-static).
-constexpr double servo_band = 0.05;
+// The servo closes this fraction of the stress error each control interval, by the strain the
+// contacts' stiffness says it needs (capped at the strain rate).
+constexpr double servo_gain = 0.25;
 // "At the target stress": within this fraction of it (the hold's stop rule also asks for it).
 constexpr double stress_tolerance = 0.01;
 
@@ -64,6 +65,80 @@ double stress(const Simulation& sim, const CompressSettings& s, const CompressSt
         return (t[0] + t[1] + t[2]) / 3;
     }
     return -dot(sim.wall_force(st.piston_wall), st.piston.up) / st.piston.area;
+}
+
+// The region under the piston that it bears on: the container inside the fixed shell, from the
+// bottom up to the piston at height h.
+analysis::Region piston_region(const CompressSettings& s, const CompressState& st, double h) {
+    const int axis = st.piston.up.x != 0 ? 0 : (st.piston.up.y != 0 ? 1 : 2);
+    const bool rising = st.piston.up[axis] > 0;
+    return std::visit(
+        overloaded{[&](const CylinderContainer& c) -> analysis::Region {
+                       return analysis::CylinderRegion{c.axis, c.center, c.radius - s.fixed_shell,
+                                                       c.bottom, c.bottom + h};
+                   },
+                   [&](const BoxContainer& b) -> analysis::Region {
+                       analysis::BoxRegion r{b.lo, b.hi, b.periodic};
+                       for (int a = 0; a < 3; ++a) {
+                           const bool walled = b.walls && !b.periodic[static_cast<std::size_t>(a)];
+                           if (a != axis && walled) {
+                               r.lo[a] += s.fixed_shell;
+                               r.hi[a] -= s.fixed_shell;
+                           }
+                       }
+                       if (rising)
+                           r.hi[axis] = b.lo[axis] + h;
+                       else
+                           r.lo[axis] = b.hi[axis] - h;
+                       return r;
+                   }},
+        s.container);
+}
+
+// Packing fraction: of the region under the piston (spheres cut by its boundary counted by the
+// part inside), or of the periodic cell.
+double packing_fraction_now(const Simulation& sim, const CompressSettings& s,
+                            const CompressState& st, double sphere_volume, double volume) {
+    if (isotropic(s))
+        return volume > 0 ? sphere_volume / volume : 0;
+    const Particles& p = sim.particles();
+    const auto n = static_cast<std::ptrdiff_t>(p.n_owned);
+    const std::vector<Vec3> x(p.position.begin(), p.position.begin() + n);
+    const std::vector<double> r(p.radius.begin(), p.radius.begin() + n);
+    const std::vector<std::uint8_t> fixed(p.fixed.begin(), p.fixed.begin() + n);
+    return analysis::packing_fraction({x, r, fixed}, piston_region(s, st, height(sim, s, st)))
+        .fraction;
+}
+
+// d stress / d strain that the contacts at the boundary give, an upper bound of the packing's
+// (it takes every sphere as pressed by the boundary's whole motion): piston, the Hertz
+// stiffnesses 3/2 k_n xi^(1/2) of its contacts times its height over its area; isotropic, the
+// affine modulus (1 / 3V) sum_c 3/2 k_n xi^(1/2) |l|^2 of the contacts.
+double boundary_modulus(const Simulation& sim, const CompressSettings& s, const CompressState& st) {
+    const Particles& p = sim.particles();
+    const NeighbourList& nl = sim.neighbours();
+    const double k_n = sim.config().contact.k_n;
+    double sum = 0;
+    if (isotropic(s)) {
+        for (std::size_t k = 0; k < nl.first.size(); ++k) {
+            const Vec3 l = p.position[nl.first[k]] - p.position[nl.second[k]];
+            const double r = norm(l);
+            const double xi = p.radius[nl.first[k]] + p.radius[nl.second[k]] - r;
+            if (xi > 0)
+                sum += 1.5 * k_n * std::sqrt(xi) * r * r;
+        }
+        return sum / (3 * enclosed_volume(sim, s, st));
+    }
+    const Wall& w = sim.config().walls[st.piston_wall];
+    for (std::size_t k = 0; k < nl.wall_sphere.size(); ++k) {
+        if (nl.wall_index[k] != st.piston_wall)
+            continue;
+        const std::uint32_t i = nl.wall_sphere[k];
+        const double xi = p.radius[i] - wall_gap(w, p.position[i]).distance;
+        if (xi > 0)
+            sum += 1.5 * k_n * std::sqrt(xi);
+    }
+    return sum * height(sim, s, st) / st.piston.area;
 }
 
 } // namespace
@@ -142,8 +217,7 @@ StressVoigt contact_stress(const Simulation& sim, double volume) {
             inv * 0.5 * (s[0][1] + s[1][0])};
 }
 
-CompressState begin_compress(Simulation& sim, const CompressSettings& settings,
-                             const Container& container) {
+CompressState begin_compress(Simulation& sim, const CompressSettings& settings) {
     CompressState st;
     st.start_step = sim.step_count();
     st.start_time = sim.time();
@@ -155,7 +229,7 @@ CompressState begin_compress(Simulation& sim, const CompressSettings& settings,
         st.length0 = d.length();
         return st;
     }
-    st.piston = piston_geometry(container, sim.config().gravity, settings.fixed_shell);
+    st.piston = piston_geometry(settings.container, sim.config().gravity, settings.fixed_shell);
     const Particles& p = sim.particles();
     double top = -std::numeric_limits<double>::infinity();
     for (std::size_t i = 0; i < p.n_owned; ++i)
@@ -242,7 +316,7 @@ CompressResult compress(Simulation& sim, const CompressSettings& settings,
         c.stress = isotropic(settings)
                        ? (c.stress_tensor[0] + c.stress_tensor[1] + c.stress_tensor[2]) / 3
                        : stress(sim, settings, state);
-        c.packing_fraction = volume > 0 ? spheres / volume : 0;
+        c.packing_fraction = packing_fraction_now(sim, settings, state, spheres, volume);
         const std::vector<int> counts = sim.contact_counts();
         const Particles& p = sim.particles();
         double sum = 0;
@@ -314,7 +388,13 @@ CompressResult compress(Simulation& sim, const CompressSettings& settings,
                 r = std::min(rate, std::log((1 - eps) / (1 - target)) / span);
         } else {
             const double target = *settings.target_stress;
-            r = rate * std::clamp((target - sigma) / (servo_band * target), -1.0, 1.0);
+            // The strain that would close the error if the packing were as stiff as its
+            // boundary contacts (it is softer: the approach is from below), a part of it per
+            // interval; full rate while nothing touches.
+            const double modulus = boundary_modulus(sim, settings, state);
+            r = modulus > 0
+                    ? std::clamp(servo_gain * (target - sigma) / (modulus * span), -rate, rate)
+                    : rate;
             if (state.phase == Phase::loading && at_target_stress(sigma)) {
                 state.phase = Phase::holding;
                 state.strain_at_target = eps;
@@ -339,6 +419,8 @@ CompressResult compress(Simulation& sim, const CompressSettings& settings,
         state.phase = settings.unload ? Phase::unloading : Phase::done;
     };
 
+    // Resumed mid-interval, the boundary keeps the motion the checkpoint saved.
+    bool controls_set = controls.resumed;
     if (!controls.resumed && sim.step_count() % controls.sample_every == 0)
         emit(sample());
     for (;;) {
@@ -361,7 +443,12 @@ CompressResult compress(Simulation& sim, const CompressSettings& settings,
         until = std::min(until, next_multiple(controls.sample_every));
         if (stopping)
             until = std::min(until, next_multiple(check_every));
-        control(until - now);
+        // The control acts at the start of each interval of chunk_steps, whatever the samples
+        // and checks in between: its gain is per interval.
+        if (now % chunk_steps == 0 || !controls_set) {
+            control(std::min(controls.max_steps, next_multiple(chunk_steps)) - now);
+            controls_set = true;
+        }
         if (state.phase == Phase::done)
             continue;
         sim.run_steps(until - now);

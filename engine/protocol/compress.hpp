@@ -30,6 +30,7 @@ struct CompressSettings {
     // The depth of the fixed spheres' shell at the side walls (d): walls act on mobile spheres
     // only, so the piston bears on the packing inside the shell, and its area is that one's.
     double fixed_shell = 0;
+    Container container; // the vessel (piston): where the packing under the piston lies
 };
 
 // Where the piston is: the vertical (along -gravity), the bottom's height along it, and the
@@ -75,7 +76,7 @@ struct CompressSample {
     Sample sample;
     double strain = 0, stress = 0;
     StressVoigt stress_tensor{};
-    double packing_fraction = 0; // sphere volume over the volume under the piston / of the cell
+    double packing_fraction = 0; // of the volume under the piston (inside the shell) / the cell
     double contact_number = 0;   // contacts (spheres and walls) per mobile sphere
 };
 
@@ -93,10 +94,9 @@ struct CompressResult {
 };
 
 // The state of a compression that starts now: the piston wall added on the highest sphere
-// (piston), or the cell's size noted (isotropic; throws std::invalid_argument unless every
-// axis is periodic).
-CompressState begin_compress(Simulation& sim, const CompressSettings& settings,
-                             const Container& container);
+// (piston, in settings.container), or the cell's size noted (isotropic; throws
+// std::invalid_argument unless every axis is periodic).
+CompressState begin_compress(Simulation& sim, const CompressSettings& settings);
 
 // Runs the stage from `state`. `controls.stop`: the hold's stop rule (none: hold to the cap).
 CompressResult compress(Simulation& sim, const CompressSettings& settings,

@@ -47,6 +47,7 @@ engine::CompressSettings compress_settings(const proto::CompressStage& c,
     s.target_stress = c.target_stress;
     s.unload = c.unload;
     s.fixed_shell = context.fixed_shell;
+    s.container = context.container;
     return s;
 }
 
@@ -100,8 +101,7 @@ void begin_stage(const proto::StageSpec& stage, StageRecord& rec, StageContext& 
     std::visit(overloaded{[](const proto::RelaxStage&) {},
                           [&](const proto::TiltStage&) { rec.tilt = engine::begin_tilt(c.sim); },
                           [&](const proto::CompressStage& s) {
-                              rec.compress = engine::begin_compress(c.sim, compress_settings(s, c),
-                                                                    c.container);
+                              rec.compress = engine::begin_compress(c.sim, compress_settings(s, c));
                           },
                           [&](const proto::TapStage& s) {
                               rec.tap = engine::begin_tap(c.sim, tap_settings(s, c));

@@ -74,10 +74,11 @@ struct CompressRun {
     std::vector<CompressSample> samples;
 };
 
-CompressRun run_compress(Simulation& sim, const CompressSettings& s, const Container& container,
+CompressRun run_compress(Simulation& sim, CompressSettings s, const Container& container,
                          const RunControls& controls) {
     CompressRun run;
-    run.state = begin_compress(sim, s, container);
+    s.container = container;
+    run.state = begin_compress(sim, s);
     CompressCallbacks cb;
     cb.on_sample = [&](const CompressSample& c) { run.samples.push_back(c); };
     run.result = compress(sim, s, controls, run.state, {}, 1.0, cb);
@@ -225,6 +226,11 @@ TEST(CompressPiston, EachContactCarriesThePistonForcePlusTheWeightAbove) {
             << "the contact below sphere " << k;
     }
     EXPECT_GT(run.result.last.strain, 0);
+    // The packing fraction of the region under the piston: n spheres of pi/6 over 1 d^2 x H (the
+    // top sphere's overlap with the piston, cut off, is below 1e-3 of its volume).
+    const double h = sim.config().walls[run.state.piston_wall].point.z;
+    EXPECT_NEAR(run.result.last.packing_fraction, n * 3.14159265358979323846 / 6 / h,
+                1e-3 * run.result.last.packing_fraction);
 }
 
 TEST(CompressPiston, RefusesAContainerWithoutAnOpenTopAlongGravity) {
@@ -237,8 +243,8 @@ TEST(CompressPiston, RefusesAContainerWithoutAnOpenTopAlongGravity) {
     // Walls act on mobile spheres only: inside a fixed shell the piston bears on the core.
     CylinderContainer vessel;
     vessel.radius = 15.2;
-    EXPECT_NEAR(piston_geometry(vessel, {0, 0, -1}, 4).area,
-                3.14159265358979323846 * 11.2 * 11.2, 1e-9);
+    EXPECT_NEAR(piston_geometry(vessel, {0, 0, -1}, 4).area, 3.14159265358979323846 * 11.2 * 11.2,
+                1e-9);
     BoxContainer walled;
     walled.lo = {0, 0, 0};
     walled.hi = {10, 12, 20};

@@ -353,6 +353,43 @@ TEST(Service, ProtocolJobShowsItsStages) {
     EXPECT_EQ(r.at("error").at("data").at("details").at("field"), "protocol[1].kind");
 }
 
+// Compress and tap through the daemon: a piston to a target stress, held and unloaded, then a
+// tap; the summary has each stage's outcome and the progress names the last stage's quantity.
+TEST(Service, CompressAndTapStagesRunAsJobs) {
+    Daemon d;
+    d.start();
+    RpcConn c(d.rpc_port);
+    json spec = tiny_spec(400000, "compress-tap");
+    spec["run"]["stop"] = {{"kinetic_energy_per_sphere", 1e-7}, {"consecutive", 3}};
+    spec["protocol"] = json::parse(R"([
+        {"kind": "relax", "name": "settle"},
+        {"kind": "compress", "name": "piston", "target_stress": 5, "strain_rate": 2e-3,
+         "unload": true},
+        {"kind": "tap", "taps": 1, "gamma": 0.5, "frequency": 1}])");
+    const std::string id = submit(c, spec).at("id");
+    const json done = d.wait_final(id, 120);
+    ASSERT_EQ(done.at("state"), "succeeded") << done.dump();
+    const json& stages = done.at("summary").at("stages");
+    ASSERT_EQ(stages.size(), 3u) << done.dump();
+    EXPECT_EQ(stages[1].at("kind"), "compress");
+    EXPECT_EQ(stages[1].at("stop_reason"), "unloaded");
+    EXPECT_NEAR(stages[1].at("loaded_stress").get<double>(), 5, 0.05);
+    EXPECT_TRUE(stages[1].at("residual_strain").is_number());
+    EXPECT_EQ(stages[2].at("kind"), "tap");
+    EXPECT_EQ(stages[2].at("stop_reason"), "tapped");
+    EXPECT_EQ(stages[2].at("taps").size(), 1u);
+    EXPECT_EQ(done.at("summary").at("stop_reason"), "tapped");
+    EXPECT_EQ(done.at("progress").at("stage").at("kind"), "tap") << done.dump();
+    EXPECT_TRUE(done.at("progress").at("stage").contains("tap")) << done.dump();
+
+    json bad = tiny_spec();
+    bad["protocol"] = json::parse(R"([{"kind": "compress", "target_strain": 0.01,
+                                       "target_stress": 3}])");
+    const json r = c.call("job.submit", {{"spec", bad}});
+    EXPECT_EQ(error_code_of(r), "bad_spec") << r.dump();
+    EXPECT_EQ(r.at("error").at("data").at("details").at("field"), "protocol[0]");
+}
+
 // ---- bad input: each gets its own code, and the daemon goes on ----
 
 TEST(Service, BadInputOverJsonRpc) {
