@@ -2,6 +2,10 @@ add_library(dem_engine
   particles.cpp
   neighbour_list.cpp
   simulation.cpp
+  force_loop.cpp
+  scatter_plan.cpp
+  simulation_state.cpp
+  simulation_measures.cpp
   loads.cpp
   observables.cpp
   relaxation.cpp

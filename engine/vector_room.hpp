@@ -22,4 +22,11 @@ void size_for_overwrite(std::vector<T>& v, std::size_t n) {
     v.resize(n);
 }
 
+// Room for n entries in the spheres' arrays and a few per cent more, for the halo copies: not the
+// twice as many that appends to full arrays would give, which would move large arrays into fresh
+// pages at every reorder.
+inline std::size_t with_room_for_copies(std::size_t n) {
+    return n + n / 32;
+}
+
 } // namespace dem::engine
