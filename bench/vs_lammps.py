@@ -78,10 +78,10 @@ def seconds_after(out, warmup):
     return wall[-1] - wall[steps.index(warmup)]
 
 
-def run_demd(work, spec, warmup):
+def run_demd(work, spec, warmup, worker=WORKER):
     """Returns (seconds for the steps after warm-up, summary, peak KiB, h5 path)."""
     path, out = write_run(work, spec)
-    stdout, _, rss = timed([WORKER, "--spec", path, "--out", out, "--quiet"])
+    stdout, _, rss = timed([worker, "--spec", path, "--out", out, "--quiet"])
     summary = json.loads(stdout.strip().splitlines()[-1])["summary"]
     seconds = seconds_after(out, warmup) if warmup else summary["wall_seconds"]
     return seconds, summary, rss, os.path.join(out, "result.h5")
@@ -149,24 +149,37 @@ def section_check(tmp, skin):
     return d.max()
 
 
-def section_throughput(tmp, steps, warmup, reps, skins):
+def section_throughput(tmp, steps, warmup, reps, skins, baseline=None):
+    """LAMMPS and demd interleaved (A B A B), and with `baseline` (another build's dem-worker)
+    a third run of each pairing: the speed of this build against that one, same machine, same
+    invocation."""
     print("\n== throughput: 36k paper relaxation, %d steps after %d warm-up, %d reps, "
-          "A B A B" % (steps, warmup, reps))
+          "A B A B%s" % (steps, warmup, reps, ", baseline " + baseline if baseline else ""))
     mobile = None
     rows = {}
+    lammps = shutil.which("lmp") is not None
     for skin in skins:
         for rep in range(reps):
             for threads in (1, 2):
-                t, nsteps, rss, shares, _ = run_lammps(
-                    os.path.join(tmp, "lmp-%g-%d" % (skin, threads)), threads, steps, warmup, skin)
-                rows.setdefault(("lammps", threads, skin), []).append((t, rss, shares))
+                line = "  skin %g rep %d:" % (skin, rep + 1)
+                if lammps:
+                    t, nsteps, rss, shares, _ = run_lammps(
+                        os.path.join(tmp, "lmp-%g-%d" % (skin, threads)), threads, steps, warmup,
+                        skin)
+                    rows.setdefault(("lammps", threads, skin), []).append((t, rss, shares))
+                    line += " LAMMPS %d rank(s) %.2f s," % (threads, t)
+                spec = demd_spec(DATA36, warmup + steps, threads, skin, sample_every=warmup)
                 s, summary, rss2, _ = run_demd(os.path.join(tmp, "demd-%g-%d" % (skin, threads)),
-                                              demd_spec(DATA36, warmup + steps, threads, skin,
-                                                        sample_every=warmup), warmup)
+                                              spec, warmup)
                 mobile = summary["mobile"]
                 rows.setdefault(("demd", threads, skin), []).append((s, rss2, {}))
-                print("  skin %g rep %d: LAMMPS %d rank(s) %.2f s, demd %d thread(s) %.2f s"
-                      % (skin, rep + 1, threads, t, threads, s), flush=True)
+                line += " demd %d thread(s) %.2f s" % (threads, s)
+                if baseline:
+                    b, _, rss3, _ = run_demd(os.path.join(tmp, "base-%g-%d" % (skin, threads)),
+                                             spec, warmup, worker=baseline)
+                    rows.setdefault(("demd-baseline", threads, skin), []).append((b, rss3, {}))
+                    line += ", baseline %.2f s" % b
+                print(line, flush=True)
     print("\n| code | ranks/threads | skin | wall s (median) | steps/s | mobile particle-steps/s"
           " | peak memory MiB |")
     print("|---|---|---|---|---|---|---|")
@@ -176,17 +189,28 @@ def section_throughput(tmp, steps, warmup, reps, skins):
         print("| %s | %d | %g | %s | %.0f | %.2f M | %.0f |" % (
             code, th, skin, spread(w), steps / med, steps * mobile / med / 1e6,
             max(x[1] for x in v) / 1024))
-    print("\n| pairing | skin | demd / LAMMPS speed (median [min..max] over reps) |")
-    print("|---|---|---|")
-    for skin in skins:
-        for th in (1, 2):
-            lam = [x[0] for x in rows[("lammps", th, skin)]]
-            dem = [x[0] for x in rows[("demd", th, skin)]]
-            ratios = [a / b for a, b in zip(lam, dem)]
-            print("| %d thread(s) vs %d rank(s) | %g | %s |" % (th, th, skin, spread(ratios)))
-    for skin in skins:
-        sh = rows[("lammps", 1, skin)][0][2]
-        print("LAMMPS 1 rank, skin %g, time shares %%: %s" % (skin, sh))
+    if lammps:
+        print("\n| pairing | skin | demd / LAMMPS speed (median [min..max] over reps) |")
+        print("|---|---|---|")
+        for skin in skins:
+            for th in (1, 2):
+                lam = [x[0] for x in rows[("lammps", th, skin)]]
+                dem = [x[0] for x in rows[("demd", th, skin)]]
+                ratios = [a / b for a, b in zip(lam, dem)]
+                print("| %d thread(s) vs %d rank(s) | %g | %s |" % (th, th, skin, spread(ratios)))
+        for skin in skins:
+            sh = rows[("lammps", 1, skin)][0][2]
+            print("LAMMPS 1 rank, skin %g, time shares %%: %s" % (skin, sh))
+    else:
+        print("no LAMMPS (lmp) on this machine: its rows are left out")
+    if baseline:
+        print("\n| threads | skin | this build / baseline speed (median [min..max] over reps) |")
+        print("|---|---|---|")
+        for skin in skins:
+            for th in (1, 2):
+                base = [x[0] for x in rows[("demd-baseline", th, skin)]]
+                dem = [x[0] for x in rows[("demd", th, skin)]]
+                print("| %d | %g | %s |" % (th, skin, spread([a / b for a, b in zip(base, dem)])))
     return rows
 
 
@@ -403,6 +427,9 @@ def main():
                          "once, for the machine's ceiling of the 2-thread efficiency")
     ap.add_argument("--rest-threads", type=int, default=2)
     ap.add_argument("--keep", action="store_true", help="keep the work folder")
+    ap.add_argument("--baseline-worker", metavar="DEM_WORKER",
+                    help="another build's dem-worker: throughput also runs it, interleaved, and "
+                         "gives this build's speed over it (e.g. a worktree of the last release)")
     a = ap.parse_args()
     print("machine: %s, %d cores; %s" % (os.uname().machine, os.cpu_count(),
           subprocess.run(["lmp", "-h"], capture_output=True, text=True).stdout.splitlines()[1]
@@ -414,7 +441,8 @@ def main():
         if "check" in a.only:
             section_check(tmp, 0.1)
         if "throughput" in a.only:
-            section_throughput(tmp, a.steps, a.warmup, a.reps, a.skins)
+            section_throughput(tmp, a.steps, a.warmup, a.reps, a.skins,
+                               os.path.abspath(a.baseline_worker) if a.baseline_worker else None)
         if "scaling" in a.only:
             section_scaling(tmp, a.scaling_steps, 100, a.scaling_cells, a.scaling_rounds,
                             a.scaling_pair_max)
