@@ -7,6 +7,10 @@ python3-matplotlib):
   fig4-rdf.png           g(r), input vs relaxed packing
   tilt-K.png             for each tilt stage K: kinetic energy per mobile sphere and sliding
                          fraction against the tilt angle, the avalanche angle and precursors
+  compress-K.png         for each compress stage K: stress against strain (loading, hold,
+                         unloading) with the tangent modulus, and the packing fraction
+  tap-K.png              for each tap stage K: packing fraction and contact number of the
+                         interior against the tap number (0: before the first)
 
 usage: plot_figures.py RESULT_H5 [OUT_DIR]
 """
@@ -90,6 +94,10 @@ def main():
     for k, stage in stages.items():
         if stage["kind"] == "tilt":
             plot_tilt(k, stage["series"], summary["stages"][k], protocol[k], out)
+        elif stage["kind"] == "compress":
+            plot_compress(k, stage["series"], summary["stages"][k], protocol[k], out)
+        elif stage["kind"] == "tap":
+            plot_tap(k, summary["stages"][k], protocol[k], out)
 
     a = summary.get("analysis", {})
     print("steps %d, stop %s, mean height %+.3f %% (peak %+.3f %%), mean displacement %.3f d"
@@ -135,6 +143,69 @@ def plot_tilt(k, series, record, settings, out):
     print("tilt stage %d: avalanche at %s degrees, %d precursors, sliding fraction before %s"
           % (k, "%.2f" % avalanche if avalanche is not None else "none", len(precursors),
              record.get("sliding_fraction_before")))
+
+
+def plot_compress(k, series, record, settings, out):
+    """Stress against strain of a compress stage, and its packing fraction."""
+    strain, stress = series["strain"], series["stress"]
+    # The loading branch ends at the largest strain; what follows is the unloading.
+    top_at = int(strain.argmax())
+    fig, (upper, lower) = plt.subplots(2, 1, figsize=(6, 5.6), sharex=True)
+    upper.plot(100 * strain[:top_at + 1], stress[:top_at + 1], "r-", lw=1, label="loading, hold")
+    if top_at + 1 < len(strain):
+        upper.plot(100 * strain[top_at:], stress[top_at:], "b-", lw=1, label="unloading")
+    target = settings.get("target_stress")
+    if target:
+        upper.axhline(target, color="0.5", lw=0.6, ls=":", label="target %g" % target)
+    modulus = record.get("tangent_modulus")
+    loaded = record.get("strain_at_target")
+    if modulus and loaded is not None:
+        # The tangent at the end of the loading branch, over its last fifth of stress.
+        e_end = strain[top_at] if loaded is None else loaded
+        s_end = stress[:top_at + 1][abs(strain[:top_at + 1] - e_end).argmin()]
+        de = 0.2 * s_end / modulus
+        upper.plot([100 * (e_end - de), 100 * e_end], [s_end - modulus * de, s_end], "k--",
+                   lw=0.8, label="tangent modulus %.3g m g/d$^2$" % modulus)
+    residual = record.get("residual_strain")
+    if residual is not None:
+        upper.plot([100 * residual], [0], "bo", ms=5,
+                   label="residual strain %.3f %%" % (100 * residual))
+    upper.set_ylabel("stress (m g / d$^2$)")
+    upper.legend(loc="upper left", fontsize=7)
+    upper.set_title("Compression (stage %d '%s', %s)" % (k, record.get("name", ""),
+                                                        settings.get("mode", "piston")))
+    lower.plot(100 * strain, series["packing_fraction"], "g-", lw=0.8)
+    lower.set_ylabel("packing fraction under the piston")
+    lower.set_xlabel("strain (%)")
+    fig.tight_layout()
+    fig.savefig(os.path.join(out, "compress-%d.png" % k), dpi=130)
+    plt.close(fig)
+    print("compress stage %d: loaded to %.4g at strain %.4f %%, tangent modulus %s, residual "
+          "strain %s" % (k, record.get("loaded_stress") or float("nan"),
+                         100 * (record.get("loaded_strain") or float("nan")),
+                         "%.4g" % modulus if modulus else "none",
+                         "%.4f %%" % (100 * residual) if residual is not None else "none"))
+
+
+def plot_tap(k, record, settings, out):
+    """Packing fraction and contact number of the interior against the tap number."""
+    taps = [record["before_taps"]] + record["taps"]
+    n = list(range(len(taps)))
+    fig, (upper, lower) = plt.subplots(2, 1, figsize=(5.6, 5), sharex=True)
+    upper.plot(n, [t["packing_fraction"] for t in taps], "ro-", ms=4)
+    upper.set_ylabel("packing fraction (interior)")
+    upper.set_title("Taps (stage %d, %s): gamma %g, f %g sqrt(g/d)" % (
+        k, record.get("name", ""), settings.get("gamma", 0), settings.get("frequency", 0)))
+    lower.plot(n, [t["contact_number"] for t in taps], "bs-", ms=4)
+    lower.set_ylabel("contact number (interior)")
+    lower.set_xlabel("tap number (0: before the first)")
+    lower.set_xticks(n)
+    fig.tight_layout()
+    fig.savefig(os.path.join(out, "tap-%d.png" % k), dpi=130)
+    plt.close(fig)
+    print("tap stage %d: packing fraction %.4f before, %s after each tap" % (
+        k, taps[0]["packing_fraction"], ", ".join("%.4f" % t["packing_fraction"]
+                                                   for t in taps[1:])))
 
 
 if __name__ == "__main__":

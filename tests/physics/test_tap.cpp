@@ -96,7 +96,8 @@ TapRun run_taps(double gamma, std::int64_t taps) {
     engine::TapCallbacks cb;
     cb.on_sample = [&](const engine::TapSample& t) {
         run.most_without_contact = std::max(run.most_without_contact, without_contact());
-        run.largest_displacement = std::max(run.largest_displacement, t.sample.obs.max_displacement);
+        run.largest_displacement =
+            std::max(run.largest_displacement, t.sample.obs.max_displacement);
         run.largest_acceleration = std::max(run.largest_acceleration, t.vessel_acceleration);
     };
     engine::RunControls c = rest_controls(sim.step_count() + 600000);
@@ -113,8 +114,8 @@ TEST(Tap, AtHalfGNothingLiftsOff) {
     ASSERT_EQ(run.result.reason, engine::StopReason::converged) << run.result.message;
     EXPECT_EQ(run.result.stop_reason, "tapped");
     ASSERT_EQ(run.state.taps.size(), 2u);
-    EXPECT_NEAR(run.largest_acceleration, 0.5, 0.01); // the samples saw the peak
-    EXPECT_LT(run.largest_displacement, 0.02); // the overlap scale
+    EXPECT_NEAR(run.largest_acceleration, 0.5, 0.01);                // the samples saw the peak
+    EXPECT_LT(run.largest_displacement, 0.02);                       // the overlap scale
     EXPECT_EQ(run.most_without_contact, run.without_contact_before); // no lift-off
     for (std::size_t i = 0; i < run.after.size(); ++i) {
         if (!run.fixed[i]) {
@@ -135,9 +136,9 @@ TEST(Tap, AtThreeGThePackingRearrangesAndTheVesselStays) {
         else
             largest = std::max(largest, d);
     }
-    EXPECT_GT(largest, 0.1);          // spheres left their places
+    EXPECT_GT(largest, 0.1); // spheres left their places
     EXPECT_GT(run.largest_displacement, 0.1);
-    EXPECT_EQ(fixed_moved, 0.0);      // the vessel's frame: the shell ends where it started
+    EXPECT_EQ(fixed_moved, 0.0); // the vessel's frame: the shell ends where it started
     const engine::TapRecord& t = run.state.taps[0];
     EXPECT_GT(t.packing_fraction, 0.3);
     EXPECT_LT(t.packing_fraction, 0.75);
@@ -153,4 +154,95 @@ TEST(Tap, NeedsAStopRuleToRelaxAfterEachTap) {
     engine::RunControls c;
     c.stop.reset();
     EXPECT_THROW(engine::tap(sim, s, c, st, {}, 1.0), std::invalid_argument);
+}
+
+namespace {
+
+// 64 spheres on a loose lattice in a closed box of walls, no fixed spheres, settled.
+engine::Simulation box_of_spheres(engine::BoxContainer& box) {
+    box.lo = {0, 0, 0};
+    box.hi = {4.3, 4.3, 10};
+    engine::SimulationConfig cfg;
+    cfg.contact.k_n = 1e5;
+    cfg.contact.k_t = 4e4;
+    cfg.contact.mu = 0.4;
+    cfg.contact.gamma_n = 50;
+    cfg.contact.gamma_t = 2;
+    cfg.gravity = {0, 0, -1};
+    cfg.dt = 2e-4;
+    cfg.domain = engine::make_domain(box);
+    cfg.walls = engine::make_walls(box);
+    engine::Particles p;
+    std::int64_t id = 0;
+    for (int i = 0; i < 4; ++i)
+        for (int j = 0; j < 4; ++j)
+            for (int k = 0; k < 4; ++k)
+                p.add(id++,
+                      {0.55 + 1.05 * i, 0.55 + 1.05 * j, 0.55 + 1.05 * k + 0.01 * ((i + j) % 2)},
+                      1.0, false);
+    engine::Simulation sim(std::move(p), cfg);
+    sim.run_steps(100000);
+    return sim;
+}
+
+} // namespace
+
+// The tap in the vessel's frame (gravity g (1 + gamma cos 2 pi f t)) against the same tap in the
+// laboratory: every wall moved along z(t) = A (1 - cos 2 pi f t), gravity constant. After one
+// period (z back at 0) the spheres must be where the other frame put them, to the time
+// discretisation's difference of the two (the inertial term at t_{n+1} against wall steps of
+// z(t_{n+1}) - z(t_n)): far below the tap's amplitude A.
+TEST(Tap, TheVesselFrameAgreesWithMovingTheWalls) {
+    const double gamma = 0.8, f = 1.0;
+    engine::BoxContainer box;
+    engine::Simulation vessel = box_of_spheres(box);
+    std::ostringstream saved;
+    vessel.save_state(saved);
+    const std::int64_t start = vessel.step_count();
+    const double dt = vessel.config().dt;
+    const auto period_steps = static_cast<std::int64_t>(std::llround(1 / (f * dt)));
+
+    engine::TapSettings s;
+    s.taps = 1;
+    s.gamma = gamma;
+    s.frequency = f;
+    s.container = box;
+    s.interior_margin = 0;
+    engine::TapState st = engine::begin_tap(vessel, s);
+    engine::RunControls c = rest_controls(start + period_steps);
+    c.sample_every = period_steps;
+    std::vector<Vec3> in_vessel;
+    engine::TapCallbacks cb;
+    cb.on_sample = [&](const engine::TapSample& t) {
+        if (t.sample.step == start + period_steps)
+            in_vessel = by_id(vessel.particles());
+    };
+    engine::tap(vessel, s, c, st, {}, 1.0, cb);
+    ASSERT_EQ(in_vessel.size(), 64u);
+
+    engine::BoxContainer unused;
+    engine::Simulation lab = box_of_spheres(unused);
+    std::istringstream in(saved.str());
+    lab.restore_state(in);
+    const double w = 2 * 3.14159265358979323846 * f, a = gamma / (w * w);
+    const auto z = [&](std::int64_t n) {
+        return a * (1 - std::cos(w * static_cast<double>(n) * dt));
+    };
+    const double wall_z0 = lab.config().walls[0].point.z;
+    double largest_rise = 0;
+    for (std::int64_t n = 0; n < period_steps; ++n) {
+        const Vec3 u{0, 0, (z(n + 1) - z(n)) / dt};
+        for (std::size_t k = 0; k < lab.config().walls.size(); ++k)
+            lab.set_wall_velocity(k, u);
+        lab.run_steps(1);
+        largest_rise = std::max(largest_rise, z(n + 1));
+    }
+    EXPECT_NEAR(largest_rise, 2 * a, 1e-6);
+    const std::vector<Vec3> in_lab = by_id(lab.particles());
+    const double shift = lab.config().walls[0].point.z - wall_z0; // z(T), ~0 up to rounding
+    EXPECT_NEAR(shift, 0, 1e-9);
+    double worst = 0;
+    for (std::size_t i = 0; i < in_lab.size(); ++i)
+        worst = std::max(worst, engine::norm(in_lab[i] - Vec3{0, 0, shift} - in_vessel[i]));
+    EXPECT_LT(worst, 1e-3 * a) << "A = " << a;
 }
