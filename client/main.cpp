@@ -328,11 +328,22 @@ private:
                 std::cerr << "dem-client: packing: " << e.what() << "\n";
                 return exit_bad_spec;
             }
-            const json in = rpc_.call("input.upload", {{"text", text}});
+            // The file's name names it in the server's errors; its layout (packing.columns)
+            // goes with it, for the upload's checks and for the spec.
+            json upload_params = {{"text", text}, {"name", fs::path(upload).filename().string()}};
+            json columns;
+            if (spec.contains("packing") && spec["packing"].is_object() &&
+                spec["packing"].contains("columns"))
+                columns = spec["packing"]["columns"];
+            if (!columns.is_null())
+                upload_params["columns"] = columns;
+            const json in = rpc_.call("input.upload", upload_params);
             if (!o_.json_output)
                 std::cerr << "uploaded " << upload << ": " << str(in, "spheres") << " spheres, "
                           << human_bytes(num(in, "size", 0)) << " -> " << str(in, "id") << "\n";
             spec["packing"] = {{"input", in.at("id")}};
+            if (!columns.is_null())
+                spec["packing"]["columns"] = columns;
         }
         // Check locally first: the same reader as the server's, so errors come early.
         try {

@@ -804,7 +804,7 @@ void parse_positions(const Object& o, PackingData& p, const SpecLimits& limits) 
 // Parses `packing` (its close-centre check waits for the length unit: check_packing).
 void parse_packing(const json& j, PackingSource& s, const SpecLimits& limits) {
     const Object o(j, "packing");
-    o.allow({"path", "text", "input", "positions", "diameters"});
+    o.allow({"path", "text", "input", "positions", "diameters", "columns"});
     std::string given;
     int kinds = 0;
     for (const char* k : {"path", "text", "input", "positions"}) {
@@ -821,6 +821,23 @@ void parse_packing(const json& j, PackingSource& s, const SpecLimits& limits) {
     if (o.has("diameters") && !o.has("positions")) {
         fail(o.at("diameters"), "only allowed with positions");
     }
+    if (const json* c = o.get("columns"); c != nullptr && !c->is_null()) {
+        const std::string field = o.at("columns");
+        if (o.has("positions")) {
+            fail(field, "only allowed with path, text or input (a text's layout)");
+        }
+        if (!c->is_array()) {
+            wrong_type(field, "an array of column names", *c);
+        }
+        for (std::size_t i = 0; i < c->size(); ++i) {
+            s.columns.push_back(string((*c)[i], item(field, i)));
+        }
+        try {
+            s.layout = parse_column_layout(s.columns);
+        } catch (const std::invalid_argument& e) {
+            fail(field, e.what());
+        }
+    }
     if (const json* v = o.get("path")) {
         s.kind = PackingSource::Kind::path;
         s.path = parse_reference(*v, o.at("path"), 4096);
@@ -833,7 +850,7 @@ void parse_packing(const json& j, PackingSource& s, const SpecLimits& limits) {
                             std::to_string(limits.max_text_bytes) + " (limit max_text_bytes)");
         }
         try {
-            s.arrays = parse_packing_text(s.text, PackingLimits{limits.max_spheres});
+            s.arrays = parse_packing_text(s.text, PackingLimits{limits.max_spheres}, s.layout);
         } catch (const PackingError& e) {
             fail(field, e.what());
         }
@@ -1145,6 +1162,9 @@ nlohmann::json to_json(const JobSpec& s) {
             packing["diameters"] = s.packing.arrays.diameters;
         }
         break;
+    }
+    if (!s.packing.columns.empty()) {
+        packing["columns"] = s.packing.columns;
     }
 
     const ModelSpec& m = s.model;

@@ -39,6 +39,10 @@ struct PackingSource {
     // Kind::arrays: positions [+ diameters] as given (lines empty). Kind::text: the parsed text,
     // so that nobody has to parse it twice (lines = source lines). Empty for path and input.
     PackingData arrays;
+    // packing.columns (path, text, input): the text's layout by column names, e.g. ["id", "x",
+    // "y", "z", "d"]; empty: "x y z [d]" (docs/job-spec.md). `layout` is the parsed form.
+    std::vector<std::string> columns;
+    ColumnLayout layout;
 
     bool operator==(const PackingSource&) const = default;
 };

@@ -10,6 +10,8 @@
 #include <cstring>
 #include <fstream>
 #include <limits>
+#include <stdexcept>
+#include <string>
 #include <system_error>
 
 namespace dem::proto {
@@ -51,7 +53,7 @@ std::string printable(std::string_view token) {
     return out;
 }
 
-constexpr const char* column_names[4] = {"x", "y", "z", "diameter"};
+constexpr const char* column_names[3] = {"x", "y", "z"};
 
 constexpr bool is_space(char c) noexcept {
     return c == ' ' || c == '\t' || c == '\r' || c == '\v' || c == '\f';
@@ -205,7 +207,95 @@ PackingError::PackingError(const std::string& location, std::size_t line_, std::
     : std::runtime_error(location.empty() ? reason_ : location + ": " + reason_), line(line_),
       other_line(other_line_), reason(std::move(reason_)) {}
 
-PackingData parse_packing_text(std::string_view text, const PackingLimits& limits) {
+ColumnLayout parse_column_layout(const std::vector<std::string>& names) {
+    if (names.size() < 3 || names.size() > max_columns) {
+        throw std::invalid_argument("expected 3 to " + std::to_string(max_columns) +
+                                    " column names, got " + std::to_string(names.size()));
+    }
+    ColumnLayout layout;
+    int seen[4] = {0, 0, 0, 0};
+    for (std::size_t k = 0; k < names.size(); ++k) {
+        const std::string& n = names[k];
+        Column c = Column::skip;
+        if (n == "x") {
+            c = Column::x;
+        } else if (n == "y") {
+            c = Column::y;
+        } else if (n == "z") {
+            c = Column::z;
+        } else if (n == "d") {
+            c = Column::d;
+        } else if (n != "_" && n != "id") {
+            throw std::invalid_argument("column " + std::to_string(k + 1) + " '" + printable(n) +
+                                        "': the names are x, y, z, d, and _ or id to skip one");
+        }
+        if (c != Column::skip && ++seen[static_cast<int>(c)] > 1) {
+            throw std::invalid_argument("'" + n + "' named twice");
+        }
+        layout.push_back(c);
+    }
+    for (const char* axis : {"x", "y", "z"}) {
+        if (std::find(names.begin(), names.end(), axis) == names.end()) {
+            throw std::invalid_argument(std::string("no '") + axis + "' column");
+        }
+    }
+    return layout;
+}
+
+namespace {
+
+// The layouts that a file without packing.columns may have, by its column count.
+const ColumnLayout xyz = {Column::x, Column::y, Column::z};
+const ColumnLayout xyzd = {Column::x, Column::y, Column::z, Column::d};
+
+// A default layout that the values show to be another one: an "x" column of consecutive
+// integers (an id column), or a "d" column whose spread no bead set has (a coordinate). Both
+// are told to the user with the layout they look like and the packing.columns that reads it.
+void check_default_layout(const PackingData& p) {
+    const std::size_t n = p.positions.size();
+    if (p.diameters.empty() || n < 3) {
+        return;
+    }
+    bool counting = true;
+    for (std::size_t i = 0; i < n && counting; ++i) {
+        const double v = p.positions[i][0];
+        counting = v == std::floor(v) && (i == 0 || v == p.positions[i - 1][0] + 1);
+    }
+    if (counting) {
+        throw PackingError(p.lines.empty() ? 0 : p.lines[0],
+                           "the first column counts 1 by 1 (" + format_number(p.positions[0][0]) +
+                               ", " + format_number(p.positions[1][0]) + ", " +
+                               format_number(p.positions[2][0]) +
+                               ", ...): it looks like an id column, \"id x y z\", not \"x y z "
+                               "d\"; give packing.columns, e.g. [\"id\", \"x\", \"y\", \"z\"]");
+    }
+    double mean = 0;
+    for (const double d : p.diameters) {
+        mean += d;
+    }
+    mean /= static_cast<double>(n);
+    double var = 0;
+    for (const double d : p.diameters) {
+        var += (d - mean) * (d - mean);
+    }
+    const double cv = std::sqrt(var / static_cast<double>(n)) / mean;
+    if (cv > max_diameter_variation) {
+        char buf[32];
+        std::snprintf(buf, sizeof buf, "%.2f", cv);
+        throw PackingError(0, "the fourth column varies too much for diameters (coefficient of "
+                              "variation " +
+                                  std::string(buf) + ", above " +
+                                  format_distance(max_diameter_variation) +
+                                  "): it looks like a coordinate, as in \"id x y z\"; give "
+                                  "packing.columns, e.g. [\"id\", \"x\", \"y\", \"z\"] or "
+                                  "[\"x\", \"y\", \"z\", \"_\"]");
+    }
+}
+
+} // namespace
+
+PackingData parse_packing_text(std::string_view text, const PackingLimits& limits,
+                               const ColumnLayout& columns) {
     PackingData out;
     if (text.starts_with("\xEF\xBB\xBF")) {
         text.remove_prefix(3);
@@ -219,10 +309,16 @@ PackingData parse_packing_text(std::string_view text, const PackingLimits& limit
         out.lines.reserve(guess);
     }
 
-    std::size_t columns_expected = 0; // 0 until the first data line
+    const bool given = !columns.empty();
+    const ColumnLayout* layout = given ? &columns : nullptr;   // default: chosen at the first line
+    std::size_t columns_expected = given ? columns.size() : 0; // 0 until the first data line
     std::size_t first_data_line = 0;
     std::size_t line_no = 0;
     std::size_t pos = 0;
+    const auto role_name = [](Column c) {
+        return c == Column::d ? std::string("diameter")
+                              : std::string(1, "xyz"[static_cast<int>(c)]);
+    };
     while (pos <= text.size()) { // a text ending in '\n' gets an empty last line: harmless
         std::size_t end = text.find('\n', pos);
         if (end == std::string_view::npos) {
@@ -235,8 +331,9 @@ PackingData parse_packing_text(std::string_view text, const PackingLimits& limit
             line = line.substr(0, hash);
         }
 
-        double values[4] = {0, 0, 0, 0};
-        std::size_t columns = 0;
+        // The line's tokens first (their count decides the default layout), then their values.
+        std::string_view tokens[max_columns];
+        std::size_t count = 0;
         bool comma_pending = false; // a comma was read and no value after it yet
         std::size_t i = 0;
         const std::size_t len = line.size();
@@ -248,8 +345,8 @@ PackingData parse_packing_text(std::string_view text, const PackingLimits& limit
                 break;
             }
             if (line[i] == ',') {
-                if (columns == 0 || comma_pending) {
-                    throw PackingError(line_no, "empty column " + std::to_string(columns + 1) +
+                if (count == 0 || comma_pending) {
+                    throw PackingError(line_no, "empty column " + std::to_string(count + 1) +
                                                     " (a comma must stand between two values)");
                 }
                 comma_pending = true;
@@ -260,58 +357,82 @@ PackingData parse_packing_text(std::string_view text, const PackingLimits& limit
             while (i < len && !is_space(line[i]) && line[i] != ',') {
                 ++i;
             }
-            const std::string_view token = line.substr(token_start, i - token_start);
-            comma_pending = false;
-            ++columns;
-            if (columns > 4) {
-                continue; // counted for the message below, not parsed
+            if (count < max_columns) {
+                tokens[count] = line.substr(token_start, i - token_start);
             }
+            comma_pending = false;
+            ++count; // counted beyond max_columns for the message below
+        }
+        if (comma_pending) {
+            throw PackingError(line_no, "empty column " + std::to_string(count + 1) +
+                                            " (a comma must stand between two values)");
+        }
+        if (count == 0) {
+            continue; // blank or comment line
+        }
+        if (columns_expected == 0) {
+            if (count < 3 || count > 4) {
+                // A first column that is no number is a header line; name that first.
+                double v = 0;
+                const auto r =
+                    std::from_chars(tokens[0].data(), tokens[0].data() + tokens[0].size(), v);
+                if (r.ec != std::errc() || r.ptr != tokens[0].data() + tokens[0].size()) {
+                    throw PackingError(line_no, "column 1 '" + printable(tokens[0]) +
+                                                    "' is not a number (start header lines "
+                                                    "with '#')");
+                }
+                throw PackingError(
+                    line_no, "3 or 4 columns expected (x y z [d]), got " + std::to_string(count) +
+                                 (count > 4 ? "; another layout needs packing.columns" : ""));
+            }
+            layout = count == 3 ? &xyz : &xyzd;
+        }
+        if (first_data_line == 0) {
+            first_data_line = line_no;
+            if (columns_expected == 0) {
+                columns_expected = count;
+            }
+        }
+        if (count != columns_expected) {
+            throw PackingError(line_no,
+                               std::to_string(columns_expected) + " columns expected (" +
+                                   (given ? std::string("packing.columns")
+                                          : "as on line " + std::to_string(first_data_line)) +
+                                   "), got " + std::to_string(count));
+        }
+        double values[4] = {0, 0, 0, 0}; // x, y, z, d
+        for (std::size_t k = 0; k < count; ++k) {
+            const Column role = (*layout)[k];
+            if (role == Column::skip) {
+                continue;
+            }
+            const std::string_view token = tokens[k];
             std::string_view digits = token;
             if (digits.size() > 1 && digits[0] == '+' && digits[1] != '-' && digits[1] != '+') {
                 digits.remove_prefix(1);
             }
             double v = 0;
             const auto r = std::from_chars(digits.data(), digits.data() + digits.size(), v);
-            auto column = [&] {
-                return "column " + std::to_string(columns) + " '" + printable(token) + "'";
+            const auto column = [&] {
+                return "column " + std::to_string(k + 1) + " '" + printable(token) + "'";
             };
             if (r.ec == std::errc::result_out_of_range) {
                 throw PackingError(line_no, column() + " is out of range for a double");
             }
             if (r.ec != std::errc() || r.ptr != digits.data() + digits.size()) {
                 std::string reason = column() + " is not a number";
-                if (columns_expected == 0 && columns == 1) {
+                if (line_no == first_data_line && k == 0) {
                     reason += " (start header lines with '#')";
                 }
                 throw PackingError(line_no, std::move(reason));
             }
             if (!std::isfinite(v)) {
-                throw PackingError(line_no, std::string(column_names[columns - 1]) + " is " +
-                                                printable(token));
+                throw PackingError(line_no, role_name(role) + " is " + printable(token));
             }
-            if (columns == 4 && !(v > 0)) {
+            if (role == Column::d && !(v > 0)) {
                 throw PackingError(line_no, "diameter " + printable(token) + " must be positive");
             }
-            values[columns - 1] = v;
-        }
-        if (comma_pending) {
-            throw PackingError(line_no, "empty column " + std::to_string(columns + 1) +
-                                            " (a comma must stand between two values)");
-        }
-        if (columns == 0) {
-            continue; // blank or comment line
-        }
-        if (columns_expected == 0) {
-            if (columns < 3 || columns > 4) {
-                throw PackingError(line_no, "3 or 4 columns expected (x y z [d]), got " +
-                                                std::to_string(columns));
-            }
-            columns_expected = columns;
-            first_data_line = line_no;
-        } else if (columns != columns_expected) {
-            throw PackingError(
-                line_no, std::to_string(columns_expected) + " columns expected (as on line " +
-                             std::to_string(first_data_line) + "), got " + std::to_string(columns));
+            values[static_cast<int>(role)] = v;
         }
         if (out.positions.size() >= limits.max_spheres) {
             throw PackingError(line_no, "sphere " + std::to_string(out.positions.size() + 1) +
@@ -320,7 +441,7 @@ PackingData parse_packing_text(std::string_view text, const PackingLimits& limit
                                             " spheres (limit max_spheres)");
         }
         out.positions.push_back({values[0], values[1], values[2]});
-        if (columns == 4) {
+        if (std::find(layout->begin(), layout->end(), Column::d) != layout->end()) {
             out.diameters.push_back(values[3]);
         }
         out.lines.push_back(line_no);
@@ -328,10 +449,14 @@ PackingData parse_packing_text(std::string_view text, const PackingLimits& limit
     if (out.positions.empty()) {
         throw PackingError(0, "empty packing: no sphere lines");
     }
+    if (!given) {
+        check_default_layout(out);
+    }
     return out;
 }
 
-PackingData read_packing_file(const std::string& path, const PackingLimits& limits) {
+PackingData read_packing_file(const std::string& path, const PackingLimits& limits,
+                              const ColumnLayout& columns) {
     std::ifstream in(path, std::ios::binary);
     if (!in) {
         const int err = errno;
@@ -349,7 +474,7 @@ PackingData read_packing_file(const std::string& path, const PackingLimits& limi
     if (!in) {
         throw PackingError(0, "cannot read '" + path + "': read error");
     }
-    return parse_packing_text(text, limits);
+    return parse_packing_text(text, limits, columns);
 }
 
 void validate_packing(const PackingData& p, double min_separation, const PackingLimits& limits,

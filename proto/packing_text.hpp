@@ -6,7 +6,8 @@
 //   - columns are separated by whitespace and/or commas; every comma must stand between two
 //     values (no empty, leading or trailing column);
 //   - '#' starts a comment, on its own line or after the values; blank lines are ignored;
-//   - every data line has the same number of columns, 3 or 4;
+//   - every data line has the same number of columns, 3 or 4 (any other layout, e.g.
+//     "id x y z d", is read with packing.columns);
 //   - numbers as strtod reads them in the "C" locale (a leading '+' is allowed), finite;
 //     diameters > 0. A UTF-8 byte order mark at the start is skipped.
 #pragma once
@@ -50,16 +51,35 @@ struct PackingLimits {
     std::size_t max_spheres = 2'000'000;
 };
 
-// Parses the text format above. Rejects on the spot what a single line shows (non-numeric or
-// empty column, wrong column count, NaN/inf, non-positive diameter), a sphere beyond
-// limits.max_spheres, and a text without any sphere line. Records each sphere's source line in
-// PackingData::lines. Does not look for close centres: call validate_packing for that.
-// Throws PackingError.
-PackingData parse_packing_text(std::string_view text, const PackingLimits& limits = {});
+// What a column of a packing text holds: a coordinate, the diameter, or nothing to read (an id,
+// a label); the order is that of PackingData's values.
+enum class Column { x, y, z, d, skip };
+// One role per column (packing.columns). Empty: the default, "x y z" or "x y z d" by the count.
+using ColumnLayout = std::vector<Column>;
+inline constexpr std::size_t max_columns = 16;
+// A fourth column whose coefficient of variation is above this is no bead set's diameters.
+inline constexpr double max_diameter_variation = 0.5;
+
+// The layout of packing.columns names: "x", "y", "z" once each, "d" at most once, "_" or "id"
+// for a column to skip; 3 to max_columns names. Throws std::invalid_argument naming the problem.
+ColumnLayout parse_column_layout(const std::vector<std::string>& names);
+
+// Parses the text format above, in the columns of `columns` when given (every data line then
+// has exactly that many columns; skipped columns are not read). Rejects on the spot what a
+// single line shows (non-numeric or empty column, wrong column count, NaN/inf, non-positive
+// diameter), a sphere beyond limits.max_spheres, and a text without any sphere line. Without
+// `columns`, a 4-column text whose values show another layout is refused, naming the layout it
+// looks like and suggesting packing.columns: a first column that counts up 1 by 1 (an id
+// column) or a fourth column too varied for diameters (coefficient of variation above
+// max_diameter_variation). Records each sphere's source line in PackingData::lines. Does not
+// look for close centres: call validate_packing for that. Throws PackingError.
+PackingData parse_packing_text(std::string_view text, const PackingLimits& limits = {},
+                               const ColumnLayout& columns = {});
 
 // Reads a packing text file and parses it (parse_packing_text). A file that cannot be read
 // throws PackingError with line 0 ("cannot read 'cyl.txt': No such file or directory").
-PackingData read_packing_file(const std::string& path, const PackingLimits& limits = {});
+PackingData read_packing_file(const std::string& path, const PackingLimits& limits = {},
+                              const ColumnLayout& columns = {});
 
 // Checks a packing from any source: empty packing, more spheres than limits.max_spheres,
 // diameters.size() != positions.size() (when diameters is not empty), NaN/inf coordinates or

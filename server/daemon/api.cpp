@@ -7,6 +7,8 @@
 
 #include <boost/asio/post.hpp>
 
+#include <algorithm>
+
 #include <filesystem>
 
 #ifndef DEM_VERSION
@@ -129,18 +131,23 @@ std::size_t leading_number(std::string_view s) {
     return v;
 }
 
-ApiError packing_error(const proto::PackingError& e, const char* field) {
+// `file`: the uploaded file's name, which then names the place instead of the field.
+ApiError packing_error(const proto::PackingError& e, const char* field,
+                       const std::string& file = {}) {
     const std::string what = e.what();
     json details = {{"field", field}};
+    if (!file.empty())
+        details["file"] = file;
     if (e.line != 0)
         details["line"] = e.line;
     if (e.other_line != 0)
         details["other_line"] = e.other_line;
     if (what.find("(limit max_spheres)") != std::string::npos) {
         details["limit"] = "max_spheres";
-        return ApiError(ErrorCode::limit_exceeded, std::string(field) + ": " + what, details, 422);
+        return ApiError(ErrorCode::limit_exceeded, (file.empty() ? field : file) + ": " + what,
+                        details, 422);
     }
-    return ApiError(ErrorCode::bad_packing, std::string(field) + ": " + what, details);
+    return ApiError(ErrorCode::bad_packing, (file.empty() ? field : file) + ": " + what, details);
 }
 
 template <class F>
@@ -210,7 +217,7 @@ const std::vector<Api::Method>& Api::method_table() {
         {"job.files", {"id"}, &Api::files},
         {"job.fetch", {"id", "file", "offset", "length"}, &Api::fetch},
         {"job.watch", {"id"}, nullptr},
-        {"input.upload", {"text"}, &Api::upload},
+        {"input.upload", {"text", "name", "columns"}, &Api::upload},
     };
     return table;
 }
@@ -372,16 +379,47 @@ void Api::upload(const Params& p, Reply reply) {
         throw ApiError(ErrorCode::invalid_params,
                        "text: expected the packing text (a string: x y z [d] per line)",
                        {{"field", "text"}});
-    on_pool(reply, [this, text = t->get<std::string>()](Reply r) {
+    // The file's name (for messages) and its layout (packing.columns), both optional.
+    std::string name;
+    if (const json* n = p.get("name"); n != nullptr && !n->is_null()) {
+        if (!n->is_string() || n->get_ref<const std::string&>().empty() ||
+            n->get_ref<const std::string&>().size() > 255 ||
+            std::any_of(n->get_ref<const std::string&>().begin(),
+                        n->get_ref<const std::string&>().end(),
+                        [](char c) { return static_cast<unsigned char>(c) < 0x20; }))
+            throw ApiError(ErrorCode::invalid_params,
+                           "name: expected the file's name (1 to 255 bytes, no control characters)",
+                           {{"field", "name"}});
+        name = n->get<std::string>();
+    }
+    proto::ColumnLayout layout;
+    if (const json* c = p.get("columns"); c != nullptr && !c->is_null()) {
+        std::vector<std::string> names;
+        bool strings = c->is_array();
+        for (std::size_t i = 0; strings && i < c->size(); ++i) {
+            strings = (*c)[i].is_string();
+            if (strings)
+                names.push_back((*c)[i].get<std::string>());
+        }
+        try {
+            if (!strings)
+                throw std::invalid_argument("expected an array of column names");
+            layout = proto::parse_column_layout(names);
+        } catch (const std::invalid_argument& e) {
+            throw ApiError(ErrorCode::invalid_params, std::string("columns: ") + e.what(),
+                           {{"field", "columns"}});
+        }
+    }
+    on_pool(reply, [this, text = t->get<std::string>(), name, layout](Reply r) {
         const proto::PackingLimits limits{config_.max_spheres};
         proto::PackingData data;
         try {
-            data = proto::parse_packing_text(text, limits);
+            data = proto::parse_packing_text(text, limits, layout);
             const double length_unit = proto::resolve_length_unit(std::nullopt, data);
             proto::validate_packing(data, proto::min_separation_per_length_unit * length_unit,
                                     limits);
         } catch (const proto::PackingError& e) {
-            throw packing_error(e, "text");
+            throw packing_error(e, "text", name);
         }
         InputRecord rec;
         rec.sha256 = sha256_hex(text);

@@ -146,9 +146,10 @@ Outcome Service::submit(const PreparedSubmit& p) {
                 "packing.input: " + std::to_string(in->spheres) + " spheres exceed the limit of " +
                     std::to_string(config_.max_spheres) + " (limit max_spheres)",
                 {{"field", "packing.input"}, {"limit", "max_spheres"}}, 422));
-        worker_spec["packing"] = {{"path", input_path(p.input_id)}};
+        worker_spec["packing"]["path"] = input_path(p.input_id);
+        worker_spec["packing"].erase("input");
     } else if (p.packing == PreparedSubmit::Packing::path) {
-        worker_spec["packing"] = {{"path", p.packing_path}};
+        worker_spec["packing"]["path"] = p.packing_path; // its layout (columns) stays
     }
     const auto counts = store_->count_by_state();
     if (static_cast<std::size_t>(counts.at(state::queued)) >= config_.max_queued_jobs)

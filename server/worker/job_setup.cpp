@@ -21,10 +21,10 @@ proto::PackingData load_packing(const proto::PackingSource& src, const std::stri
         std::filesystem::path p(src.path);
         if (p.is_relative() && !base_dir.empty())
             p = std::filesystem::path(base_dir) / p;
-        return proto::read_packing_file(p.string(), limits);
+        return proto::read_packing_file(p.string(), limits, src.layout);
     }
     case proto::PackingSource::Kind::text:
-        return proto::parse_packing_text(src.text, limits);
+        return proto::parse_packing_text(src.text, limits, src.layout);
     case proto::PackingSource::Kind::arrays:
         return src.arrays;
     case proto::PackingSource::Kind::input:

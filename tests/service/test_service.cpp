@@ -296,6 +296,41 @@ TEST(Service, ClientSubmitUploadsThePackingAndWaits) {
     fs::remove_all(dir);
 }
 
+// A tomography file laid out "id x y z": refused without packing.columns, with an error that
+// names the file and the layout; read with them, through the upload, as the spec says.
+TEST(Service, ClientUploadsAFileWithItsColumns) {
+    Daemon d;
+    d.start();
+    const std::string dir = make_temp_dir("columns");
+    std::string text = "# id x y z\n";
+    int id = 1;
+    const json lattice = tiny_spec(); // kept: the loop reads into it
+    for (const json& p : lattice.at("packing").at("positions"))
+        text +=
+            std::to_string(id++) + " " + p[0].dump() + " " + p[1].dump() + " " + p[2].dump() + "\n";
+    write_file(dir + "/tomo.txt", text);
+    json spec = tiny_spec(1000, "columns-job");
+    spec["packing"] = {{"path", "tomo.txt"}};
+    write_file(dir + "/spec.json", spec.dump());
+    const std::map<std::string, std::string> env = {{"DEM_SERVER", d.server()}};
+    ClientResult r = run_client({"submit", dir + "/spec.json"}, env);
+    EXPECT_NE(r.code, 0);
+    EXPECT_NE(r.err.find("tomo.txt: line 2: the first column counts 1 by 1"), std::string::npos)
+        << r.err;
+    EXPECT_NE(r.err.find("packing.columns"), std::string::npos) << r.err;
+
+    spec["packing"]["columns"] = {"id", "x", "y", "z"};
+    write_file(dir + "/spec.json", spec.dump());
+    r = run_client({"--json", "submit", dir + "/spec.json", "--wait"}, env);
+    ASSERT_EQ(r.code, 0) << r.err;
+    const std::string job = json::parse(r.out.substr(0, r.out.find('\n'))).at("id");
+    const json stored = json::parse(read_file(d.job_dir(job) + "/spec.json"));
+    EXPECT_EQ(stored.at("packing").at("columns"), json({"id", "x", "y", "z"}));
+    const json summary = json::parse(read_file(d.job_dir(job) + "/summary.json"));
+    EXPECT_EQ(summary.at("spheres"), 64);
+    fs::remove_all(dir);
+}
+
 TEST(Service, PackingPathsOnlyWhenAllowed) {
     const std::string dir = make_temp_dir("paths");
     std::string text;

@@ -832,6 +832,31 @@ TEST(JobSpecProtocol, ErrorsNameTheStageAndField) {
               0u);
 }
 
+TEST(JobSpecPacking, ColumnsGiveTheTextsLayout) {
+    json j = {
+        {"packing", {{"text", "10 0.5 0 0\n11 2 0 0\n"}, {"columns", {"id", "x", "y", "z"}}}}};
+    const JobSpec s = parse_job_spec(j);
+    EXPECT_EQ(s.packing.columns, (std::vector<std::string>{"id", "x", "y", "z"}));
+    ASSERT_EQ(s.packing.arrays.positions.size(), 2u);
+    EXPECT_EQ(s.packing.arrays.positions[1][0], 2);
+    expect_round_trip(s);
+    j = {{"packing", {{"path", "tomo.txt"}, {"columns", {"id", "x", "y", "z", "d"}}}}};
+    expect_round_trip(parse_job_spec(j));
+    const auto message = [](json packing) {
+        return std::string(error_of([&] { parse_job_spec({{"packing", packing}}); }).what());
+    };
+    EXPECT_EQ(message({{"positions", {{0, 0, 0}}}, {"columns", {"x", "y", "z"}}}),
+              "packing.columns: only allowed with path, text or input (a text's layout)");
+    EXPECT_EQ(message({{"path", "a.txt"}, {"columns", {"x", "y", "q"}}}),
+              "packing.columns: column 3 'q': the names are x, y, z, d, and _ or id to skip one");
+    EXPECT_EQ(message({{"path", "a.txt"}, {"columns", "x y z"}}),
+              "packing.columns: expected an array of column names, got string");
+    // Without columns, an id column is refused at submission, with the layout to give.
+    EXPECT_EQ(message({{"text", "1 0.5 0.5 0.7\n2 1.6 0.5 0.5\n3 2.7 0.5 0.6\n"}})
+                  .rfind("packing.text: line 1: the first column counts 1 by 1", 0),
+              0u);
+}
+
 TEST(JobSpecProtocol, CompressAndTapWithTheirDefaults) {
     json j = minimal();
     j["protocol"] = json::parse(R"([{"kind": "relax"},
@@ -1097,7 +1122,8 @@ TEST(JobSpecDocs, SchemaHasNoExtraField) {
             kinds.insert(key);
         }
     }
-    EXPECT_EQ(kinds, (std::set<std::string>{"path", "text", "input", "positions", "diameters"}));
+    EXPECT_EQ(kinds, (std::set<std::string>{"path", "text", "input", "positions", "diameters",
+                                            "columns"}));
 }
 
 TEST(JobSpecDocs, UserPageNamesEveryField) {

@@ -118,6 +118,73 @@ TEST(PackingText, ValuesRoundTripExactly) {
 }
 
 // ---------------------------------------------------------------------------------------------
+// Layouts: packing.columns, and the 4-column texts whose values show another layout.
+
+TEST(PackingColumns, AGivenLayoutReadsItsColumns) {
+    const ColumnLayout layout = parse_column_layout({"id", "x", "y", "z", "d"});
+    const PackingData p = parse_packing_text("7 0.5 0 0 1.2\n8 2 0 0 1.1\n", {}, layout);
+    ASSERT_EQ(p.positions.size(), 2u);
+    EXPECT_EQ(p.positions[1][0], 2);
+    EXPECT_EQ(p.diameters, (std::vector<double>{1.2, 1.1}));
+    // Skipped columns are not read (labels are fine); the order of x, y, z is the layout's.
+    const PackingData q =
+        parse_packing_text("A1 3 2 1\nB2 6 5 4\n", {}, parse_column_layout({"_", "z", "y", "x"}));
+    EXPECT_EQ(q.positions[0], (std::array<double, 3>{1, 2, 3}));
+    EXPECT_TRUE(q.diameters.empty());
+    // Every data line has the layout's count.
+    const PackingError e =
+        error_of([&] { parse_packing_text("1 0 0 0 1\n2 0 0 0\n", {}, layout); });
+    EXPECT_EQ(std::string(e.what()), "line 2: 5 columns expected (packing.columns), got 4");
+}
+
+TEST(PackingColumns, LayoutNamesAreChecked) {
+    const auto message = [](const std::vector<std::string>& names) {
+        try {
+            parse_column_layout(names);
+        } catch (const std::invalid_argument& e) {
+            return std::string(e.what());
+        }
+        return std::string("accepted");
+    };
+    EXPECT_EQ(message({"x", "y"}), "expected 3 to 16 column names, got 2");
+    EXPECT_EQ(message({"x", "y", "w"}), "column 3 'w': the names are x, y, z, d, and _ or id to "
+                                        "skip one");
+    EXPECT_EQ(message({"x", "y", "x", "z"}), "'x' named twice");
+    EXPECT_EQ(message({"id", "x", "y", "d"}), "no 'z' column");
+    EXPECT_EQ(message({"x", "y", "z", "_", "_"}), "accepted");
+}
+
+TEST(PackingColumns, AnIdColumnIsNotReadAsX) {
+    // "id x y z", read as "x y z d", would put the ids in x and z in the diameter.
+    const PackingError e = parse_error("# id x y z\n1 0.5 0.5 0.7\n2 1.6 0.5 0.5\n3 2.7 0.5 0.6\n");
+    EXPECT_EQ(e.line, 2u);
+    const std::string what = e.what();
+    EXPECT_NE(what.find("the first column counts 1 by 1 (1, 2, 3, ...)"), std::string::npos)
+        << what;
+    EXPECT_NE(what.find("[\"id\", \"x\", \"y\", \"z\"]"), std::string::npos) << what;
+}
+
+TEST(PackingColumns, AFourthColumnTooVariedForDiametersIsRefused) {
+    // The z of a bed (0.5 to 20) as a diameter: a spread no bead set has.
+    std::string text;
+    for (int k = 0; k < 40; ++k) {
+        text += std::to_string(0.1 * k) + " " + std::to_string(0.3 * (k % 7)) + " 0.5 " +
+                std::to_string(0.5 + 0.5 * k) + "\n";
+    }
+    const std::string what = parse_error(text).what();
+    EXPECT_NE(what.find("the fourth column varies too much for diameters (coefficient of "
+                        "variation 0.56, above 0.5)"),
+              std::string::npos)
+        << what;
+    EXPECT_NE(what.find("packing.columns"), std::string::npos) << what;
+    // Real beads (2 % spread) and a binary mixture of 1 and 2 d pass.
+    EXPECT_EQ(parse_packing_text("0 0 0 1.02\n2 0 0 0.98\n4 0 0 1.0\n").diameters.size(), 3u);
+    EXPECT_EQ(parse_packing_text("0 0 0 1\n2 0 0 2\n4 0 0 1\n6 0 0 2\n").diameters.size(), 4u);
+    // Three columns keep their meaning whatever the values (a row of spheres at x = 0, 1, 2).
+    EXPECT_EQ(parse_packing_text("0 0 0\n1 0 0\n2 0 0\n").positions.size(), 3u);
+}
+
+// ---------------------------------------------------------------------------------------------
 // Parse errors: the line number and the offending token are in the message.
 
 struct ParseCase {
