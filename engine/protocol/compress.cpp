@@ -27,6 +27,8 @@ template <class... F>
 struct overloaded : F... {
     using F::operator()...;
 };
+template <class... F>
+overloaded(F...) -> overloaded<F...>; // (clang before 17 deduces no aggregate's arguments)
 
 double sphere_volume(const Particles& p) {
     double v = 0;

@@ -20,6 +20,8 @@ template <class... F>
 struct overloaded : F... {
     using F::operator()...;
 };
+template <class... F>
+overloaded(F...) -> overloaded<F...>; // (clang before 17 deduces no aggregate's arguments)
 
 json optional_json(const std::optional<double>& v) {
     return v ? json(*v) : json(nullptr);
