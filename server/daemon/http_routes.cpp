@@ -2,6 +2,10 @@
 
 #include "proto/codec.hpp"
 
+#include <algorithm>
+#include <string>
+#include <utility>
+#include <variant>
 #include <vector>
 
 namespace dem::server::daemon {
@@ -119,11 +123,67 @@ HttpRoute route_request(std::string_view verb, std::string_view target) {
         r.pattern = "/v1/health";
         return r;
     }
+    // The query's key=value pairs, decoded, or the error route naming what is wrong.
+    const auto query_pairs = [&](const char* pattern)
+        -> std::variant<std::vector<std::pair<std::string, std::string>>, HttpRoute> {
+        std::vector<std::pair<std::string, std::string>> out;
+        std::size_t qs = 0;
+        while (qs < query.size()) {
+            std::size_t amp = query.find('&', qs);
+            if (amp == std::string_view::npos)
+                amp = query.size();
+            const std::string_view kv = query.substr(qs, amp - qs);
+            qs = amp + 1;
+            if (kv.empty())
+                continue;
+            const auto eq = kv.find('=');
+            const auto key = percent_decode(kv.substr(0, eq), true);
+            const auto value = percent_decode(
+                eq == std::string_view::npos ? std::string_view() : kv.substr(eq + 1), true);
+            if (!key || !value)
+                return error_route(ErrorCode::invalid_request, "bad percent-encoding in the query",
+                                   pattern);
+            if (!proto::is_valid_utf8(*key) || !proto::is_valid_utf8(*value))
+                return error_route(ErrorCode::invalid_request, "the query is not valid UTF-8",
+                                   pattern);
+            out.emplace_back(*key, *value);
+        }
+        return out;
+    };
+    const auto unknown_parameter = [&](const std::string& key, const char* expected,
+                                       const char* pattern) {
+        HttpRoute e = error_route(
+            ErrorCode::invalid_params,
+            "unknown query parameter '" + key + "' (expected: " + expected + ")", pattern);
+        e.error->details = {{"field", key}};
+        return e;
+    };
     if (seg.size() == 2 && seg[1] == "inputs") {
         if (!post)
             return not_allowed(verb, "/v1/inputs", "POST");
         HttpRoute r = api("/v1/inputs", "input.upload");
         r.body = HttpRoute::Body::packing_text;
+        // name=FILE&columns=id,x,y,z: the file's name and layout (input.upload's name, columns).
+        auto pairs = query_pairs("/v1/inputs");
+        if (auto* e = std::get_if<HttpRoute>(&pairs))
+            return std::move(*e);
+        for (const auto& [key, value] :
+             std::get<std::vector<std::pair<std::string, std::string>>>(pairs)) {
+            if (key == "name") {
+                r.params["name"] = value;
+            } else if (key == "columns") {
+                nlohmann::json names = nlohmann::json::array();
+                std::size_t at = 0;
+                while (at <= value.size()) {
+                    const std::size_t comma = std::min(value.find(',', at), value.size());
+                    names.push_back(value.substr(at, comma - at));
+                    at = comma + 1;
+                }
+                r.params["columns"] = std::move(names);
+            } else {
+                return unknown_parameter(key, "name, columns", "/v1/inputs");
+            }
+        }
         return r;
     }
     if (seg.size() >= 2 && seg[1] == "jobs") {
@@ -137,31 +197,17 @@ HttpRoute route_request(std::string_view verb, std::string_view target) {
                 return not_allowed(verb, "/v1/jobs", "GET, POST");
             HttpRoute r = api("/v1/jobs", "job.list");
             // state=S&limit=N
-            std::size_t qs = 0;
-            while (qs < query.size()) {
-                std::size_t amp = query.find('&', qs);
-                if (amp == std::string_view::npos)
-                    amp = query.size();
-                const std::string_view kv = query.substr(qs, amp - qs);
-                qs = amp + 1;
-                if (kv.empty())
-                    continue;
-                const auto eq = kv.find('=');
-                const auto key = percent_decode(kv.substr(0, eq), true);
-                const auto value = percent_decode(
-                    eq == std::string_view::npos ? std::string_view() : kv.substr(eq + 1), true);
-                if (!key || !value)
-                    return error_route(ErrorCode::invalid_request,
-                                       "bad percent-encoding in the query", "/v1/jobs");
-                if (!proto::is_valid_utf8(*key) || !proto::is_valid_utf8(*value))
-                    return error_route(ErrorCode::invalid_request, "the query is not valid UTF-8",
-                                       "/v1/jobs");
-                if (*key == "state") {
-                    r.params["state"] = *value;
-                } else if (*key == "limit") {
+            auto pairs = query_pairs("/v1/jobs");
+            if (auto* e = std::get_if<HttpRoute>(&pairs))
+                return std::move(*e);
+            for (const auto& [key, value] :
+                 std::get<std::vector<std::pair<std::string, std::string>>>(pairs)) {
+                if (key == "state") {
+                    r.params["state"] = value;
+                } else if (key == "limit") {
                     std::int64_t n = 0;
-                    bool ok = !value->empty() && value->size() < 12;
-                    for (const char c : *value) {
+                    bool ok = !value.empty() && value.size() < 12;
+                    for (const char c : value) {
                         ok = ok && c >= '0' && c <= '9';
                         if (!ok)
                             break; // (a long value would overflow n before the check)
@@ -170,18 +216,13 @@ HttpRoute route_request(std::string_view verb, std::string_view target) {
                     if (!ok) {
                         HttpRoute e = error_route(
                             ErrorCode::invalid_params,
-                            "limit: expected a positive integer, got '" + *value + "'", "/v1/jobs");
+                            "limit: expected a positive integer, got '" + value + "'", "/v1/jobs");
                         e.error->details = {{"field", "limit"}};
                         return e;
                     }
                     r.params["limit"] = n;
                 } else {
-                    HttpRoute e = error_route(ErrorCode::invalid_params,
-                                              "unknown query parameter '" + *key +
-                                                  "' (expected: state, limit)",
-                                              "/v1/jobs");
-                    e.error->details = {{"field", *key}};
-                    return e;
+                    return unknown_parameter(key, "state, limit", "/v1/jobs");
                 }
             }
             return r;

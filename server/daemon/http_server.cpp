@@ -338,7 +338,7 @@ private:
             if (key != req_.end() && !params.contains("idempotency_key"))
                 params["idempotency_key"] = std::string(key->value());
         } else if (route.body == HttpRoute::Body::packing_text) {
-            params = {{"text", std::move(req_.body())}};
+            params["text"] = std::move(req_.body()); // beside the query's name and columns
         }
         api_.call(route.method, params, [self, ex](Outcome o) {
             asio::post(ex, [self, o = std::move(o)] { self->respond(o); });

@@ -329,6 +329,12 @@ TEST(HttpRoutes, MapsToMethods) {
     EXPECT_TRUE(route_request("HEAD", "/v1/jobs/ab12/files/log.txt").head);
     EXPECT_EQ(route_request("GET", "/v1/jobs/ab12/events").kind, HttpRoute::Kind::events);
     EXPECT_EQ(route_request("POST", "/v1/inputs").body, HttpRoute::Body::packing_text);
+    r = route_request("POST", "/v1/inputs?name=tomo%20b.txt&columns=id,x,y,z");
+    EXPECT_EQ(r.params.at("name"), "tomo b.txt");
+    EXPECT_EQ(r.params.at("columns"), json({"id", "x", "y", "z"}));
+    r = route_request("POST", "/v1/inputs?colums=x,y,z");
+    ASSERT_EQ(r.kind, HttpRoute::Kind::error);
+    EXPECT_EQ(r.error->message, "unknown query parameter 'colums' (expected: name, columns)");
     EXPECT_EQ(route_request("GET", "/v1/health").kind, HttpRoute::Kind::health);
     EXPECT_EQ(route_request("GET", "/metrics").kind, HttpRoute::Kind::metrics);
 }

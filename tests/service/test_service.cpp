@@ -328,6 +328,18 @@ TEST(Service, ClientUploadsAFileWithItsColumns) {
     EXPECT_EQ(stored.at("packing").at("columns"), json({"id", "x", "y", "z"}));
     const json summary = json::parse(read_file(d.job_dir(job) + "/summary.json"));
     EXPECT_EQ(summary.at("spheres"), 64);
+
+    // The same over HTTP: the name and the layout in the query.
+    HttpResult h = http_request(d.http_port, http::verb::post, "/v1/inputs?name=tomo.txt", text);
+    EXPECT_EQ(h.status, 422) << h.body;
+    EXPECT_EQ(h.json_body().at("error").at("message").get<std::string>().rfind(
+                  "tomo.txt: line 2: the first column counts", 0),
+              0u)
+        << h.body;
+    h = http_request(d.http_port, http::verb::post, "/v1/inputs?name=tomo.txt&columns=id,x,y,z",
+                     text);
+    EXPECT_EQ(h.status, 201) << h.body;
+    EXPECT_EQ(h.json_body().at("spheres"), 64);
     fs::remove_all(dir);
 }
 
