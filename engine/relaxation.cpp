@@ -1,7 +1,6 @@
 #include "engine/relaxation.hpp"
 
 #include <algorithm>
-#include <chrono>
 
 namespace dem::engine {
 
@@ -55,28 +54,48 @@ std::optional<Interruption> interruption(const Simulation& sim, const RunControl
     return std::nullopt;
 }
 
+Sample take_sample(const Simulation& sim, const Vec3& gravity,
+                   const std::vector<Vec3>& reference_by_id, double initial_mean_height,
+                   double wall_seconds) {
+    Sample s;
+    s.step = sim.step_count();
+    s.time = sim.time();
+    s.obs = measure(sim.particles(), gravity, reference_by_id);
+    s.mean_height_normalised =
+        initial_mean_height != 0 ? s.obs.mean_height / initial_mean_height : 1.0;
+    s.wall_seconds = wall_seconds;
+    return s;
+}
+
+std::int64_t next_stop(std::int64_t now, std::int64_t cap,
+                       std::initializer_list<std::int64_t> periods) {
+    std::int64_t until = cap;
+    for (const std::int64_t every : periods)
+        if (every > 0)
+            until = std::min(until, (now / every + 1) * every);
+    return until;
+}
+
+std::optional<Interruption> stage_cap(const Simulation& sim, const RunControls& controls,
+                                      double wall_seconds, std::int64_t clock_every) {
+    if (sim.step_count() >= controls.max_steps)
+        return Interruption{StopReason::max_steps, "step cap reached before the stage's end"};
+    if (sim.step_count() % clock_every == 0 && wall_seconds > controls.max_wall_seconds)
+        return Interruption{StopReason::max_wall_seconds, "wall-clock cap reached"};
+    return std::nullopt;
+}
+
 RelaxationResult relax(Simulation& sim, const RunControls& controls,
                        const std::vector<Vec3>& reference_by_id, double initial_mean_height,
                        const RelaxationCallbacks& callbacks) {
-    using clock = std::chrono::steady_clock;
-    const auto start = clock::now();
-    auto elapsed = [&] {
-        return controls.wall_seconds_before +
-               std::chrono::duration<double>(clock::now() - start).count();
-    };
+    const DriverClock clock(controls.wall_seconds_before);
+    const auto elapsed = [&] { return clock.seconds(); };
     const Vec3 g = sim.config().gravity;
     const bool stopping = any_stop_criterion(controls.stop);
     const std::int64_t check_every = stopping ? controls.stop->check_every : 0;
 
     auto sample = [&] {
-        Sample s;
-        s.step = sim.step_count();
-        s.time = sim.time();
-        s.obs = measure(sim.particles(), g, reference_by_id);
-        s.mean_height_normalised =
-            initial_mean_height != 0 ? s.obs.mean_height / initial_mean_height : 1.0;
-        s.wall_seconds = elapsed();
-        return s;
+        return take_sample(sim, g, reference_by_id, initial_mean_height, elapsed());
     };
 
     RelaxationResult result;
@@ -115,11 +134,8 @@ RelaxationResult relax(Simulation& sim, const RunControls& controls,
         // test, the cap) in one call, which saves a pass over the spheres a step. The flags above
         // are read at least every wall_clock_every steps.
         const std::int64_t now = sim.step_count();
-        const auto next_multiple = [now](std::int64_t every) { return (now / every + 1) * every; };
-        std::int64_t until = std::min(controls.max_steps, next_multiple(wall_clock_every));
-        until = std::min(until, next_multiple(controls.sample_every));
-        if (stopping)
-            until = std::min(until, next_multiple(check_every));
+        const std::int64_t until = next_stop(
+            now, controls.max_steps, {wall_clock_every, controls.sample_every, check_every});
         sim.run_steps(until - now);
         const std::int64_t step = sim.step_count();
         const bool check = stopping && step % check_every == 0;

@@ -6,8 +6,10 @@
 #include "engine/simulation.hpp"
 
 #include <atomic>
+#include <chrono>
 #include <cstdint>
 #include <functional>
+#include <initializer_list>
 #include <optional>
 #include <string>
 #include <vector>
@@ -78,6 +80,38 @@ struct Interruption {
     std::string message;
 };
 std::optional<Interruption> interruption(const Simulation& sim, const RunControls& controls);
+
+// The pieces every driver's loop shares (relax and the stages of engine/protocol).
+
+// Wall seconds of a driver's run, those before a resume included.
+class DriverClock {
+public:
+    explicit DriverClock(double seconds_before) : before_(seconds_before) {}
+    double seconds() const {
+        return before_ +
+               std::chrono::duration<double>(std::chrono::steady_clock::now() - start_).count();
+    }
+
+private:
+    double before_;
+    std::chrono::steady_clock::time_point start_ = std::chrono::steady_clock::now();
+};
+
+// A sample of the state: step, time, the observables (heights along -gravity, displacements from
+// reference_by_id) and the height normalised by initial_mean_height.
+Sample take_sample(const Simulation& sim, const Vec3& gravity,
+                   const std::vector<Vec3>& reference_by_id, double initial_mean_height,
+                   double wall_seconds);
+
+// The step a driver runs to next: the next multiple of each period after `now` (0: none), at
+// most `cap`.
+std::int64_t next_stop(std::int64_t now, std::int64_t cap,
+                       std::initializer_list<std::int64_t> periods);
+
+// A stage's caps: the step cap reached, or (at steps that are multiples of `clock_every`) the
+// wall-clock cap passed; nullopt while neither.
+std::optional<Interruption> stage_cap(const Simulation& sim, const RunControls& controls,
+                                      double wall_seconds, std::int64_t clock_every);
 
 // `reference_by_id`: unwrapped initial positions by global id (displacements, and the initial mean
 // height that normalises the height series is `initial_mean_height`).

@@ -4,7 +4,6 @@
 #include "engine/observables.hpp"
 
 #include <algorithm>
-#include <chrono>
 #include <cmath>
 #include <limits>
 #include <stdexcept>
@@ -292,13 +291,9 @@ CompressResult compress(Simulation& sim, const CompressSettings& settings,
                         const RunControls& controls, CompressState& state,
                         const std::vector<Vec3>& reference_by_id, double initial_mean_height,
                         const CompressCallbacks& callbacks) {
-    using clock = std::chrono::steady_clock;
     using Phase = CompressState::Phase;
-    const auto start = clock::now();
-    auto elapsed = [&] {
-        return controls.wall_seconds_before +
-               std::chrono::duration<double>(clock::now() - start).count();
-    };
+    const DriverClock clock(controls.wall_seconds_before);
+    const auto elapsed = [&] { return clock.seconds(); };
     const bool stopping = any_stop_criterion(controls.stop);
     const std::int64_t check_every = stopping ? controls.stop->check_every : 0;
     const double spheres = sphere_volume(sim.particles());
@@ -306,12 +301,7 @@ CompressResult compress(Simulation& sim, const CompressSettings& settings,
     auto sample = [&] {
         CompressSample c;
         Sample& s = c.sample;
-        s.step = sim.step_count();
-        s.time = sim.time();
-        s.obs = measure(sim.particles(), sim.config().gravity, reference_by_id);
-        s.mean_height_normalised =
-            initial_mean_height != 0 ? s.obs.mean_height / initial_mean_height : 1.0;
-        s.wall_seconds = elapsed();
+        s = take_sample(sim, sim.config().gravity, reference_by_id, initial_mean_height, elapsed());
         c.strain = strain(sim, settings, state);
         const double volume = enclosed_volume(sim, settings, state);
         c.stress_tensor = contact_stress(sim, volume);
@@ -411,13 +401,13 @@ CompressResult compress(Simulation& sim, const CompressSettings& settings,
     };
     // The hold's stop rule at a check: the criteria and the target both hold.
     auto check_hold = [&](const Observables& obs) {
-        const bool on_target =
-            settings.target_strain ? true : at_target_stress(stress(sim, settings, state));
+        const double sigma = stress(sim, settings, state);
+        const bool on_target = settings.target_strain ? true : at_target_stress(sigma);
         state.held = stop_criteria_hold(*controls.stop, obs) && on_target ? state.held + 1 : 0;
         if (state.held < controls.stop->consecutive)
             return;
         state.loaded_strain = strain(sim, settings, state);
-        state.loaded_stress = stress(sim, settings, state);
+        state.loaded_stress = sigma;
         state.phase = settings.unload ? Phase::unloading : Phase::done;
     };
 
@@ -432,23 +422,16 @@ CompressResult compress(Simulation& sim, const CompressSettings& settings,
             return finish(StopReason::converged,
                           settings.unload ? "unloaded to zero stress" : "target held at rest",
                           settings.unload ? "unloaded" : "held");
-        if (sim.step_count() >= controls.max_steps)
-            return finish(StopReason::max_steps, "step cap reached before the stage's end",
-                          "max_steps");
-        if (sim.step_count() % chunk_steps == 0 && elapsed() > controls.max_wall_seconds)
-            return finish(StopReason::max_wall_seconds, "wall-clock cap reached",
-                          "max_wall_seconds");
+        if (auto cap = stage_cap(sim, controls, elapsed(), chunk_steps))
+            return finish(cap->reason, std::move(cap->message), to_string(cap->reason));
 
         const std::int64_t now = sim.step_count();
-        const auto next_multiple = [now](std::int64_t every) { return (now / every + 1) * every; };
-        std::int64_t until = std::min(controls.max_steps, next_multiple(chunk_steps));
-        until = std::min(until, next_multiple(controls.sample_every));
-        if (stopping)
-            until = std::min(until, next_multiple(check_every));
+        const std::int64_t until =
+            next_stop(now, controls.max_steps, {chunk_steps, controls.sample_every, check_every});
         // The control acts at the start of each interval of chunk_steps, whatever the samples
         // and checks in between: its gain is per interval.
         if (now % chunk_steps == 0 || !controls_set) {
-            control(std::min(controls.max_steps, next_multiple(chunk_steps)) - now);
+            control(next_stop(now, controls.max_steps, {chunk_steps}) - now);
             controls_set = true;
         }
         if (state.phase == Phase::done)
@@ -461,10 +444,13 @@ CompressResult compress(Simulation& sim, const CompressSettings& settings,
             sim.check_finite();
             if (!sim.blow_up().empty())
                 continue;
-            if (sampled)
-                emit(sample());
+            // A sample's observables serve the check too (the criteria read no displacement).
+            const std::optional<CompressSample> c =
+                sampled ? std::optional<CompressSample>(sample()) : std::nullopt;
+            if (c)
+                emit(*c);
             if (check)
-                check_hold(measure(sim.particles(), sim.config().gravity, {}));
+                check_hold(c ? c->sample.obs : measure(sim.particles(), sim.config().gravity, {}));
         }
         if (callbacks.on_step)
             callbacks.on_step(sim, elapsed());

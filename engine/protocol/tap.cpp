@@ -6,7 +6,6 @@
 #include "engine/observables.hpp"
 
 #include <algorithm>
-#include <chrono>
 #include <cmath>
 #include <stdexcept>
 
@@ -72,12 +71,8 @@ TapResult tap(Simulation& sim, const TapSettings& settings, const RunControls& c
               const TapCallbacks& callbacks) {
     if (!any_stop_criterion(controls.stop))
         throw std::invalid_argument("a tap stage relaxes after each tap: it needs a stop rule");
-    using clock = std::chrono::steady_clock;
-    const auto start = clock::now();
-    auto elapsed = [&] {
-        return controls.wall_seconds_before +
-               std::chrono::duration<double>(clock::now() - start).count();
-    };
+    const DriverClock clock(controls.wall_seconds_before);
+    const auto elapsed = [&] { return clock.seconds(); };
     const StopCriteria& stop = *controls.stop;
     const double period = 1 / settings.frequency;
     const double dt = sim.config().dt;
@@ -85,12 +80,7 @@ TapResult tap(Simulation& sim, const TapSettings& settings, const RunControls& c
     auto sample = [&] {
         TapSample t;
         Sample& s = t.sample;
-        s.step = sim.step_count();
-        s.time = sim.time();
-        s.obs = measure(sim.particles(), state.gravity0, reference_by_id);
-        s.mean_height_normalised =
-            initial_mean_height != 0 ? s.obs.mean_height / initial_mean_height : 1.0;
-        s.wall_seconds = elapsed();
+        s = take_sample(sim, state.gravity0, reference_by_id, initial_mean_height, elapsed());
         t.tap = state.tap;
         if (state.shaking) {
             const double tau = s.time - state.shake_start;
@@ -136,19 +126,13 @@ TapResult tap(Simulation& sim, const TapSettings& settings, const RunControls& c
                           to_string(stop_now->reason));
         if (!state.shaking && static_cast<std::int64_t>(state.taps.size()) >= settings.taps)
             return finish(StopReason::converged, "every tap done and relaxed", "tapped");
-        if (sim.step_count() >= controls.max_steps)
-            return finish(StopReason::max_steps, "step cap reached before the stage's end",
-                          "max_steps");
-        if (sim.step_count() % chunk_steps == 0 && elapsed() > controls.max_wall_seconds)
-            return finish(StopReason::max_wall_seconds, "wall-clock cap reached",
-                          "max_wall_seconds");
+        if (auto cap = stage_cap(sim, controls, elapsed(), chunk_steps))
+            return finish(cap->reason, std::move(cap->message), to_string(cap->reason));
 
         const std::int64_t now = sim.step_count();
-        const auto next_multiple = [now](std::int64_t every) { return (now / every + 1) * every; };
-        std::int64_t until = std::min(controls.max_steps, next_multiple(chunk_steps));
-        until = std::min(until, next_multiple(controls.sample_every));
-        if (!state.shaking)
-            until = std::min(until, next_multiple(stop.check_every));
+        const std::int64_t until =
+            next_stop(now, controls.max_steps,
+                      {chunk_steps, controls.sample_every, state.shaking ? 0 : stop.check_every});
         if (state.shaking) {
             // Step by step: each force computation with the gravity of its own time.
             for (std::int64_t k = now; k < until && state.shaking; ++k) {

@@ -3,7 +3,6 @@
 #include "engine/observables.hpp"
 
 #include <algorithm>
-#include <chrono>
 #include <cmath>
 
 namespace dem::engine {
@@ -62,21 +61,12 @@ TiltState begin_tilt(const Simulation& sim) {
 TiltResult tilt(Simulation& sim, const TiltSettings& settings, const RunControls& controls,
                 TiltState& state, const std::vector<Vec3>& reference_by_id,
                 double initial_mean_height, const TiltCallbacks& callbacks) {
-    using clock = std::chrono::steady_clock;
-    const auto start = clock::now();
-    auto elapsed = [&] {
-        return controls.wall_seconds_before +
-               std::chrono::duration<double>(clock::now() - start).count();
-    };
+    const DriverClock clock(controls.wall_seconds_before);
+    const auto elapsed = [&] { return clock.seconds(); };
     auto sample = [&] {
         TiltSample t;
         Sample& s = t.sample;
-        s.step = sim.step_count();
-        s.time = sim.time();
-        s.obs = measure(sim.particles(), state.gravity0, reference_by_id);
-        s.mean_height_normalised =
-            initial_mean_height != 0 ? s.obs.mean_height / initial_mean_height : 1.0;
-        s.wall_seconds = elapsed();
+        s = take_sample(sim, state.gravity0, reference_by_id, initial_mean_height, elapsed());
         t.angle = tilt_angle(settings, state.start_time, s.time);
         t.sliding_fraction = sliding_fraction(sim);
         return t;
@@ -134,12 +124,8 @@ TiltResult tilt(Simulation& sim, const TiltSettings& settings, const RunControls
         if (!state.avalanche_angle && state.reached_max_angle)
             return finish(StopReason::converged, "largest angle reached without an avalanche",
                           "max_angle");
-        if (sim.step_count() >= controls.max_steps)
-            return finish(StopReason::max_steps, "step cap reached before the stage's end",
-                          "max_steps");
-        if (sim.step_count() % chunk_steps == 0 && elapsed() > controls.max_wall_seconds)
-            return finish(StopReason::max_wall_seconds, "wall-clock cap reached",
-                          "max_wall_seconds");
+        if (auto cap = stage_cap(sim, controls, elapsed(), chunk_steps))
+            return finish(cap->reason, std::move(cap->message), to_string(cap->reason));
 
         // Gravity for the next steps: the angle at their start, held over at most chunk_steps.
         const double angle_now = settings.rate * (sim.time() - state.start_time);
@@ -149,9 +135,8 @@ TiltResult tilt(Simulation& sim, const TiltSettings& settings, const RunControls
             turned_gravity(state.gravity0, settings.axis, std::min(angle_now, settings.max_angle)));
 
         const std::int64_t now = sim.step_count();
-        const auto next_multiple = [now](std::int64_t every) { return (now / every + 1) * every; };
-        std::int64_t until = std::min(controls.max_steps, next_multiple(chunk_steps));
-        until = std::min(until, next_multiple(controls.sample_every));
+        const std::int64_t until =
+            next_stop(now, controls.max_steps, {chunk_steps, controls.sample_every});
         sim.run_steps(until - now);
         if (sim.step_count() % controls.sample_every == 0) {
             sim.check_finite();
