@@ -161,7 +161,7 @@ def plot_compress(k, series, record, settings, out):
     loaded = record.get("strain_at_target")
     if modulus and loaded is not None:
         # The tangent at the end of the loading branch, over its last fifth of stress.
-        e_end = strain[top_at] if loaded is None else loaded
+        e_end = loaded
         s_end = stress[:top_at + 1][abs(strain[:top_at + 1] - e_end).argmin()]
         de = 0.2 * s_end / modulus
         upper.plot([100 * (e_end - de), 100 * e_end], [s_end - modulus * de, s_end], "k--",
