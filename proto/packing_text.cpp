@@ -455,8 +455,7 @@ PackingData parse_packing_text(std::string_view text, const PackingLimits& limit
     return out;
 }
 
-PackingData read_packing_file(const std::string& path, const PackingLimits& limits,
-                              const ColumnLayout& columns) {
+std::string read_packing_bytes(const std::string& path) {
     std::ifstream in(path, std::ios::binary);
     if (!in) {
         const int err = errno;
@@ -474,7 +473,12 @@ PackingData read_packing_file(const std::string& path, const PackingLimits& limi
     if (!in) {
         throw PackingError(0, "cannot read '" + path + "': read error");
     }
-    return parse_packing_text(text, limits, columns);
+    return text;
+}
+
+PackingData read_packing_file(const std::string& path, const PackingLimits& limits,
+                              const ColumnLayout& columns) {
+    return parse_packing_text(read_packing_bytes(path), limits, columns);
 }
 
 void validate_packing(const PackingData& p, double min_separation, const PackingLimits& limits,

@@ -76,6 +76,9 @@ ColumnLayout parse_column_layout(const std::vector<std::string>& names);
 PackingData parse_packing_text(std::string_view text, const PackingLimits& limits = {},
                                const ColumnLayout& columns = {});
 
+// The bytes of a packing text file, as read_packing_file reads them (same errors).
+std::string read_packing_bytes(const std::string& path);
+
 // Reads a packing text file and parses it (parse_packing_text). A file that cannot be read
 // throws PackingError with line 0 ("cannot read 'cyl.txt': No such file or directory").
 PackingData read_packing_file(const std::string& path, const PackingLimits& limits = {},

@@ -46,6 +46,15 @@ constexpr std::string_view max_spheres = "--max-spheres";
 constexpr std::string_view max_steps = "--max-steps";
 constexpr std::string_view resume = "--resume";
 constexpr std::string_view quiet = "--quiet";
+// Provenance written into summary.json and result.h5 (docs/results.md, "Provenance"), each
+// with one value: the job's id, its sweep's id (absent: none), when the job was made (an RFC
+// 3339 UTC time, e.g. 2026-12-21T10:00:00.123Z; absent: when the worker started the run) and the
+// name of the uploaded file it reads (absent: the packing file's name). A resume is given the
+// same values again.
+constexpr std::string_view job_id = "--job-id";
+constexpr std::string_view sweep_id = "--sweep-id";
+constexpr std::string_view created_at = "--created-at";
+constexpr std::string_view input_name = "--input-name";
 } // namespace flag
 
 // ---- events: one JSON object a line on stdout, {"event": KIND, ...} ----

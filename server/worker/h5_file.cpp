@@ -376,6 +376,27 @@ void H5File::write_attribute(const std::string& object_path, const std::string& 
     }
 }
 
+void H5File::write_attribute(const std::string& object_path, const std::string& name,
+                             std::int64_t value) {
+    const std::string label = attribute_label(object_path, name);
+    require_open(label);
+    const H5Handle obj = open_object(object_path, "cannot open object");
+    const htri_t found = H5Aexists(obj.get(), name.c_str());
+    if (found < 0 || (found > 0 && H5Adelete(obj.get(), name.c_str()) < 0)) {
+        fail("cannot replace", label);
+    }
+    const H5Handle space(H5Screate(H5S_SCALAR), H5Kind::dataspace);
+    const H5Handle attr(
+        H5Acreate2(obj.get(), name.c_str(), H5T_STD_I64LE, space.get(), H5P_DEFAULT, H5P_DEFAULT),
+        H5Kind::attribute);
+    if (!space || !attr) {
+        fail("cannot create", label);
+    }
+    if (H5Awrite(attr.get(), H5T_NATIVE_INT64, &value) < 0) {
+        fail("cannot write", label);
+    }
+}
+
 // ---------------------------------------------------------------------------------------------
 // Reading
 
@@ -523,6 +544,27 @@ double H5File::read_double_attribute(const std::string& object_path, const std::
     }
     double value = 0.0;
     if (H5Aread(attr.get(), H5T_NATIVE_DOUBLE, &value) < 0) {
+        fail("cannot read", label);
+    }
+    return value;
+}
+
+std::int64_t H5File::read_int64_attribute(const std::string& object_path, const std::string& name) {
+    const std::string label = attribute_label(object_path, name);
+    const H5Handle attr = open_attribute(object_path, name);
+    const H5Handle type(H5Aget_type(attr.get()), H5Kind::datatype);
+    const H5Handle space(H5Aget_space(attr.get()), H5Kind::dataspace);
+    if (!type || !space) {
+        fail("cannot inspect", label);
+    }
+    if (H5Tget_class(type.get()) != H5T_INTEGER) {
+        throw_error("not an integer attribute:", path_, label, "");
+    }
+    if (H5Sget_simple_extent_npoints(space.get()) != 1) {
+        throw_error("not a single-number attribute:", path_, label, "");
+    }
+    std::int64_t value = 0;
+    if (H5Aread(attr.get(), H5T_NATIVE_INT64, &value) < 0) {
         fail("cannot read", label);
     }
     return value;

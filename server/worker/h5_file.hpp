@@ -85,6 +85,8 @@ public:
     void write_attribute(const std::string& object_path, const std::string& name,
                          const std::string& value);
     void write_attribute(const std::string& object_path, const std::string& name, double value);
+    void write_attribute(const std::string& object_path, const std::string& name,
+                         std::int64_t value); // a 64-bit signed integer (h5py: numpy.int64)
 
     // Reading (for tests and tools).
     std::vector<double> read_doubles(const std::string& path);     // any rank, flattened row-major
@@ -93,6 +95,8 @@ public:
     // Variable- or fixed-length string attribute.
     std::string read_string_attribute(const std::string& object_path, const std::string& name);
     double read_double_attribute(const std::string& object_path, const std::string& name);
+    // An integer attribute (a floating-point one is refused).
+    std::int64_t read_int64_attribute(const std::string& object_path, const std::string& name);
     // Whether a group or dataset exists at path ("/" always does while open).
     bool exists(const std::string& path);
 

@@ -12,9 +12,11 @@
 #include <cerrno>
 #include <chrono>
 #include <cmath>
+#include <cstdio>
 #include <cstring>
 #include <filesystem>
 #include <fstream>
+#include <optional>
 #include <stdexcept>
 
 #include <fcntl.h>
@@ -26,6 +28,54 @@ namespace dem::server {
 
 const char* engine_version() {
     return DEM_GIT_DESCRIBE;
+}
+
+std::string format_rfc3339_utc(std::chrono::system_clock::time_point t) {
+    using namespace std::chrono;
+    const auto ms = floor<milliseconds>(t);
+    const auto day = floor<days>(ms);
+    const year_month_day ymd{day};
+    const hh_mm_ss<milliseconds> hms{ms - day};
+    char buf[40];
+    std::snprintf(buf, sizeof buf, "%04d-%02u-%02uT%02lld:%02lld:%02lld.%03lldZ",
+                  static_cast<int>(ymd.year()), static_cast<unsigned>(ymd.month()),
+                  static_cast<unsigned>(ymd.day()), static_cast<long long>(hms.hours().count()),
+                  static_cast<long long>(hms.minutes().count()),
+                  static_cast<long long>(hms.seconds().count()),
+                  static_cast<long long>(hms.subseconds().count()));
+    return buf;
+}
+
+bool is_rfc3339_utc(std::string_view t) {
+    std::size_t p = 0;
+    auto number = [&](std::size_t n, int& v) {
+        v = 0;
+        for (std::size_t k = 0; k < n; ++k, ++p) {
+            if (p >= t.size() || t[p] < '0' || t[p] > '9')
+                return false;
+            v = v * 10 + (t[p] - '0');
+        }
+        return true;
+    };
+    auto next = [&](char c) { return p < t.size() && t[p++] == c; };
+    int y = 0, mo = 0, d = 0, h = 0, mi = 0, sec = 0;
+    if (!number(4, y) || !next('-') || !number(2, mo) || !next('-') || !number(2, d) ||
+        !next('T') || !number(2, h) || !next(':') || !number(2, mi) || !next(':') ||
+        !number(2, sec))
+        return false;
+    const std::chrono::year_month_day date{std::chrono::year{y},
+                                           std::chrono::month{static_cast<unsigned>(mo)},
+                                           std::chrono::day{static_cast<unsigned>(d)}};
+    if (!date.ok() || h > 23 || mi > 59 || sec > 60)
+        return false;
+    if (p < t.size() && t[p] == '.') {
+        const std::size_t first = ++p;
+        while (p < t.size() && t[p] >= '0' && t[p] <= '9')
+            ++p;
+        if (p == first || p - first > 9)
+            return false;
+    }
+    return next('Z') && p == t.size();
 }
 
 namespace {
@@ -75,9 +125,12 @@ struct Series {
     }
 };
 
-// checkpoint.bin: magic, the spec it belongs to, the driver's state, the series so far, the
-// protocol's stages and the simulation state (with its loads: gravity, walls, cell).
-constexpr std::uint64_t checkpoint_magic = 0x33544b43504d4544ULL; // "DEMPCKT3"
+// checkpoint.bin: magic, the spec it belongs to, the run's provenance (JSON: created_at and
+// input_sha256, so that a resume writes the same), the driver's state, the series so far, the
+// protocol's stages and the simulation state (with its loads: gravity, walls, cell). A version 3
+// checkpoint (before the provenance) is read too.
+constexpr std::uint64_t checkpoint_magic = 0x34544b43504d4544ULL;    // "DEMPCKT4"
+constexpr std::uint64_t checkpoint_magic_v3 = 0x33544b43504d4544ULL; // "DEMPCKT3"
 
 void fsync_file(const std::string& path) {
     const int fd = ::open(path.c_str(), O_RDONLY);
@@ -88,14 +141,16 @@ void fsync_file(const std::string& path) {
 }
 
 void write_checkpoint(const std::string& path, const std::string& spec_text,
-                      const engine::Simulation& sim, std::int64_t held, double wall_seconds,
-                      Series& series, const std::vector<StageRecord>& stages, std::size_t current) {
+                      const std::string& provenance_text, const engine::Simulation& sim,
+                      std::int64_t held, double wall_seconds, Series& series,
+                      const std::vector<StageRecord>& stages, std::size_t current) {
     using namespace engine::state_io;
     const std::string tmp = path + ".tmp";
     {
         std::ofstream f(tmp, std::ios::binary | std::ios::trunc);
         put(f, checkpoint_magic);
         put_string(f, spec_text);
+        put_string(f, provenance_text);
         put(f, held);
         put(f, wall_seconds);
         put_vec(f, series.step);
@@ -120,21 +175,37 @@ struct Resumed {
     std::int64_t held = 0;
     double wall_seconds = 0;
     std::size_t stage = 0;
+    std::optional<std::string> created_at; // the run's, when the checkpoint has it
 };
 
+// Refuses (std::invalid_argument) a checkpoint of another spec, or of a packing whose bytes
+// were not those read now (input_sha256).
 Resumed read_checkpoint(const std::string& path, const std::string& spec_text,
-                        engine::Simulation& sim, Series& series, std::vector<StageRecord>& stages) {
+                        const std::string& input_sha256, engine::Simulation& sim, Series& series,
+                        std::vector<StageRecord>& stages) {
     using namespace engine::state_io;
     std::ifstream f(path, std::ios::binary);
     if (!f)
         throw std::runtime_error("cannot read checkpoint " + path);
     std::uint64_t magic = 0;
     get(f, magic);
-    if (magic != checkpoint_magic)
+    if (magic != checkpoint_magic && magic != checkpoint_magic_v3)
         throw std::runtime_error(path + " is not a dem-worker checkpoint");
     if (get_string(f) != spec_text)
         throw std::invalid_argument("checkpoint " + path + " belongs to another spec");
     Resumed r;
+    if (magic == checkpoint_magic) {
+        const json provenance = json::parse(get_string(f), nullptr, false);
+        if (!provenance.is_object() || !provenance.value("created_at", json()).is_string() ||
+            !provenance.value("input_sha256", json()).is_string())
+            throw std::runtime_error("checkpoint corrupt (provenance)");
+        if (provenance["input_sha256"] != input_sha256)
+            throw std::invalid_argument("checkpoint " + path +
+                                        " belongs to another input: its packing had sha256 " +
+                                        provenance["input_sha256"].get<std::string>() +
+                                        ", the one read now has " + input_sha256);
+        r.created_at = provenance["created_at"].get<std::string>();
+    }
     get(f, r.held);
     get(f, r.wall_seconds);
     get_vec(f, series.step);
@@ -145,8 +216,9 @@ Resumed read_checkpoint(const std::string& path, const std::string& spec_text,
     });
     r.stage = load_stages(f, stages);
     sim.restore_state(f);
-    get(f, magic);
-    if (magic != checkpoint_magic)
+    std::uint64_t end = 0;
+    get(f, end);
+    if (end != magic)
         throw std::runtime_error("checkpoint corrupt (end marker)");
     return r;
 }
@@ -193,6 +265,18 @@ engine::RunControls controls_from(const proto::RunSpec& r, const std::atomic<boo
     return rc;
 }
 
+// This machine's name (gethostname), or nullopt when it has none.
+std::optional<std::string> host_name() {
+    char buf[256] = {};
+    if (::gethostname(buf, sizeof buf - 1) != 0 || buf[0] == '\0')
+        return std::nullopt;
+    return std::string(buf);
+}
+
+json or_null(const std::optional<std::string>& s) {
+    return s ? json(*s) : json(nullptr);
+}
+
 void write_json_atomically(const std::string& path, const json& j) {
     const std::string tmp = path + ".tmp";
     {
@@ -224,6 +308,16 @@ JobOutcome run_job(const proto::JobSpec& spec, PreparedJob job, const std::strin
     rc.suspend = options.suspend;
     const std::string spec_text = proto::to_json(spec).dump();
     const std::vector<Vec3>& reference = job.initial_position; // by id, as the particles
+    // Provenance (docs/results.md): created_at defaults to when this run began, and a resume
+    // keeps the one its checkpoint has.
+    const Provenance& given = options.provenance;
+    std::string created_at = given.created_at.value_or(format_rfc3339_utc(given.started));
+    const std::optional<std::string> input_name =
+        given.input_name ? given.input_name : job.input_name;
+    const std::optional<std::string> host = host_name();
+    auto provenance_text = [&] {
+        return json{{"created_at", created_at}, {"input_sha256", job.input_sha256}}.dump();
+    };
 
     engine::Simulation sim(std::move(job.particles), job.config);
     const int threads = omp_get_max_threads();
@@ -242,7 +336,10 @@ JobOutcome run_job(const proto::JobSpec& spec, PreparedJob job, const std::strin
     std::vector<StageRecord> stages(spec.protocol.size());
     std::size_t current = 0; // the stage running, or stages.size() once all have ended
     if (resuming) {
-        const Resumed r = read_checkpoint(checkpoint_path, spec_text, sim, series, stages);
+        const Resumed r =
+            read_checkpoint(checkpoint_path, spec_text, job.input_sha256, sim, series, stages);
+        if (r.created_at && !given.created_at)
+            created_at = *r.created_at;
         current = r.stage;
         rc.resumed = true;
         rc.held_at_start = r.held;
@@ -326,7 +423,8 @@ JobOutcome run_job(const proto::JobSpec& spec, PreparedJob job, const std::strin
                spec.run.checkpoint_every_seconds;
     };
     auto checkpoint = [&](const engine::Simulation& s, std::int64_t held, double wall) {
-        write_checkpoint(checkpoint_path, spec_text, s, held, wall, series, stages, current);
+        write_checkpoint(checkpoint_path, spec_text, provenance_text(), s, held, wall, series,
+                         stages, current);
         last_checkpoint = clock::now();
         if (on_event)
             on_event(proto::worker::CheckpointEvent{s.step_count()});
@@ -435,8 +533,8 @@ JobOutcome run_job(const proto::JobSpec& spec, PreparedJob job, const std::strin
     JobOutcome out;
     out.relaxation = r;
     if (r.reason == engine::StopReason::suspended) {
-        write_checkpoint(checkpoint_path, spec_text, sim, r.held, r.wall_seconds, series, stages,
-                         current);
+        write_checkpoint(checkpoint_path, spec_text, provenance_text(), sim, r.held, r.wall_seconds,
+                         series, stages, current);
         say("suspended at step " + std::to_string(sim.step_count()) + ": checkpoint written");
         out.exit = Exit::suspended;
         out.summary = {{"stop_reason", "suspended"}, {"steps", sim.step_count()}};
@@ -503,6 +601,12 @@ JobOutcome run_job(const proto::JobSpec& spec, PreparedJob job, const std::strin
         {"steps_per_second",
          r.wall_seconds > 0 ? static_cast<double>(r.steps) / r.wall_seconds : 0.0},
         {"engine_version", engine_version()},
+        {"job_id", or_null(given.job_id)},
+        {"sweep_id", or_null(given.sweep_id)},
+        {"created_at", created_at},
+        {"input_name", or_null(input_name)},
+        {"input_sha256", job.input_sha256},
+        {"host", or_null(host)},
     };
     if (r.reason == engine::StopReason::blow_up)
         summary["error"] = {{"code", "blow_up"}, {"message", r.message}};
@@ -565,6 +669,14 @@ JobOutcome run_job(const proto::JobSpec& spec, PreparedJob job, const std::strin
             h5.write("/series/wall_seconds", series.wall_seconds);
             h5.write_attribute("/", "spec", full_spec.dump());
             h5.write_attribute("/", "engine_version", engine_version());
+            // Provenance: strings, a null written as "" (docs/results.md).
+            h5.write_attribute("/", "job_id", given.job_id.value_or(""));
+            h5.write_attribute("/", "sweep_id", given.sweep_id.value_or(""));
+            h5.write_attribute("/", "created_at", created_at);
+            h5.write_attribute("/", "input_name", input_name.value_or(""));
+            h5.write_attribute("/", "input_sha256", job.input_sha256);
+            h5.write_attribute("/", "host", host.value_or(""));
+            h5.write_attribute("/", "threads", static_cast<std::int64_t>(threads));
             h5.write_attribute("/", "stop_reason", summary["stop_reason"].get<std::string>());
             for (std::size_t k = 0; k < stages.size(); ++k)
                 if (stages[k].started)

@@ -12,18 +12,34 @@
 #include <nlohmann/json.hpp>
 
 #include <atomic>
+#include <chrono>
 #include <functional>
+#include <optional>
 #include <string>
+#include <string_view>
 
 namespace dem::server {
 
 // dem-worker's exit status and events are the worker protocol's (proto/worker_protocol.hpp).
 using proto::worker::Exit;
 
+// What made a result, beside the spec, the packing's hash (PreparedJob::input_sha256) and the
+// engine version: written into summary.json and as root attributes of result.h5 (docs/results.md,
+// "Provenance"). The daemon gives the first four (proto::worker::flag); standalone they are null
+// or their defaults.
+struct Provenance {
+    std::optional<std::string> job_id;     // nullopt: null
+    std::optional<std::string> sweep_id;   // nullopt: null (not in a sweep)
+    std::optional<std::string> created_at; // RFC 3339 UTC; nullopt: `started`, kept on a resume
+    std::optional<std::string> input_name; // nullopt: PreparedJob::input_name
+    std::chrono::system_clock::time_point started = std::chrono::system_clock::now();
+};
+
 struct RunOptions {
     const std::atomic<bool>* cancel = nullptr;  // stop, write results, Exit::cancelled
     const std::atomic<bool>* suspend = nullptr; // write a checkpoint and stop, Exit::suspended
     bool resume = false; // continue from out_dir/checkpoint.bin when it exists
+    Provenance provenance;
 };
 
 struct JobOutcome {
@@ -40,5 +56,11 @@ JobOutcome run_job(const proto::JobSpec& spec, PreparedJob job, const std::strin
                    const RunOptions& options, const EventSink& on_event);
 
 const char* engine_version();
+
+// t as RFC 3339 UTC with milliseconds: 2026-12-21T10:00:00.123Z.
+std::string format_rfc3339_utc(std::chrono::system_clock::time_point t);
+// Whether text is an RFC 3339 date-time in UTC: YYYY-MM-DDTHH:MM:SS, optionally a '.' and 1 to 9
+// digits, then 'Z' (upper case; a real calendar date, second 60 allowed for a leap second).
+bool is_rfc3339_utc(std::string_view text);
 
 } // namespace dem::server

@@ -2,6 +2,9 @@
 
 #include "engine/restitution.hpp"
 #include "engine/timestep.hpp"
+#include "proto/codec.hpp"
+
+#include <nlohmann/json.hpp>
 
 #include <cmath>
 #include <cstdio>
@@ -14,18 +17,25 @@ namespace {
 
 using engine::Vec3;
 
-proto::PackingData load_packing(const proto::PackingSource& src, const std::string& base_dir,
-                                const proto::PackingLimits& limits) {
+// The packing, and the SHA-256 of the bytes it was parsed from (PreparedJob::input_sha256): a
+// file is read once, and the buffer hashed is the buffer parsed.
+proto::PackingData load_packing(const proto::JobSpec& spec, const std::string& base_dir,
+                                const proto::PackingLimits& limits, std::string& sha256) {
+    const proto::PackingSource& src = spec.packing;
     switch (src.kind) {
     case proto::PackingSource::Kind::path: {
         std::filesystem::path p(src.path);
         if (p.is_relative() && !base_dir.empty())
             p = std::filesystem::path(base_dir) / p;
-        return proto::read_packing_file(p.string(), limits, src.layout);
+        const std::string bytes = proto::read_packing_bytes(p.string());
+        sha256 = proto::sha256_hex(bytes);
+        return proto::parse_packing_text(bytes, limits, src.layout);
     }
     case proto::PackingSource::Kind::text:
+        sha256 = proto::sha256_hex(src.text);
         return proto::parse_packing_text(src.text, limits, src.layout);
     case proto::PackingSource::Kind::arrays:
+        sha256 = proto::sha256_hex(proto::to_json(spec).at("packing").dump());
         return src.arrays;
     case proto::PackingSource::Kind::input:
         throw proto::SpecError("packing.input",
@@ -133,11 +143,13 @@ engine::Container make_container(const proto::ContainerSpec& c, const std::vecto
 PreparedJob prepare_job(const proto::JobSpec& spec, const std::string& base_dir,
                         const SetupLimits& limits, int threads) {
     const proto::PackingLimits plimits{limits.max_spheres};
-    const proto::PackingData packing = load_packing(spec.packing, base_dir, plimits);
+    PreparedJob job;
+    const proto::PackingData packing = load_packing(spec, base_dir, plimits, job.input_sha256);
+    if (spec.packing.kind == proto::PackingSource::Kind::path)
+        job.input_name = std::filesystem::path(spec.packing.path).filename().string();
     const double unit = proto::resolve_length_unit(spec.length_unit, packing);
     proto::validate_packing(packing, proto::min_separation_per_length_unit * unit, plimits);
 
-    PreparedJob job;
     job.length_unit = unit;
     const std::size_t n = packing.positions.size();
     job.initial_position.resize(n);

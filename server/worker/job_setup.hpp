@@ -7,6 +7,7 @@
 #include "engine/simulation.hpp"
 #include "proto/job_spec.hpp"
 
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -23,6 +24,12 @@ struct PreparedJob {
     double length_unit = 1; // input length of one d
     double gamma_n = 0;     // as used (solved from restitution when given)
     bool dt_from_default = false;
+    // Provenance (docs/results.md, "Provenance"): the SHA-256 (64 lower-case hex digits) of the
+    // packing's bytes as read and parsed: a packing.path file's bytes, an inline packing.text's
+    // bytes, or for inline positions the compact JSON (nlohmann dump()) of the spec's packing
+    // object as proto::to_json writes it (the `packing` member of the spec attribute).
+    std::string input_sha256;
+    std::optional<std::string> input_name; // packing.path's file name; nullopt when inline
 };
 
 struct SetupLimits {

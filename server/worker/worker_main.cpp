@@ -1,6 +1,7 @@
 // dem-worker --spec job.json --out DIR: runs one relaxation without the daemon (and is what the
 // daemon launches). Progress goes to stdout as JSON lines; events, exit codes and the
 // checkpoint handshake are the worker protocol's (proto/worker_protocol.hpp).
+#include "proto/codec.hpp"
 #include "proto/job_spec.hpp"
 #include "proto/worker_protocol.hpp"
 #include "server/worker/job_runner.hpp"
@@ -10,6 +11,7 @@
 #include <malloc.h>
 #include <nlohmann/json.hpp>
 
+#include <algorithm>
 #include <atomic>
 #include <csignal>
 #include <cstdlib>
@@ -40,12 +42,20 @@ void emit(const wp::Event& e) {
 
 const char* usage =
     "usage: dem-worker --spec FILE|- --out DIR [--threads N] [--max-spheres N] [--max-steps N]\n"
-    "                  [--resume] [--quiet]\n"
+    "                  [--resume] [--quiet] [--job-id ID] [--sweep-id ID]\n"
+    "                  [--created-at TIME] [--input-name NAME]\n"
     "Runs one DEM relaxation job. Progress: JSON lines on stdout. Writes DIR/checkpoint.bin\n"
     "every run.checkpoint_every_seconds; --resume continues from it when present.\n"
     "Signals: SIGTERM/SIGINT cancel (results written), SIGUSR1 checkpoint and exit.\n"
     "Exit: 0 done, 2 bad input, 3 step or wall-clock cap reached, 4 cancelled,\n"
-    "5 numerical blow-up, 6 suspended (checkpoint written), 1 internal or I/O error.\n";
+    "5 numerical blow-up, 6 suspended (checkpoint written), 1 internal or I/O error.\n"
+    "Provenance, written into summary.json and result.h5 (a resume is given the same):\n"
+    "  --job-id ID        the job's id (default: null)\n"
+    "  --sweep-id ID      the id of the sweep the job belongs to (default: null)\n"
+    "  --created-at TIME  when the job was made, RFC 3339 UTC, e.g. 2026-12-21T10:00:00.123Z\n"
+    "                     (default: when this run started)\n"
+    "  --input-name NAME  the uploaded packing file's name (default: packing.path's file name,\n"
+    "                     null for an inline packing)\n";
 
 int bad_input(const std::string& message, const nlohmann::json& extra = nlohmann::json::object()) {
     emit(wp::ErrorEvent{"bad_input", message, extra});
@@ -67,6 +77,28 @@ long long parse_count(const std::string& flag, const std::string& value) {
     return v;
 }
 
+// An id or a file name for the provenance: 1 to 255 bytes of UTF-8 without control characters
+// (the daemon's rule for an upload's name). An id that looks like an option means the value is
+// missing (a file's name may begin with "--").
+std::string parse_label(const std::string& flag, const std::string& value, bool id) {
+    if (id && value.rfind("--", 0) == 0)
+        throw std::invalid_argument(flag + " needs a value, got the option '" + value + "'");
+    const bool control = std::any_of(value.begin(), value.end(),
+                                     [](char c) { return static_cast<unsigned char>(c) < 0x20; });
+    if (value.empty() || value.size() > 255 || control || !dem::proto::is_valid_utf8(value))
+        throw std::invalid_argument(flag +
+                                    ": expected 1 to 255 bytes of UTF-8 text without control "
+                                    "characters");
+    return value;
+}
+
+std::string parse_time(const std::string& flag, const std::string& value) {
+    if (!dem::server::is_rfc3339_utc(value))
+        throw std::invalid_argument(flag + ": expected an RFC 3339 UTC time such as " +
+                                    "2026-12-21T10:00:00.123Z, got '" + value + "'");
+    return value;
+}
+
 } // namespace
 
 int main(int argc, char** argv) {
@@ -79,6 +111,8 @@ int main(int argc, char** argv) {
     // whose close failed (ENOSPC) and crash inside the library, turning an I/O error that was
     // already reported into a segfault.
     H5dont_atexit();
+    // Constructed first: its `started` (created_at's default) is when the worker started.
+    dem::server::Provenance provenance;
     std::string spec_path, out_dir;
     int threads = 0;
     bool quiet = false;
@@ -106,6 +140,14 @@ int main(int argc, char** argv) {
                 quiet = true;
             else if (a == wp::flag::resume)
                 resume = true;
+            else if (a == wp::flag::job_id)
+                provenance.job_id = parse_label(a, value(), true);
+            else if (a == wp::flag::sweep_id)
+                provenance.sweep_id = parse_label(a, value(), true);
+            else if (a == wp::flag::created_at)
+                provenance.created_at = parse_time(a, value());
+            else if (a == wp::flag::input_name)
+                provenance.input_name = parse_label(a, value(), false);
             else if (a == "--help" || a == "-h") {
                 std::cout << usage;
                 return 0;
@@ -158,6 +200,7 @@ int main(int argc, char** argv) {
         options.cancel = &g_cancel;
         options.suspend = &g_suspend;
         options.resume = resume;
+        options.provenance = provenance;
         const auto outcome = dem::server::run_job(spec, std::move(job), out_dir, options, sink);
         emit(wp::EndEvent{outcome.summary});
         return wp::code(outcome.exit);

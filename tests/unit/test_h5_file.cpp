@@ -222,7 +222,7 @@ TEST_F(H5FileTest, NestedGroupsAreCreated) {
     EXPECT_EQ(g.read_int64("/series/step"), (std::vector<std::int64_t>{0, 10}));
 }
 
-TEST_F(H5FileTest, StringAndDoubleAttributes) {
+TEST_F(H5FileTest, StringDoubleAndIntegerAttributes) {
     const std::string path = file("attrs.h5");
     const std::string spec =
         R"({"particles": {"count": 1000, "diameter": 0.001}, "name": "caf\u00e9 \"run\"",)"
@@ -238,6 +238,8 @@ TEST_F(H5FileTest, StringAndDoubleAttributes) {
         f.write_attribute("/", "long", long_text);
         f.write_attribute("/", "wall_time_s", 12.5);
         f.write_attribute("/series", "dt", 1e-6);
+        f.write_attribute("/", "threads", std::int64_t{16});
+        f.write_attribute("/", "big", std::int64_t{-(std::int64_t{1} << 62)});
         f.write_attribute("/series/time", "units", std::string("s"));
         f.write_attribute("/", "engine_version", std::string("0.2.0")); // replaces
         EXPECT_THROW(f.write_attribute("/", "nul", std::string("a\0b", 3)), H5Error);
@@ -253,6 +255,11 @@ TEST_F(H5FileTest, StringAndDoubleAttributes) {
     EXPECT_DOUBLE_EQ(f.read_double_attribute("/series", "dt"), 1e-6);
     EXPECT_THROW(f.read_string_attribute("/", "wall_time_s"), H5Error);
     EXPECT_THROW(f.read_double_attribute("/", "spec"), H5Error);
+    EXPECT_EQ(f.read_int64_attribute("/", "threads"), 16);
+    EXPECT_EQ(f.read_int64_attribute("/", "big"), -(std::int64_t{1} << 62));
+    EXPECT_DOUBLE_EQ(f.read_double_attribute("/", "threads"), 16.0);
+    EXPECT_THROW(f.read_int64_attribute("/", "wall_time_s"), H5Error);
+    EXPECT_THROW(f.read_int64_attribute("/", "spec"), H5Error);
     try {
         f.read_string_attribute("/", "no_such_attribute");
         FAIL() << "expected H5Error";

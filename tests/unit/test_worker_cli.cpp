@@ -1,6 +1,8 @@
 // dem-worker as a program: exit codes, what it writes (and does not write) for each way a run
 // can end, and the errors it gives for bad input.
+#include "proto/codec.hpp"
 #include "proto/worker_protocol.hpp"
+#include "server/worker/h5_file.hpp"
 
 #include <gtest/gtest.h>
 #include <nlohmann/json.hpp>
@@ -8,8 +10,10 @@
 #include <chrono>
 #include <csignal>
 #include <cstdlib>
+#include <ctime>
 #include <filesystem>
 #include <fstream>
+#include <optional>
 #include <sstream>
 #include <thread>
 
@@ -411,4 +415,249 @@ TEST_F(WorkerCli, ProgressFractionFollowsTheKineticEnergy) {
     }
     ASSERT_GT(progress, 0);
     EXPECT_GE(last, 0.9) << "converged after " << summary()["steps"] << " of 2,000,000 steps";
+}
+
+namespace {
+
+// Milliseconds since the epoch of an RFC 3339 UTC time with 0 to 9 fraction digits
+// ("2026-12-21T10:00:00.123Z"), read with strptime and timegm; nullopt for anything else.
+std::optional<std::int64_t> rfc3339_utc_ms(const std::string& t) {
+    std::tm tm{};
+    const char* rest = strptime(t.c_str(), "%Y-%m-%dT%H:%M:%S", &tm);
+    if (rest == nullptr || t.size() < 20)
+        return std::nullopt;
+    std::int64_t ms = 0;
+    if (*rest == '.') {
+        ++rest;
+        int digits = 0;
+        for (; *rest >= '0' && *rest <= '9'; ++rest, ++digits)
+            if (digits < 3)
+                ms = ms * 10 + (*rest - '0');
+        if (digits == 0)
+            return std::nullopt;
+        for (; digits < 3; ++digits)
+            ms *= 10;
+    }
+    if (std::string(rest) != "Z")
+        return std::nullopt;
+    return static_cast<std::int64_t>(timegm(&tm)) * 1000 + ms;
+}
+
+std::int64_t now_ms() {
+    using namespace std::chrono;
+    return duration_cast<milliseconds>(system_clock::now().time_since_epoch()).count();
+}
+
+std::string this_host() {
+    char buf[256] = {};
+    gethostname(buf, sizeof buf - 1);
+    return buf;
+}
+
+bool is_sha256_hex(const std::string& s) {
+    return s.size() == 64 && s.find_first_not_of("0123456789abcdef") == std::string::npos;
+}
+
+std::string file_bytes(const fs::path& p) {
+    std::ifstream f(p, std::ios::binary);
+    std::ostringstream s;
+    s << f.rdbuf();
+    return s.str();
+}
+
+} // namespace
+
+// The provenance the daemon passes (--job-id, --sweep-id, --created-at, --input-name), with the
+// packing's hash, the host and the threads: top-level keys of summary.json and root attributes
+// of result.h5, so that the result file alone says what made it.
+TEST_F(WorkerCli, ProvenanceFromTheFlagsInSummaryAndResult) {
+    std::ofstream(dir_ / "column.txt") << column_text();
+    json spec = base_spec();
+    spec["packing"] = {{"path", "column.txt"}}; // next to the spec
+    spec["run"]["max_steps"] = 10;
+    spec["run"]["stop"] = nullptr;
+    const Result r =
+        run(spec, {std::string(dem::proto::worker::flag::job_id), "3f2a9c01d4e5b6a7",
+                   std::string(dem::proto::worker::flag::sweep_id), "sweep-42",
+                   std::string(dem::proto::worker::flag::created_at), "2026-12-21T10:00:00.123Z",
+                   std::string(dem::proto::worker::flag::input_name), "'tomo scan \xc3\x85.txt'"});
+    ASSERT_EQ(r.code, 0) << r.err;
+    const std::string sha = dem::proto::sha256_hex(file_bytes(dir_ / "column.txt"));
+    const json s = summary();
+    EXPECT_EQ(s.at("job_id"), "3f2a9c01d4e5b6a7");
+    EXPECT_EQ(s.at("sweep_id"), "sweep-42");
+    EXPECT_EQ(s.at("created_at"), "2026-12-21T10:00:00.123Z");
+    EXPECT_EQ(s.at("input_name"), "tomo scan \xc3\x85.txt");
+    EXPECT_EQ(s.at("input_sha256"), sha);
+    EXPECT_TRUE(is_sha256_hex(s.at("input_sha256"))) << s.at("input_sha256");
+    ASSERT_TRUE(s.at("host").is_string());
+    EXPECT_FALSE(s.at("host").get<std::string>().empty());
+    EXPECT_EQ(s.at("host"), this_host());
+    EXPECT_EQ(s.at("threads"), 1);
+    ASSERT_TRUE(s.at("engine_version").is_string());
+
+    auto h5 = dem::server::H5File::open_read((dir_ / "out" / "result.h5").string());
+    for (const char* key : {"job_id", "sweep_id", "created_at", "input_name", "input_sha256",
+                            "host", "engine_version"})
+        EXPECT_EQ(h5.read_string_attribute("/", key), s.at(key).get<std::string>()) << key;
+    EXPECT_EQ(h5.read_int64_attribute("/", "threads"), 1);
+    EXPECT_EQ(json::parse(h5.read_string_attribute("/", "summary")), s);
+    EXPECT_EQ(json::parse(h5.read_string_attribute("/", "spec")).at("packing").at("path"),
+              "column.txt");
+}
+
+// Standalone, without the flags: job_id and sweep_id null (HDF5: ""), created_at when the run
+// started, input_name the packing file's name, or null for an inline packing, whose hash is
+// that of its text, or of the packing object's compact JSON (as the spec attribute holds it).
+TEST_F(WorkerCli, ProvenanceDefaultsWithoutTheFlags) {
+    const fs::path sub = dir_ / "packings";
+    fs::create_directories(sub);
+    std::ofstream(sub / "column.txt") << column_text();
+    json spec = base_spec();
+    spec["packing"] = {{"path", (sub / "column.txt").string()}};
+    spec["run"]["max_steps"] = 10;
+    spec["run"]["stop"] = nullptr;
+    const std::int64_t before = now_ms();
+    const Result r = run(spec);
+    const std::int64_t after = now_ms();
+    ASSERT_EQ(r.code, 0) << r.err;
+    json s = summary();
+    EXPECT_TRUE(s.at("job_id").is_null());
+    EXPECT_TRUE(s.at("sweep_id").is_null());
+    EXPECT_EQ(s.at("input_name"), "column.txt");
+    EXPECT_EQ(s.at("input_sha256"), dem::proto::sha256_hex(file_bytes(sub / "column.txt")));
+    ASSERT_TRUE(s.at("created_at").is_string());
+    const std::string created = s.at("created_at");
+    EXPECT_EQ(created.size(), 24u) << created << ": milliseconds and Z";
+    const auto t = rfc3339_utc_ms(created);
+    ASSERT_TRUE(t.has_value()) << created;
+    EXPECT_GE(*t, before) << created;
+    EXPECT_LE(*t, after) << created;
+    EXPECT_FALSE(s.at("host").get<std::string>().empty());
+    {
+        auto h5 = dem::server::H5File::open_read((dir_ / "out" / "result.h5").string());
+        EXPECT_EQ(h5.read_string_attribute("/", "job_id"), "");
+        EXPECT_EQ(h5.read_string_attribute("/", "sweep_id"), "");
+        EXPECT_EQ(h5.read_string_attribute("/", "input_name"), "column.txt");
+        EXPECT_EQ(h5.read_string_attribute("/", "created_at"), created);
+        EXPECT_EQ(h5.read_int64_attribute("/", "threads"), 1);
+    }
+
+    // Inline text: the text's bytes.
+    spec["packing"] = {{"text", column_text()}};
+    fs::remove_all(dir_ / "out");
+    ASSERT_EQ(run(spec).code, 0);
+    s = summary();
+    EXPECT_TRUE(s.at("input_name").is_null());
+    EXPECT_EQ(s.at("input_sha256"), dem::proto::sha256_hex(column_text()));
+    {
+        auto h5 = dem::server::H5File::open_read((dir_ / "out" / "result.h5").string());
+        EXPECT_EQ(h5.read_string_attribute("/", "input_name"), "");
+    }
+
+    // Inline positions: the compact JSON of the spec attribute's packing object.
+    json positions = json::array();
+    for (int k = 0; k < 4; ++k)
+        for (int i = -1; i <= 1; ++i)
+            for (int j = -1; j <= 1; ++j)
+                positions.push_back({i * 1.01, j * 1.01, 0.5 + 1.01 * k});
+    spec["packing"] = {{"positions", positions}};
+    fs::remove_all(dir_ / "out");
+    ASSERT_EQ(run(spec).code, 0);
+    s = summary();
+    EXPECT_TRUE(s.at("input_name").is_null());
+    auto h5 = dem::server::H5File::open_read((dir_ / "out" / "result.h5").string());
+    const json packing = json::parse(h5.read_string_attribute("/", "spec")).at("packing");
+    EXPECT_EQ(s.at("input_sha256"), dem::proto::sha256_hex(packing.dump()));
+    EXPECT_TRUE(is_sha256_hex(s.at("input_sha256")));
+}
+
+// A provenance flag without its value, or with a value it cannot take, is a usage error: exit
+// 2, a message naming the flag, nothing written.
+TEST_F(WorkerCli, BadProvenanceFlagsAreUsageErrors) {
+    const std::vector<std::vector<std::string>> cases = {
+        {"--created-at"},
+        {"--created-at", "2026-12-21"},
+        {"--created-at", "2026-13-01T00:00:00Z"},
+        {"--created-at", "2026-02-30T00:00:00Z"},
+        {"--created-at", "2026-12-21T10:00:00+01:00"},
+        {"--created-at", "2026-12-21T10:00:00.Z"},
+        {"--job-id"},
+        {"--job-id", "''"},
+        {"--job-id", "--quiet"},
+        {"--sweep-id", "\"$(printf 'a\\tb')\""},       // a tab (run() goes through sh)
+        {"--input-name", "\"$(printf '\\377.txt')\""}, // not UTF-8
+        {"--input-name", std::string(256, 'n')},
+    };
+    for (const auto& c : cases) {
+        fs::remove_all(dir_ / "out");
+        const Result r = run(base_spec(), c);
+        const std::string what = c.size() > 1 ? c[0] + " " + c[1] : c[0];
+        EXPECT_EQ(r.code, 2) << what;
+        EXPECT_NE(r.err.find(c[0]), std::string::npos) << what << ": " << r.err;
+        EXPECT_FALSE(fs::exists(dir_ / "out")) << what;
+    }
+    // --help lists them.
+    const int status =
+        std::system((std::string(DEM_WORKER) + " --help > " + (dir_ / "help").string()).c_str());
+    EXPECT_TRUE(WIFEXITED(status) && WEXITSTATUS(status) == 0);
+    std::ifstream out(dir_ / "help");
+    std::ostringstream text;
+    text << out.rdbuf();
+    for (const auto flag :
+         {dem::proto::worker::flag::job_id, dem::proto::worker::flag::sweep_id,
+          dem::proto::worker::flag::created_at, dem::proto::worker::flag::input_name})
+        EXPECT_NE(text.str().find(flag), std::string::npos) << flag;
+}
+
+// A run suspended and resumed without the flags keeps its created_at (from the checkpoint); a
+// resume whose packing file changed meanwhile is refused.
+TEST_F(WorkerCli, ResumeKeepsTheProvenance) {
+    std::ofstream(dir_ / "column.txt") << column_text();
+    json spec = base_spec();
+    spec["packing"] = {{"path", "column.txt"}};
+    spec["run"]["max_steps"] = 100000000;
+    spec["run"]["stop"] = nullptr;
+    spec["run"]["max_wall_seconds"] = 0.8;
+    std::ofstream(dir_ / "spec.json") << spec.dump();
+    const std::int64_t before = now_ms();
+    const pid_t pid = fork();
+    if (pid == 0) {
+        std::freopen((dir_ / "stdout").c_str(), "w", stdout);
+        execl(DEM_WORKER, DEM_WORKER, "--spec", (dir_ / "spec.json").c_str(), "--out",
+              (dir_ / "out").c_str(), static_cast<char*>(nullptr));
+        _exit(127);
+    }
+    std::this_thread::sleep_for(std::chrono::milliseconds(300));
+    kill(pid, dem::proto::worker::suspend_signal);
+    int status = 0;
+    waitpid(pid, &status, 0);
+    ASSERT_TRUE(WIFEXITED(status));
+    ASSERT_EQ(WEXITSTATUS(status), dem::proto::worker::code(dem::proto::worker::Exit::suspended));
+    ASSERT_TRUE(exists("checkpoint.bin"));
+    std::this_thread::sleep_for(std::chrono::milliseconds(20));
+    const std::int64_t suspended = now_ms();
+
+    std::ofstream(dir_ / "column.txt", std::ios::app) << "# edited\n";
+    const Result other = run(spec, {"--resume"});
+    EXPECT_EQ(other.code, 2) << other.err;
+    ASSERT_FALSE(other.events.empty());
+    EXPECT_NE(other.events.back()["message"].get<std::string>().find("another input"),
+              std::string::npos)
+        << other.events.back()["message"];
+    EXPECT_TRUE(exists("checkpoint.bin"));
+
+    std::ofstream(dir_ / "column.txt", std::ios::trunc) << column_text();
+    const Result r = run(spec, {"--resume"});
+    ASSERT_EQ(r.code, 3) << r.err; // the wall-clock cap, counted across the resume
+    const json s = summary();
+    const auto t = rfc3339_utc_ms(s.at("created_at"));
+    ASSERT_TRUE(t.has_value()) << s.at("created_at");
+    EXPECT_GE(*t, before);
+    EXPECT_LT(*t, suspended) << "created_at is the first run's start, not the resume's";
+    EXPECT_EQ(s.at("input_name"), "column.txt");
+    EXPECT_EQ(s.at("input_sha256"), dem::proto::sha256_hex(column_text()));
+    EXPECT_TRUE(s.at("job_id").is_null());
+    auto h5 = dem::server::H5File::open_read((dir_ / "out" / "result.h5").string());
+    EXPECT_EQ(h5.read_string_attribute("/", "created_at"), s.at("created_at").get<std::string>());
 }
