@@ -1,5 +1,6 @@
 // dem-client: the command-line client of demd (JSON-RPC over TCP). See docs/service.md.
 #include "client/rpc_client.hpp"
+#include "client/sweep_args.hpp"
 #include "proto/codec.hpp"
 #include "proto/job_spec.hpp"
 
@@ -50,12 +51,22 @@ const char* usage =
                           submit a job spec (JSON); a packing {"path": F} (relative to the
                           spec) or --packing FILE is uploaded first; prints the job id
   status ID               the job's state and progress
-  list [--state S] [--limit N]
+  list [--state S] [--name PREFIX] [--sweep ID] [--since TIME] [--limit N] [--cursor C]
+                          jobs, newest first; a page of --limit (default 100), the next one
+                          with --cursor (printed after the page)
+  delete ID               delete an ended or queued job, its record and files
   watch ID                follow the job's progress until it ends
   wait ID                 wait until the job ends (quietly)
   cancel ID               cancel a queued or running job
   files ID                the job's result files (name, size, sha256)
   fetch ID [FILE...] [-o DIR]   download files (default: all) and check their sha256
+  sweep SPEC --set PATH=V1,V2,... [--set ...] [--zip] [--name N] [--priority N] [--wait]
+                          one job per point of the parameters (dotted paths into the spec:
+                          model.kn, material.youngs_modulus, model.gravity.0), their
+                          Cartesian product or, with --zip, the lists paired; prints its id
+  sweep-status ID         the sweep's state and its jobs' headline numbers
+  sweep-table ID [-o FILE]  table.csv: one row a job
+  sweep-list | sweep-cancel ID | sweep-delete ID
   ping | version
 
 Options: --server HOST:PORT (default $DEM_SERVER, else 127.0.0.1:8740), --json (machine-
@@ -240,13 +251,28 @@ public:
             return files();
         if (c == "fetch")
             return fetch();
+        if (c == "delete")
+            return by_id("job.delete");
+        if (c == "sweep")
+            return sweep();
+        if (c == "sweep-status")
+            return sweep_status();
+        if (c == "sweep-table")
+            return sweep_table();
+        if (c == "sweep-list")
+            return sweep_list();
+        if (c == "sweep-cancel")
+            return by_id("sweep.cancel");
+        if (c == "sweep-delete")
+            return by_id("sweep.delete");
         throw UsageError("unknown command '" + c + "'");
     }
 
 private:
     std::string one_id() {
         if (o_.args.size() != 1)
-            throw UsageError(o_.command + " takes one job id");
+            throw UsageError(o_.command + " takes one " +
+                             (o_.command.rfind("sweep", 0) == 0 ? "sweep" : "job") + " id");
         return o_.args[0];
     }
 
@@ -290,6 +316,45 @@ private:
         if (spec_path.empty())
             throw UsageError("submit needs a spec file (JSON; '-' for stdin)");
         json spec;
+        if (const int code = load_spec(spec_path, packing_file, spec); code != exit_ok)
+            return code;
+        // Check locally first: the same reader as the server's, so errors come early.
+        try {
+            dem::proto::parse_job_spec(spec);
+        } catch (const dem::proto::SpecError& e) {
+            std::cerr << "dem-client: " << spec_path << ": " << e.what() << "\n";
+            return exit_bad_spec;
+        } catch (const dem::proto::PackingError& e) {
+            std::cerr << "dem-client: " << spec_path << ": packing: " << e.what() << "\n";
+            return exit_bad_spec;
+        }
+        if (key.empty())
+            key = dem::proto::random_hex(16); // so that a retry after a lost connection is harmless
+        const json params = {{"spec", spec}, {"priority", priority}, {"idempotency_key", key}};
+        const json job = call_retrying("job.submit", params);
+        if (o_.json_output)
+            out(job);
+        else
+            std::cout << str(job, "id") << std::endl;
+        if (wait)
+            return watch(job.at("id").get<std::string>(), true);
+        return exit_ok;
+    }
+
+    // A call that may be retried once after a lost connection (it carries an idempotency key).
+    json call_retrying(const std::string& method, const json& params) {
+        try {
+            return rpc_.call(method, params);
+        } catch (const ConnectionError&) {
+            rpc_.connect(); // once more, with the same key: the same answer comes back
+            return rpc_.call(method, params);
+        }
+    }
+
+    // Reads the spec (a file, or '-' for stdin) and uploads its packing file, named by
+    // --packing (relative to here) or by packing.path (relative to the spec); the spec then
+    // names the upload. Returns an exit code (exit_ok: spec is ready).
+    int load_spec(const std::string& spec_path, const std::string& packing_file, json& spec) {
         try {
             std::string text;
             if (spec_path == "-") {
@@ -308,8 +373,6 @@ private:
             std::cerr << "dem-client: " << spec_path << ": the spec must be a JSON object\n";
             return exit_bad_spec;
         }
-        // The packing file, named by --packing (relative to here) or by packing.path
-        // (relative to the spec), is uploaded; the spec then names the upload.
         std::string upload;
         if (!packing_file.empty())
             upload = packing_file;
@@ -320,57 +383,188 @@ private:
                 spec_path == "-" ? fs::path(".") : fs::path(spec_path).parent_path();
             upload = (p.is_absolute() ? p : base / p).string();
         }
-        if (!upload.empty()) {
-            std::string text;
-            try {
-                text = read_file(upload);
-            } catch (const std::exception& e) {
-                std::cerr << "dem-client: packing: " << e.what() << "\n";
-                return exit_bad_spec;
+        if (upload.empty())
+            return exit_ok;
+        std::string text;
+        try {
+            text = read_file(upload);
+        } catch (const std::exception& e) {
+            std::cerr << "dem-client: packing: " << e.what() << "\n";
+            return exit_bad_spec;
+        }
+        // The file's name names it in the server's errors and in the results' provenance; its
+        // layout (packing.columns) goes with it, for the upload's checks and for the spec.
+        json upload_params = {{"text", text}, {"name", fs::path(upload).filename().string()}};
+        json columns;
+        if (spec.contains("packing") && spec["packing"].is_object() &&
+            spec["packing"].contains("columns"))
+            columns = spec["packing"]["columns"];
+        if (!columns.is_null())
+            upload_params["columns"] = columns;
+        const json in = rpc_.call("input.upload", upload_params);
+        if (!o_.json_output)
+            std::cerr << "uploaded " << upload << ": " << str(in, "spheres") << " spheres, "
+                      << human_bytes(num(in, "size", 0)) << " -> " << str(in, "id") << "\n";
+        spec["packing"] = {{"input", in.at("id")}};
+        if (!columns.is_null())
+            spec["packing"]["columns"] = columns;
+        return exit_ok;
+    }
+
+    int sweep() {
+        std::string spec_path, name;
+        std::int64_t priority = 0;
+        bool wait = false, zip = false;
+        json parameters = json::object();
+        for (std::size_t k = 0; k < o_.args.size(); ++k) {
+            const std::string& a = o_.args[k];
+            auto value = [&] {
+                if (k + 1 >= o_.args.size())
+                    throw UsageError(a + " needs a value");
+                return o_.args[++k];
+            };
+            if (a == "--set") {
+                try {
+                    auto [path, values] = parse_set_option(value());
+                    if (parameters.contains(path))
+                        throw UsageError("--set " + path + " is given twice");
+                    parameters[path] = std::move(values);
+                } catch (const SetOptionError& e) {
+                    throw UsageError(e.what());
+                }
+            } else if (a == "--zip") {
+                zip = true;
+            } else if (a == "--name") {
+                name = value();
+            } else if (a == "--priority") {
+                priority = integer_option(a, value());
+            } else if (a == "--wait") {
+                wait = true;
+            } else if (!a.empty() && a[0] == '-' && a != "-") {
+                throw UsageError("sweep: unknown option '" + a + "'");
+            } else if (spec_path.empty()) {
+                spec_path = a;
+            } else {
+                throw UsageError("sweep takes one spec file");
             }
-            // The file's name names it in the server's errors; its layout (packing.columns)
-            // goes with it, for the upload's checks and for the spec.
-            json upload_params = {{"text", text}, {"name", fs::path(upload).filename().string()}};
-            json columns;
-            if (spec.contains("packing") && spec["packing"].is_object() &&
-                spec["packing"].contains("columns"))
-                columns = spec["packing"]["columns"];
-            if (!columns.is_null())
-                upload_params["columns"] = columns;
-            const json in = rpc_.call("input.upload", upload_params);
-            if (!o_.json_output)
-                std::cerr << "uploaded " << upload << ": " << str(in, "spheres") << " spheres, "
-                          << human_bytes(num(in, "size", 0)) << " -> " << str(in, "id") << "\n";
-            spec["packing"] = {{"input", in.at("id")}};
-            if (!columns.is_null())
-                spec["packing"]["columns"] = columns;
         }
-        // Check locally first: the same reader as the server's, so errors come early.
-        try {
-            dem::proto::parse_job_spec(spec);
-        } catch (const dem::proto::SpecError& e) {
-            std::cerr << "dem-client: " << spec_path << ": " << e.what() << "\n";
-            return exit_bad_spec;
-        } catch (const dem::proto::PackingError& e) {
-            std::cerr << "dem-client: " << spec_path << ": packing: " << e.what() << "\n";
-            return exit_bad_spec;
-        }
-        if (key.empty())
-            key = dem::proto::random_hex(16); // so that a retry after a lost connection is harmless
-        const json params = {{"spec", spec}, {"priority", priority}, {"idempotency_key", key}};
-        json job;
-        try {
-            job = rpc_.call("job.submit", params);
-        } catch (const ConnectionError&) {
-            rpc_.connect(); // once more, with the same key: the same job comes back
-            job = rpc_.call("job.submit", params);
-        }
+        if (spec_path.empty())
+            throw UsageError("sweep needs a spec file (JSON; '-' for stdin)");
+        if (parameters.empty())
+            throw UsageError("sweep needs at least one --set PATH=V1,V2,...");
+        json spec;
+        if (const int code = load_spec(spec_path, "", spec); code != exit_ok)
+            return code;
+        json params = {{"spec", spec},
+                       {"parameters", parameters},
+                       {"mode", zip ? "zip" : "product"},
+                       {"priority", priority},
+                       {"idempotency_key", dem::proto::random_hex(16)}};
+        if (!name.empty())
+            params["name"] = name;
+        const json sw = call_retrying("sweep.submit", params);
         if (o_.json_output)
-            out(job);
+            out(sw);
         else
-            std::cout << str(job, "id") << std::endl;
-        if (wait)
-            return watch(job.at("id").get<std::string>(), true);
+            std::cout << str(sw, "id") << "  " << sw.at("jobs").size() << " jobs" << std::endl;
+        if (!wait)
+            return exit_ok;
+        // Each job in turn: the sweep has ended when the last one has.
+        std::string worst = "succeeded";
+        for (const json& j : sw.at("jobs")) {
+            const int code = watch(j.at("id").get<std::string>(), false);
+            if (code == exit_job_failed)
+                worst = "failed";
+            else if (code == exit_job_cancelled && worst == "succeeded")
+                worst = "cancelled";
+        }
+        return exit_for_state(worst);
+    }
+
+    int sweep_status() {
+        const json sw = rpc_.call("sweep.status", {{"id", one_id()}});
+        if (o_.json_output) {
+            out(sw);
+            return exit_ok;
+        }
+        std::cout << "id            " << str(sw, "id") << "\n"
+                  << "name          " << str(sw, "name") << "\n"
+                  << "state         " << str(sw, "state") << "\n"
+                  << "mode          " << str(sw, "mode") << "\n"
+                  << "created       " << str(sw, "created_at") << "\n"
+                  << "jobs          " << str(sw, "size") << " " << sw.value("counts", json()).dump()
+                  << "\n";
+        for (const json& j : sw.at("jobs")) {
+            std::string params;
+            const json point = j.value("parameters", json::object()); // kept: items() is a view
+            for (const auto& [path, v] : point.items())
+                params += (params.empty() ? "" : " ") + path + "=" + v.dump();
+            const json h = j.value("headline", json::object());
+            std::printf("%-16s  %-9s  %-40s  steps %s  %s\n", str(j, "id").c_str(),
+                        str(j, "state").c_str(), params.c_str(), str(h, "steps").c_str(),
+                        str(h, "stop_reason").c_str());
+        }
+        return exit_ok;
+    }
+
+    int sweep_table() {
+        std::string id, file;
+        for (std::size_t k = 0; k < o_.args.size(); ++k) {
+            const std::string& a = o_.args[k];
+            if (a == "-o" || a == "--output") {
+                if (k + 1 >= o_.args.size())
+                    throw UsageError("sweep-table: -o needs a file");
+                file = o_.args[++k];
+            } else if (id.empty()) {
+                id = a;
+            } else {
+                throw UsageError("sweep-table takes one sweep id");
+            }
+        }
+        if (id.empty())
+            throw UsageError("sweep-table needs a sweep id");
+        const json r = rpc_.call("sweep.table", {{"id", id}});
+        const std::string csv = r.at("csv").get<std::string>();
+        if (file.empty()) {
+            std::cout << csv << std::flush;
+            return exit_ok;
+        }
+        const fs::path part = file + ".part";
+        {
+            std::ofstream f(part, std::ios::binary | std::ios::trunc);
+            f << csv;
+            if (!f.flush())
+                throw std::runtime_error("cannot write '" + part.string() + "'");
+        }
+        fs::rename(part, file);
+        if (!o_.json_output)
+            std::cerr << file << "  " << csv.size() << " bytes\n";
+        return exit_ok;
+    }
+
+    int sweep_list() {
+        if (!o_.args.empty())
+            throw UsageError("sweep-list takes no arguments");
+        const json r = rpc_.call("sweep.list", json::object());
+        if (o_.json_output) {
+            out(r);
+            return exit_ok;
+        }
+        std::printf("%-20s  %-24s  %-9s  %5s  %s\n", "ID", "NAME", "STATE", "JOBS", "CREATED");
+        for (const json& sw : r.at("sweeps"))
+            std::printf("%-20s  %-24s  %-9s  %5s  %s\n", str(sw, "id").c_str(),
+                        str(sw, "name").substr(0, 24).c_str(), str(sw, "state").c_str(),
+                        str(sw, "size").c_str(), str(sw, "created_at").c_str());
+        return exit_ok;
+    }
+
+    int by_id(const char* method) {
+        const json r = rpc_.call(method, {{"id", one_id()}});
+        if (o_.json_output)
+            out(r);
+        else
+            std::cout << str(r, "id") << " "
+                      << (r.contains("deleted") ? "deleted" : str(r, "state")) << "\n";
         return exit_ok;
     }
 
@@ -389,8 +583,9 @@ private:
             const std::string& a = o_.args[k];
             if (k + 1 >= o_.args.size())
                 throw UsageError("list: " + a + " needs a value");
-            if (a == "--state")
-                params["state"] = o_.args[++k];
+            if (a == "--state" || a == "--name" || a == "--sweep" || a == "--since" ||
+                a == "--cursor")
+                params[a.substr(2)] = o_.args[++k];
             else if (a == "--limit")
                 params["limit"] = integer_option(a, o_.args[++k]);
             else
@@ -413,6 +608,8 @@ private:
                         str(j, "name").substr(0, 24).c_str(), str(j, "state").c_str(),
                         str(j, "priority").c_str(), str(j, "submitted_at").c_str(), prog.c_str());
         }
+        if (r.contains("next_cursor") && r["next_cursor"].is_string())
+            std::cout << "more: --cursor " << r["next_cursor"].get<std::string>() << "\n";
         return exit_ok;
     }
 

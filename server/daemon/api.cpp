@@ -3,6 +3,7 @@
 #include "proto/job_spec.hpp"
 #include "proto/packing_text.hpp"
 #include "server/daemon/metrics.hpp"
+#include "server/daemon/sweep_points.hpp"
 #include "server/daemon/util.hpp"
 
 #include <boost/asio/post.hpp>
@@ -99,6 +100,49 @@ public:
         if (!is_valid_id(id))
             throw ApiError(ErrorCode::not_found, "no job " + quoted(id), {{"id", id}});
         return id;
+    }
+
+    std::string sweep_id() const {
+        const std::string id = string("id", 256);
+        if (!is_valid_id(id))
+            throw ApiError(ErrorCode::not_found, "no sweep " + quoted(id), {{"id", id}});
+        return id;
+    }
+
+    // A page's cursor: the next_cursor of the page before (a decimal sequence number).
+    std::optional<std::int64_t> cursor() const {
+        const auto c = opt_string("cursor", 32);
+        if (!c)
+            return std::nullopt;
+        std::int64_t v = 0;
+        bool ok = !c->empty() && c->size() < 19;
+        for (const char ch : *c) {
+            ok = ok && ch >= '0' && ch <= '9';
+            if (!ok)
+                break;
+            v = v * 10 + (ch - '0');
+        }
+        if (!ok)
+            throw ApiError(ErrorCode::invalid_params,
+                           "cursor: " + quoted(*c) +
+                               " is not a cursor (use the next_cursor of the page before)",
+                           {{"field", "cursor"}});
+        return v;
+    }
+
+    std::optional<std::string> idempotency_key() const {
+        auto key = opt_string("idempotency_key", 200);
+        if (key) {
+            if (key->empty())
+                throw ApiError(ErrorCode::invalid_params, "idempotency_key: empty",
+                               {{"field", "idempotency_key"}});
+            for (const char c : *key)
+                if (static_cast<unsigned char>(c) < 0x20 || c == 0x7f)
+                    throw ApiError(ErrorCode::invalid_params,
+                                   "idempotency_key: control characters are not allowed",
+                                   {{"field", "idempotency_key"}});
+        }
+        return key;
     }
 
 private:
@@ -212,12 +256,21 @@ const std::vector<Api::Method>& Api::method_table() {
         {"version", {}, &Api::version},
         {"job.submit", {"spec", "priority", "idempotency_key"}, &Api::submit},
         {"job.status", {"id"}, &Api::status},
-        {"job.list", {"state", "limit"}, &Api::list},
+        {"job.list", {"state", "name", "sweep", "since", "limit", "cursor"}, &Api::list},
         {"job.cancel", {"id"}, &Api::cancel},
+        {"job.delete", {"id"}, &Api::remove},
         {"job.files", {"id"}, &Api::files},
         {"job.fetch", {"id", "file", "offset", "length"}, &Api::fetch},
         {"job.watch", {"id"}, nullptr},
         {"input.upload", {"text", "name", "columns"}, &Api::upload},
+        {"sweep.submit",
+         {"spec", "parameters", "mode", "name", "priority", "idempotency_key"},
+         &Api::sweep_submit},
+        {"sweep.status", {"id"}, &Api::sweep_status},
+        {"sweep.list", {"limit", "cursor"}, &Api::sweep_list},
+        {"sweep.cancel", {"id"}, &Api::sweep_cancel},
+        {"sweep.delete", {"id"}, &Api::sweep_delete},
+        {"sweep.table", {"id"}, &Api::sweep_table},
     };
     return table;
 }
@@ -282,14 +335,138 @@ void Api::status(const Params& p, Reply reply) {
 }
 
 void Api::list(const Params& p, Reply reply) {
-    const std::string st = p.opt_string("state", 32).value_or("");
-    if (!st.empty() && !is_state(st))
+    JobFilter f;
+    f.state = p.opt_string("state", 32).value_or("");
+    if (!f.state.empty() && !is_state(f.state))
         throw ApiError(ErrorCode::invalid_params,
-                       "state: '" + st +
+                       "state: '" + f.state +
                            "' is not one of queued, running, succeeded, failed, cancelled",
                        {{"field", "state"}});
+    f.name_prefix = p.opt_string("name", 256).value_or("");
+    f.sweep_id = p.opt_string("sweep", 256).value_or("");
+    if (const auto since = p.opt_string("since", 64)) {
+        f.since = parse_rfc3339(*since);
+        if (!f.since)
+            throw ApiError(ErrorCode::invalid_params,
+                           "since: " + quoted(*since) +
+                               " is not an RFC 3339 time (such as 2026-12-01T00:00:00Z)",
+                           {{"field", "since"}});
+    }
+    f.limit = p.integer("limit", 100, 1, 10000);
+    f.before_seq = p.cursor();
+    on_strand(reply, [this, f] { return Outcome::ok(service_.list(f)); });
+}
+
+void Api::remove(const Params& p, Reply reply) {
+    const std::string id = p.job_id();
+    on_strand(reply, [this, id] { return Outcome::ok(service_.delete_job(id)); });
+}
+
+void Api::sweep_status(const Params& p, Reply reply) {
+    const std::string id = p.sweep_id();
+    on_strand(reply, [this, id] { return Outcome::ok(service_.sweep_status(id)); });
+}
+
+void Api::sweep_list(const Params& p, Reply reply) {
     const std::int64_t limit = p.integer("limit", 100, 1, 10000);
-    on_strand(reply, [this, st, limit] { return Outcome::ok(service_.list(st, limit)); });
+    const auto before = p.cursor();
+    on_strand(reply,
+              [this, before, limit] { return Outcome::ok(service_.sweep_list(before, limit)); });
+}
+
+void Api::sweep_cancel(const Params& p, Reply reply) {
+    const std::string id = p.sweep_id();
+    on_strand(reply, [this, id] { return Outcome::ok(service_.sweep_cancel(id)); });
+}
+
+void Api::sweep_delete(const Params& p, Reply reply) {
+    const std::string id = p.sweep_id();
+    on_strand(reply, [this, id] { return Outcome::ok(service_.delete_sweep(id)); });
+}
+
+void Api::sweep_table(const Params& p, Reply reply) {
+    const std::string id = p.sweep_id();
+    on_strand(reply, [this, id] {
+        return Outcome::ok({{"id", id}, {"csv", service_.sweep_table(id)}});
+    });
+}
+
+void Api::sweep_submit(const Params& p, Reply reply) {
+    const json* spec = p.get("spec");
+    if (spec == nullptr || !spec->is_object())
+        throw ApiError(ErrorCode::invalid_params,
+                       std::string("spec: ") +
+                           (spec ? std::string("expected an object, got ") + spec->type_name()
+                                 : std::string("missing (the base job spec, a JSON object)")),
+                       {{"field", "spec"}});
+    const json* parameters = p.get("parameters");
+    const std::string mode = p.opt_string("mode", 16).value_or("product");
+    if (mode != "product" && mode != "zip")
+        throw ApiError(ErrorCode::invalid_params,
+                       "mode: " + quoted(mode) + " is not one of product, zip",
+                       {{"field", "mode"}});
+    PreparedSweep ps;
+    ps.mode = mode;
+    ps.priority = p.integer("priority", 0, -1'000'000, 1'000'000);
+    ps.idempotency_key = p.idempotency_key();
+    const auto name = p.opt_string("name", 256);
+    std::vector<SweepParameter> params;
+    std::size_t n = 0;
+    try {
+        params = parse_sweep_parameters(parameters ? *parameters : json());
+        n = sweep_size(params, mode == "zip" ? SweepMode::zip : SweepMode::product);
+    } catch (const SweepError& e) {
+        throw ApiError(ErrorCode::invalid_params, e.field + ": " + e.what(), {{"field", e.field}});
+    }
+    if (n > config_.max_sweep_jobs)
+        throw ApiError(ErrorCode::limit_exceeded,
+                       "the sweep has " + std::to_string(n) + " points, more than the " +
+                           std::to_string(config_.max_sweep_jobs) +
+                           " one sweep may make (limit max_sweep_jobs)",
+                       {{"field", "parameters"}, {"limit", "max_sweep_jobs"}, {"points", n}}, 422);
+    ps.parameters = json::array();
+    for (const SweepParameter& sp : params)
+        ps.parameters.push_back({sp.path, sp.values});
+    on_pool(reply, [this, base = *spec, params = std::move(params), ps = std::move(ps),
+                    name](Reply r) mutable {
+        std::vector<SweepPoint> points;
+        try {
+            points =
+                expand_sweep(base, params, ps.mode == "zip" ? SweepMode::zip : SweepMode::product);
+        } catch (const SweepError& e) {
+            throw ApiError(ErrorCode::invalid_params, e.field + ": " + e.what(),
+                           {{"field", e.field}});
+        }
+        // Every child is checked before any is stored: one bad value refuses the sweep.
+        for (SweepPoint& point : points) {
+            PreparedSubmit child;
+            try {
+                child = prepare_submit(point.spec);
+            } catch (ApiError& e) {
+                e.message = "sweep point " + point.parameters.dump() + ": " + e.message;
+                e.details["parameters"] = point.parameters;
+                throw;
+            }
+            child.priority = ps.priority;
+            child.parameters = point.parameters;
+            std::string label;
+            for (const auto& [path, value] : point.parameters.items())
+                label += (label.empty() ? "" : ", ") + path + "=" + value.dump();
+            if (ps.name.empty())
+                ps.name = name.value_or(child.name);
+            child.name += " [" + label + "]";
+            ps.jobs.push_back(std::move(child));
+        }
+        ps.request_hash = sha256_hex(json{
+            {"spec", base},
+            {"parameters", ps.parameters},
+            {"mode", ps.mode},
+            {"name", ps.name},
+            {"priority", ps.priority}}.dump());
+        boost::asio::post(service_.strand(), [this, ps = std::move(ps), r] {
+            guarded(r, [&] { r(service_.submit_sweep(ps)); });
+        });
+    });
 }
 
 void Api::cancel(const Params& p, Reply reply) {
@@ -306,71 +483,68 @@ void Api::submit(const Params& p, Reply reply) {
                            (spec ? std::string("expected an object, got ") + spec->type_name()
                                  : std::string("missing (the job spec, a JSON object)")),
                        {{"field", "spec"}});
-    PreparedSubmit ps;
-    ps.priority = p.integer("priority", 0, -1'000'000, 1'000'000);
-    ps.idempotency_key = p.opt_string("idempotency_key", 200);
-    if (ps.idempotency_key) {
-        if (ps.idempotency_key->empty())
-            throw ApiError(ErrorCode::invalid_params, "idempotency_key: empty",
-                           {{"field", "idempotency_key"}});
-        for (const char c : *ps.idempotency_key)
-            if (static_cast<unsigned char>(c) < 0x20 || c == 0x7f)
-                throw ApiError(ErrorCode::invalid_params,
-                               "idempotency_key: control characters are not allowed",
-                               {{"field", "idempotency_key"}});
-    }
-    on_pool(reply, [this, spec_json = *spec, ps = std::move(ps)](Reply r) mutable {
-        const json* packing = spec_json.contains("packing") ? &spec_json["packing"] : nullptr;
-        if (packing && packing->is_object() && packing->contains("path") &&
-            !config_.allow_packing_paths)
-            throw ApiError(ErrorCode::bad_spec,
-                           "packing.path: this server does not read packing files named by "
-                           "clients; upload the file (input.upload, POST /v1/inputs, or "
-                           "dem-client submit, which uploads packing.path for you) and use "
-                           "{\"input\": ID}, or give the packing inline as {\"text\": ...} or "
-                           "{\"positions\": ...}",
-                           {{"field", "packing.path"}});
-        proto::SpecLimits limits;
-        limits.max_spheres = config_.max_spheres;
-        limits.max_steps = config_.max_steps;
-        limits.max_text_bytes = std::max(config_.max_line_bytes, config_.max_request_bytes);
-        proto::JobSpec parsed;
-        try {
-            parsed = proto::parse_job_spec(spec_json, limits);
-        } catch (const proto::SpecError& e) {
-            throw spec_error(e.field, e.message);
-        } catch (const proto::PackingError& e) {
-            throw packing_error(e, "packing");
-        } catch (const std::invalid_argument& e) {
-            throw ApiError(ErrorCode::bad_spec, e.what());
-        }
-        ps.spec = proto::to_json(parsed);
-        ps.name = parsed.name;
-        switch (parsed.packing.kind) {
-        case proto::PackingSource::Kind::input:
-            ps.packing = PreparedSubmit::Packing::input;
-            ps.input_id = parsed.packing.input;
-            break;
-        case proto::PackingSource::Kind::path: {
-            ps.packing = PreparedSubmit::Packing::path;
-            const fs::path abs = fs::absolute(parsed.packing.path).lexically_normal();
-            std::error_code ec;
-            if (!fs::is_regular_file(abs, ec))
-                throw ApiError(ErrorCode::bad_spec,
-                               "packing.path: no file '" + abs.string() + "' on the server",
-                               {{"field", "packing.path"}});
-            ps.packing_path = abs.string();
-            break;
-        }
-        default:
-            ps.packing = PreparedSubmit::Packing::inline_data;
-            break;
-        }
+    const std::int64_t priority = p.integer("priority", 0, -1'000'000, 1'000'000);
+    auto key = p.idempotency_key();
+    on_pool(reply, [this, spec_json = *spec, priority, key = std::move(key)](Reply r) {
+        PreparedSubmit ps = prepare_submit(spec_json);
+        ps.priority = priority;
+        ps.idempotency_key = key;
         ps.request_hash = sha256_hex(json{{"spec", ps.spec}, {"priority", ps.priority}}.dump());
         boost::asio::post(service_.strand(), [this, ps = std::move(ps), r] {
             guarded(r, [&] { r(service_.submit(ps)); });
         });
     });
+}
+
+PreparedSubmit Api::prepare_submit(const json& spec_json) const {
+    const json* packing = spec_json.contains("packing") ? &spec_json["packing"] : nullptr;
+    if (packing && packing->is_object() && packing->contains("path") &&
+        !config_.allow_packing_paths)
+        throw ApiError(ErrorCode::bad_spec,
+                       "packing.path: this server does not read packing files named by "
+                       "clients; upload the file (input.upload, POST /v1/inputs, or "
+                       "dem-client submit, which uploads packing.path for you) and use "
+                       "{\"input\": ID}, or give the packing inline as {\"text\": ...} or "
+                       "{\"positions\": ...}",
+                       {{"field", "packing.path"}});
+    proto::SpecLimits limits;
+    limits.max_spheres = config_.max_spheres;
+    limits.max_steps = config_.max_steps;
+    limits.max_text_bytes = std::max(config_.max_line_bytes, config_.max_request_bytes);
+    proto::JobSpec parsed;
+    try {
+        parsed = proto::parse_job_spec(spec_json, limits);
+    } catch (const proto::SpecError& e) {
+        throw spec_error(e.field, e.message);
+    } catch (const proto::PackingError& e) {
+        throw packing_error(e, "packing");
+    } catch (const std::invalid_argument& e) {
+        throw ApiError(ErrorCode::bad_spec, e.what());
+    }
+    PreparedSubmit ps;
+    ps.spec = proto::to_json(parsed);
+    ps.name = parsed.name;
+    switch (parsed.packing.kind) {
+    case proto::PackingSource::Kind::input:
+        ps.packing = PreparedSubmit::Packing::input;
+        ps.input_id = parsed.packing.input;
+        break;
+    case proto::PackingSource::Kind::path: {
+        ps.packing = PreparedSubmit::Packing::path;
+        const fs::path abs = fs::absolute(parsed.packing.path).lexically_normal();
+        std::error_code ec;
+        if (!fs::is_regular_file(abs, ec))
+            throw ApiError(ErrorCode::bad_spec,
+                           "packing.path: no file '" + abs.string() + "' on the server",
+                           {{"field", "packing.path"}});
+        ps.packing_path = abs.string();
+        break;
+    }
+    default:
+        ps.packing = PreparedSubmit::Packing::inline_data;
+        break;
+    }
+    return ps;
 }
 
 void Api::upload(const Params& p, Reply reply) {
@@ -427,6 +601,8 @@ void Api::upload(const Params& p, Reply reply) {
         rec.size = static_cast<std::int64_t>(text.size());
         rec.spheres = static_cast<std::int64_t>(data.positions.size());
         rec.created_at = now_ms();
+        if (!name.empty())
+            rec.name = name;
         const std::string path = service_.input_path(rec.id);
         std::error_code ec;
         if (!fs::exists(path, ec)) {

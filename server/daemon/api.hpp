@@ -64,6 +64,16 @@ private:
     void status(const Params& p, Reply reply);
     void list(const Params& p, Reply reply);
     void cancel(const Params& p, Reply reply);
+    void remove(const Params& p, Reply reply); // job.delete
+    void sweep_submit(const Params& p, Reply reply);
+    void sweep_status(const Params& p, Reply reply);
+    void sweep_list(const Params& p, Reply reply);
+    void sweep_cancel(const Params& p, Reply reply);
+    void sweep_delete(const Params& p, Reply reply);
+    void sweep_table(const Params& p, Reply reply);
+
+    // A job spec checked as job.submit checks it (off the strand); throws ApiError.
+    PreparedSubmit prepare_submit(const nlohmann::json& spec) const;
     void files(const Params& p, Reply reply);
     void fetch(const Params& p, Reply reply);
     void upload(const Params& p, Reply reply);

@@ -81,6 +81,19 @@ double seconds(const std::string& v, const std::string& where) {
     return x;
 }
 
+double days(const std::string& v, const std::string& where) {
+    std::size_t used = 0;
+    double x = 0;
+    try {
+        x = std::stod(v, &used);
+    } catch (const std::exception&) {
+        used = 0;
+    }
+    if (used != v.size() || v.empty() || !std::isfinite(x) || x <= 0 || x > 1e6)
+        throw ConfigError(where + ": expected a positive number of days (or off), got '" + v + "'");
+    return x;
+}
+
 bool boolean(const std::string& v, const std::string& where) {
     if (v == "true" || v == "yes" || v == "on" || v == "1")
         return true;
@@ -171,6 +184,12 @@ void apply_setting(Config& c, const std::string& key, const std::string& value,
         c.max_inflight = static_cast<std::size_t>(integer(value, w, 1, 100000));
     else if (key == "max-queued-jobs")
         c.max_queued_jobs = static_cast<std::size_t>(integer(value, w, 1, 100'000'000));
+    else if (key == "max-sweep-jobs")
+        c.max_sweep_jobs = static_cast<std::size_t>(integer(value, w, 1, 10'000'000));
+    else if (key == "retention-days")
+        c.retention_days = value == "off" || value == "0" ? 0 : days(value, w);
+    else if (key == "retention-interval")
+        c.retention_interval = seconds(value, w);
     else if (key == "request-timeout")
         c.request_timeout = seconds(value, w);
     else if (key == "idle-timeout")
@@ -351,6 +370,10 @@ line) and an HTTP/JSON API. Both listen on 127.0.0.1 by default. See docs/servic
   --max-batch N              requests per JSON-RPC batch (default 100)
   --max-inflight N           unanswered requests per JSON-RPC connection (default 32)
   --max-queued-jobs N        jobs waiting in the queue (default 10000)
+  --max-sweep-jobs N         jobs one sweep may make (default 1000)
+  --retention-days N         delete ended jobs (records and files) N days after they ended
+                             (fractions allowed; default off)
+  --retention-interval S     how often to look for them (default 3600)
   --request-timeout S        seconds to receive a request once started, and the first one
                              of a connection at all (default 10)
   --idle-timeout S           idle connections are closed after S seconds (default 300)

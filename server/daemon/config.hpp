@@ -44,6 +44,7 @@ struct Config {
     std::size_t max_batch = 100;                 // requests in one JSON-RPC batch
     std::size_t max_inflight = 32;               // unanswered requests per JSON-RPC connection
     std::size_t max_queued_jobs = 10'000;        // queued jobs
+    std::size_t max_sweep_jobs = 1'000;          // jobs of one sweep
 
     // Deadlines and intervals (seconds unless said otherwise).
     double request_timeout = 10;          // to receive a request once started, the first at all
@@ -53,6 +54,8 @@ struct Config {
     double worker_stall_seconds = 3600;   // a worker silent this long (stopped, hung) is killed
     double progress_store_interval = 1.0; // progress written to SQLite at most this often
     double watch_interval = 0.2;          // progress notifications at most this often per job
+    double retention_days = 0;            // ended jobs older than this are deleted; 0: never
+    double retention_interval = 3600;     // how often the retention looks for them
 };
 
 // Parses argv (argv[0] excluded from options). Returns nullopt when --help or --version was

@@ -150,6 +150,20 @@ HttpRoute route_request(std::string_view verb, std::string_view target) {
         }
         return out;
     };
+    // A query's limit: digits only, not too long to overflow.
+    const auto positive_integer = [&](const std::string& value,
+                                      const char* pattern) -> std::optional<HttpRoute> {
+        bool ok = !value.empty() && value.size() < 12;
+        for (const char c : value)
+            ok = ok && c >= '0' && c <= '9';
+        if (ok)
+            return std::nullopt;
+        HttpRoute e =
+            error_route(ErrorCode::invalid_params,
+                        "limit: expected a positive integer, got '" + value + "'", pattern);
+        e.error->details = {{"field", "limit"}};
+        return e;
+    };
     const auto unknown_parameter = [&](const std::string& key, const char* expected,
                                        const char* pattern) {
         HttpRoute e = error_route(
@@ -196,41 +210,35 @@ HttpRoute route_request(std::string_view verb, std::string_view target) {
             if (!get)
                 return not_allowed(verb, "/v1/jobs", "GET, POST");
             HttpRoute r = api("/v1/jobs", "job.list");
-            // state=S&limit=N
+            // state=S&name=PREFIX&sweep=ID&since=TIME&limit=N&cursor=C
             auto pairs = query_pairs("/v1/jobs");
             if (auto* e = std::get_if<HttpRoute>(&pairs))
                 return std::move(*e);
             for (const auto& [key, value] :
                  std::get<std::vector<std::pair<std::string, std::string>>>(pairs)) {
-                if (key == "state") {
-                    r.params["state"] = value;
+                if (key == "state" || key == "name" || key == "sweep" || key == "since" ||
+                    key == "cursor") {
+                    r.params[key] = value;
                 } else if (key == "limit") {
-                    std::int64_t n = 0;
-                    bool ok = !value.empty() && value.size() < 12;
-                    for (const char c : value) {
-                        ok = ok && c >= '0' && c <= '9';
-                        if (!ok)
-                            break; // (a long value would overflow n before the check)
-                        n = n * 10 + (c - '0');
-                    }
-                    if (!ok) {
-                        HttpRoute e = error_route(
-                            ErrorCode::invalid_params,
-                            "limit: expected a positive integer, got '" + value + "'", "/v1/jobs");
-                        e.error->details = {{"field", "limit"}};
-                        return e;
-                    }
-                    r.params["limit"] = n;
+                    if (auto e = positive_integer(value, "/v1/jobs"))
+                        return std::move(*e);
+                    r.params["limit"] = std::stoll(value);
                 } else {
-                    return unknown_parameter(key, "state, limit", "/v1/jobs");
+                    return unknown_parameter(key, "state, name, sweep, since, limit, cursor",
+                                             "/v1/jobs");
                 }
             }
             return r;
         }
         const std::string& id = seg[2];
         if (seg.size() == 3) {
+            if (verb == "DELETE") {
+                HttpRoute r = api("/v1/jobs/{id}", "job.delete");
+                r.params = {{"id", id}};
+                return r;
+            }
             if (!get)
-                return not_allowed(verb, "/v1/jobs/{id}", "GET");
+                return not_allowed(verb, "/v1/jobs/{id}", "GET, DELETE");
             HttpRoute r = api("/v1/jobs/{id}", "job.status");
             r.params = {{"id", id}};
             return r;
@@ -269,6 +277,62 @@ HttpRoute route_request(std::string_view verb, std::string_view target) {
             for (std::size_t i = 4; i < seg.size(); ++i)
                 r.file += (i > 4 ? "/" : "") + seg[i];
             r.head = head;
+            return r;
+        }
+    }
+    if (seg.size() >= 2 && seg[1] == "sweeps") {
+        if (seg.size() == 2) {
+            if (post) {
+                HttpRoute r = api("/v1/sweeps", "sweep.submit");
+                r.body = HttpRoute::Body::json_params;
+                return r;
+            }
+            if (!get)
+                return not_allowed(verb, "/v1/sweeps", "GET, POST");
+            HttpRoute r = api("/v1/sweeps", "sweep.list");
+            auto pairs = query_pairs("/v1/sweeps");
+            if (auto* e = std::get_if<HttpRoute>(&pairs))
+                return std::move(*e);
+            for (const auto& [key, value] :
+                 std::get<std::vector<std::pair<std::string, std::string>>>(pairs)) {
+                if (key == "cursor") {
+                    r.params[key] = value;
+                } else if (key == "limit") {
+                    if (auto e = positive_integer(value, "/v1/sweeps"))
+                        return std::move(*e);
+                    r.params["limit"] = std::stoll(value);
+                } else {
+                    return unknown_parameter(key, "limit, cursor", "/v1/sweeps");
+                }
+            }
+            return r;
+        }
+        const std::string& id = seg[2];
+        if (seg.size() == 3) {
+            if (verb == "DELETE") {
+                HttpRoute r = api("/v1/sweeps/{id}", "sweep.delete");
+                r.params = {{"id", id}};
+                return r;
+            }
+            if (!get)
+                return not_allowed(verb, "/v1/sweeps/{id}", "GET, DELETE");
+            HttpRoute r = api("/v1/sweeps/{id}", "sweep.status");
+            r.params = {{"id", id}};
+            return r;
+        }
+        if (seg.size() == 4 && seg[3] == "cancel") {
+            if (!post)
+                return not_allowed(verb, "/v1/sweeps/{id}/cancel", "POST");
+            HttpRoute r = api("/v1/sweeps/{id}/cancel", "sweep.cancel");
+            r.params = {{"id", id}};
+            return r;
+        }
+        if (seg.size() == 4 && seg[3] == "table.csv") {
+            if (!get)
+                return not_allowed(verb, "/v1/sweeps/{id}/table.csv", "GET");
+            HttpRoute r = api("/v1/sweeps/{id}/table.csv", "sweep.table");
+            r.params = {{"id", id}};
+            r.answer = HttpRoute::Answer::csv;
             return r;
         }
     }

@@ -2,13 +2,20 @@
 // kept apart from the transport (http_server.cpp) so that it can be tested alone.
 //
 //   POST /v1/jobs                        job.submit (body: {"spec", "priority", "idempotency_key"})
-//   GET  /v1/jobs?state=S&limit=N        job.list
+//   GET  /v1/jobs?state=&name=&sweep=&since=&limit=&cursor=    job.list
 //   GET  /v1/jobs/{id}                   job.status
+//   DELETE /v1/jobs/{id}                 job.delete
 //   POST /v1/jobs/{id}/cancel            job.cancel
 //   GET  /v1/jobs/{id}/files             job.files
 //   GET  /v1/jobs/{id}/files/{name}      the file (HEAD too; Range: bytes=...)
 //   GET  /v1/jobs/{id}/events            Server-Sent Events until the job ends
 //   POST /v1/inputs                      input.upload (body: the packing text)
+//   POST /v1/sweeps                      sweep.submit (body: {"spec", "parameters", "mode", ...})
+//   GET  /v1/sweeps?limit=&cursor=       sweep.list
+//   GET  /v1/sweeps/{id}                 sweep.status
+//   DELETE /v1/sweeps/{id}               sweep.delete
+//   POST /v1/sweeps/{id}/cancel          sweep.cancel
+//   GET  /v1/sweeps/{id}/table.csv       sweep.table, answered as text/csv
 //   GET  /v1/health                      health (no token needed)
 //   GET  /metrics                        Prometheus text format
 #pragma once
@@ -30,8 +37,9 @@ struct HttpRoute {
     std::string method;              // Kind::api: the API method
     nlohmann::json params = nlohmann::json::object();
     enum class Body { none, json_params, packing_text } body = Body::none;
-    std::string id;   // Kind::file, Kind::events
-    std::string file; // Kind::file
+    enum class Answer { json, csv } answer = Answer::json; // csv: the result's "csv" as text/csv
+    std::string id;                                        // Kind::file, Kind::events
+    std::string file;                                      // Kind::file
     bool head = false;
     std::optional<ApiError> error; // Kind::error
 };

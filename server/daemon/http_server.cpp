@@ -340,8 +340,15 @@ private:
         } else if (route.body == HttpRoute::Body::packing_text) {
             params["text"] = std::move(req_.body()); // beside the query's name and columns
         }
-        api_.call(route.method, params, [self, ex](Outcome o) {
-            asio::post(ex, [self, o = std::move(o)] { self->respond(o); });
+        const bool csv = route.answer == HttpRoute::Answer::csv;
+        api_.call(route.method, params, [self, ex, csv](Outcome o) {
+            asio::post(ex, [self, o = std::move(o), csv] {
+                if (csv && !o.error && o.result.contains("csv"))
+                    self->respond_text(200, "text/csv; charset=utf-8",
+                                       o.result["csv"].get<std::string>());
+                else
+                    self->respond(o);
+            });
         });
     }
 

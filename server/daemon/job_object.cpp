@@ -35,7 +35,9 @@ json job_to_json(const JobRecord& r, const json* live_progress) {
               {"error", nullptr},
               {"summary", parse_or_null(r.summary)},
               {"cancel_requested", r.cancel_requested},
-              {"attempts", r.attempts}};
+              {"attempts", r.attempts},
+              {"sweep", r.sweep_id ? json(*r.sweep_id) : json(nullptr)},
+              {"parameters", parse_or_null(r.parameters)}};
     if (r.error_code)
         j["error"] = {{"code", *r.error_code}, {"message", r.error_message.value_or("")}};
     return j;

@@ -7,7 +7,11 @@ namespace {
 constexpr const char* job_columns =
     "seq, id, name, state, priority, spec, idempotency_key, request_hash, submitted_at, "
     "started_at, finished_at, progress, stop_reason, error_code, error_message, summary, "
-    "exit_code, attempts, cancel_requested, worker_pid";
+    "exit_code, attempts, cancel_requested, worker_pid, sweep_id, parameters, input_id, "
+    "input_name";
+
+constexpr const char* sweep_columns =
+    "seq, id, name, mode, parameters, priority, idempotency_key, request_hash, created_at";
 
 JobRecord read_job(const Statement& s) {
     JobRecord r;
@@ -31,6 +35,24 @@ JobRecord read_job(const Statement& s) {
     r.attempts = s.int64(17);
     r.cancel_requested = s.int64(18) != 0;
     r.worker_pid = s.opt_int64(19);
+    r.sweep_id = s.opt_text(20);
+    r.parameters = s.opt_text(21);
+    r.input_id = s.opt_text(22);
+    r.input_name = s.opt_text(23);
+    return r;
+}
+
+SweepRecord read_sweep(const Statement& s) {
+    SweepRecord r;
+    r.seq = s.int64(0);
+    r.id = s.text(1);
+    r.name = s.text(2);
+    r.mode = s.text(3);
+    r.parameters = s.text(4);
+    r.priority = s.int64(5);
+    r.idempotency_key = s.opt_text(6);
+    r.request_hash = s.opt_text(7);
+    r.created_at = s.int64(8);
     return r;
 }
 
@@ -90,6 +112,30 @@ ALTER TABLE jobs ADD COLUMN attempts INTEGER NOT NULL DEFAULT 0;
 ALTER TABLE jobs ADD COLUMN cancel_requested INTEGER NOT NULL DEFAULT 0;
 ALTER TABLE jobs ADD COLUMN worker_pid INTEGER;
 )sql"},
+        // v3: sweeps, the input a job reads (to remove inputs no job reads any more) and the
+        // name it was uploaded under (provenance).
+        {3, R"sql(
+CREATE TABLE sweeps (
+    seq             INTEGER PRIMARY KEY AUTOINCREMENT,
+    id              TEXT NOT NULL UNIQUE,
+    name            TEXT NOT NULL,
+    mode            TEXT NOT NULL CHECK (mode IN ('product', 'zip')),
+    parameters      TEXT NOT NULL,
+    priority        INTEGER NOT NULL DEFAULT 0,
+    idempotency_key TEXT UNIQUE,
+    request_hash    TEXT,
+    created_at      INTEGER NOT NULL
+);
+ALTER TABLE jobs ADD COLUMN sweep_id TEXT;
+ALTER TABLE jobs ADD COLUMN parameters TEXT;
+ALTER TABLE jobs ADD COLUMN input_id TEXT;
+ALTER TABLE jobs ADD COLUMN input_name TEXT;
+ALTER TABLE inputs ADD COLUMN name TEXT;
+UPDATE jobs SET input_id = json_extract(spec, '$.packing.input') WHERE json_valid(spec);
+CREATE INDEX jobs_sweep ON jobs (sweep_id, seq);
+CREATE INDEX jobs_input ON jobs (input_id);
+CREATE INDEX jobs_finished ON jobs (finished_at);
+)sql"},
     };
     return m;
 }
@@ -140,14 +186,19 @@ int JobStore::schema_version() const {
 
 void JobStore::insert(const JobRecord& r) {
     Statement s(db_, "INSERT INTO jobs (id, name, state, priority, spec, idempotency_key, "
-                     "request_hash, submitted_at) VALUES (?1, ?2, 'queued', ?3, ?4, ?5, ?6, ?7)");
+                     "request_hash, submitted_at, sweep_id, parameters, input_id, input_name) "
+                     "VALUES (?1, ?2, 'queued', ?3, ?4, ?5, ?6, ?7, ?8, ?9, ?10, ?11)");
     s.bind(1, r.id)
         .bind(2, r.name)
         .bind(3, r.priority)
         .bind(4, r.spec)
         .bind(5, r.idempotency_key)
         .bind(6, r.request_hash)
-        .bind(7, r.submitted_at);
+        .bind(7, r.submitted_at)
+        .bind(8, r.sweep_id)
+        .bind(9, r.parameters)
+        .bind(10, r.input_id)
+        .bind(11, r.input_name);
     s.run();
 }
 
@@ -168,16 +219,24 @@ std::optional<JobRecord> JobStore::find_by_idempotency_key(const std::string& ke
     return read_job(s);
 }
 
-std::vector<JobRecord> JobStore::list(const std::string& state_filter, std::int64_t limit) const {
-    if (state_filter.empty()) {
-        Statement s(db_,
-                    std::string("SELECT ") + job_columns + " FROM jobs ORDER BY seq DESC LIMIT ?1");
-        s.bind(1, limit);
-        return read_jobs(s);
-    }
+std::vector<JobRecord> JobStore::list(const JobFilter& f) const {
+    // Every filter is in the query; an absent one matches everything (?N IS NULL).
     Statement s(db_, std::string("SELECT ") + job_columns +
-                         " FROM jobs WHERE state = ?1 ORDER BY seq DESC LIMIT ?2");
-    s.bind(1, state_filter).bind(2, limit);
+                         " FROM jobs WHERE (?1 IS NULL OR state = ?1)"
+                         " AND (?2 IS NULL OR substr(name, 1, length(?2)) = ?2)"
+                         " AND (?3 IS NULL OR sweep_id = ?3)"
+                         " AND (?4 IS NULL OR submitted_at >= ?4)"
+                         " AND (?5 IS NULL OR seq < ?5)"
+                         " ORDER BY seq DESC LIMIT ?6");
+    auto opt = [](const std::string& v) {
+        return v.empty() ? std::nullopt : std::optional<std::string>(v);
+    };
+    s.bind(1, opt(f.state))
+        .bind(2, opt(f.name_prefix))
+        .bind(3, opt(f.sweep_id))
+        .bind(4, f.since)
+        .bind(5, f.before_seq)
+        .bind(6, f.limit);
     return read_jobs(s);
 }
 
@@ -273,19 +332,131 @@ void JobStore::requeue(const std::string& id) {
     transition(id, state::running, "state = 'queued', worker_pid = NULL", {});
 }
 
-void JobStore::insert_input(const InputRecord& r) {
-    Statement s(db_, "INSERT OR IGNORE INTO inputs (id, size, spheres, sha256, created_at) "
-                     "VALUES (?1, ?2, ?3, ?4, ?5)");
-    s.bind(1, r.id).bind(2, r.size).bind(3, r.spheres).bind(4, r.sha256).bind(5, r.created_at);
-    s.run();
+std::optional<std::string> JobStore::erase(const std::string& id) {
+    Transaction t(db_);
+    const auto r = get(id);
+    if (!r)
+        throw StateError("no job '" + id + "'");
+    Statement del(db_, "DELETE FROM jobs WHERE id = ?1 AND state != 'running'");
+    del.bind(1, id).run();
+    if (db_.changes() != 1)
+        throw StateError("job " + id + " is running");
+    std::optional<std::string> orphan;
+    if (r->input_id) {
+        Statement users(db_, "SELECT count(*) FROM jobs WHERE input_id = ?1");
+        users.bind(1, *r->input_id);
+        users.step();
+        if (users.int64(0) == 0) {
+            Statement drop(db_, "DELETE FROM inputs WHERE id = ?1");
+            drop.bind(1, *r->input_id).run();
+            orphan = r->input_id;
+        }
+    }
+    t.commit();
+    return orphan;
 }
 
-std::optional<InputRecord> JobStore::get_input(const std::string& id) const {
-    Statement s(db_, "SELECT id, size, spheres, sha256, created_at FROM inputs WHERE id = ?1");
+std::vector<std::string> JobStore::ended_before(std::int64_t before, std::int64_t limit) const {
+    Statement s(db_, "SELECT id FROM jobs WHERE state IN ('succeeded', 'failed', 'cancelled') "
+                     "AND finished_at < ?1 ORDER BY finished_at LIMIT ?2");
+    s.bind(1, before).bind(2, limit);
+    std::vector<std::string> out;
+    while (s.step())
+        out.push_back(s.text(0));
+    return out;
+}
+
+void JobStore::insert_sweep(const SweepRecord& r, const std::vector<JobRecord>& jobs) {
+    Transaction t(db_);
+    Statement s(db_, "INSERT INTO sweeps (id, name, mode, parameters, priority, idempotency_key, "
+                     "request_hash, created_at) VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8)");
+    s.bind(1, r.id)
+        .bind(2, r.name)
+        .bind(3, r.mode)
+        .bind(4, r.parameters)
+        .bind(5, r.priority)
+        .bind(6, r.idempotency_key)
+        .bind(7, r.request_hash)
+        .bind(8, r.created_at);
+    s.run();
+    for (const JobRecord& j : jobs)
+        insert(j);
+    t.commit();
+}
+
+std::optional<SweepRecord> JobStore::get_sweep(const std::string& id) const {
+    Statement s(db_, std::string("SELECT ") + sweep_columns + " FROM sweeps WHERE id = ?1");
     s.bind(1, id);
     if (!s.step())
         return std::nullopt;
-    return InputRecord{s.text(0), s.int64(1), s.int64(2), s.text(3), s.int64(4)};
+    return read_sweep(s);
+}
+
+std::optional<SweepRecord> JobStore::find_sweep_by_idempotency_key(const std::string& key) const {
+    Statement s(db_,
+                std::string("SELECT ") + sweep_columns + " FROM sweeps WHERE idempotency_key = ?1");
+    s.bind(1, key);
+    if (!s.step())
+        return std::nullopt;
+    return read_sweep(s);
+}
+
+std::vector<SweepRecord> JobStore::list_sweeps(std::optional<std::int64_t> before_seq,
+                                               std::int64_t limit) const {
+    Statement s(db_, std::string("SELECT ") + sweep_columns +
+                         " FROM sweeps WHERE (?1 IS NULL OR seq < ?1) ORDER BY seq DESC LIMIT ?2");
+    s.bind(1, before_seq).bind(2, limit);
+    std::vector<SweepRecord> out;
+    while (s.step())
+        out.push_back(read_sweep(s));
+    return out;
+}
+
+std::vector<JobRecord> JobStore::sweep_jobs(const std::string& sweep_id) const {
+    Statement s(db_, std::string("SELECT ") + job_columns +
+                         " FROM jobs WHERE sweep_id = ?1 ORDER BY seq ASC");
+    s.bind(1, sweep_id);
+    return read_jobs(s);
+}
+
+void JobStore::erase_sweep(const std::string& id) {
+    Statement s(db_, "DELETE FROM sweeps WHERE id = ?1");
+    s.bind(1, id).run();
+}
+
+std::vector<std::string> JobStore::empty_sweeps_before(std::int64_t before) const {
+    Statement s(db_, "SELECT id FROM sweeps WHERE created_at < ?1 AND NOT EXISTS "
+                     "(SELECT 1 FROM jobs WHERE jobs.sweep_id = sweeps.id)");
+    s.bind(1, before);
+    std::vector<std::string> out;
+    while (s.step())
+        out.push_back(s.text(0));
+    return out;
+}
+
+void JobStore::insert_input(const InputRecord& r) {
+    Statement s(db_, "INSERT OR IGNORE INTO inputs (id, size, spheres, sha256, created_at, name) "
+                     "VALUES (?1, ?2, ?3, ?4, ?5, ?6)");
+    s.bind(1, r.id)
+        .bind(2, r.size)
+        .bind(3, r.spheres)
+        .bind(4, r.sha256)
+        .bind(5, r.created_at)
+        .bind(6, r.name);
+    s.run();
+    if (r.name) {
+        Statement name(db_, "UPDATE inputs SET name = ?2 WHERE id = ?1 AND name IS NULL");
+        name.bind(1, r.id).bind(2, r.name).run();
+    }
+}
+
+std::optional<InputRecord> JobStore::get_input(const std::string& id) const {
+    Statement s(db_,
+                "SELECT id, size, spheres, sha256, created_at, name FROM inputs WHERE id = ?1");
+    s.bind(1, id);
+    if (!s.step())
+        return std::nullopt;
+    return InputRecord{s.text(0), s.int64(1), s.int64(2), s.text(3), s.int64(4), s.opt_text(5)};
 }
 
 } // namespace dem::server::daemon

@@ -1,4 +1,4 @@
-// The job store: one SQLite database (WAL) holding jobs and uploaded inputs. The schema is
+// The job store: one SQLite database (WAL) holding jobs, sweeps and uploaded inputs. The schema is
 // versioned in the table schema_version; each migration and its version bump run in one
 // transaction, so a failed migration leaves the previous version intact. State transitions are
 // checked in SQL (UPDATE ... WHERE state = expected): a transition from the wrong state throws
@@ -50,6 +50,33 @@ struct JobRecord {
     std::int64_t attempts = 0; // worker starts (restarts after a daemon stop included)
     bool cancel_requested = false;
     std::optional<std::int64_t> worker_pid;
+    std::optional<std::string> sweep_id;   // the sweep it belongs to
+    std::optional<std::string> parameters; // JSON text: {"model.kn": 1e5, ...} of its sweep
+    std::optional<std::string> input_id;   // the uploaded input it reads
+    std::optional<std::string> input_name; // that input's file name, as uploaded
+};
+
+// A sweep: N jobs made from one spec by a table of parameters (docs/service.md, "Sweeps").
+struct SweepRecord {
+    std::int64_t seq = 0;
+    std::string id;
+    std::string name;
+    std::string mode;       // "product" or "zip"
+    std::string parameters; // JSON text: [[PATH, [VALUES...]], ...] in column order
+    std::int64_t priority = 0;
+    std::optional<std::string> idempotency_key;
+    std::optional<std::string> request_hash;
+    std::int64_t created_at = 0; // ms since the epoch
+};
+
+// job.list's filters and page (all optional): newest first, before `before_seq` (the cursor).
+struct JobFilter {
+    std::string state;
+    std::string name_prefix;
+    std::string sweep_id;
+    std::optional<std::int64_t> since; // submitted at or after (ms since the epoch)
+    std::optional<std::int64_t> before_seq;
+    std::int64_t limit = 100;
 };
 
 struct InputRecord {
@@ -58,6 +85,7 @@ struct InputRecord {
     std::int64_t spheres = 0;
     std::string sha256;
     std::int64_t created_at = 0;
+    std::optional<std::string> name; // the file's name, when the upload gave one
 };
 
 // How a running job ended.
@@ -97,8 +125,8 @@ public:
     void insert(const JobRecord& r);
     std::optional<JobRecord> get(const std::string& id) const;
     std::optional<JobRecord> find_by_idempotency_key(const std::string& key) const;
-    // Newest first; state empty = all.
-    std::vector<JobRecord> list(const std::string& state_filter, std::int64_t limit) const;
+    // Newest first, at most filter.limit.
+    std::vector<JobRecord> list(const JobFilter& filter) const;
     // The next job to run: highest priority, then first submitted.
     std::optional<JobRecord> next_queued() const;
     std::vector<JobRecord> with_state(const std::string& s) const;
@@ -117,7 +145,27 @@ public:
     // running -> queued (the worker stopped to be resumed later); the pid is cleared.
     void requeue(const std::string& id);
 
-    // Inputs are content-addressed: inserting an existing id is a no-op.
+    // Deletes the job's record (any state but running; the caller checks). Returns the input it
+    // read when no other job reads it any more (its record is deleted too), for the caller to
+    // remove its file.
+    std::optional<std::string> erase(const std::string& id);
+    // Ended jobs that finished before `before` (ms since the epoch), oldest first.
+    std::vector<std::string> ended_before(std::int64_t before, std::int64_t limit) const;
+
+    // Inserts a sweep and its jobs (each as insert() would) in one transaction: all or none.
+    void insert_sweep(const SweepRecord& s, const std::vector<JobRecord>& jobs);
+    std::optional<SweepRecord> get_sweep(const std::string& id) const;
+    std::optional<SweepRecord> find_sweep_by_idempotency_key(const std::string& key) const;
+    // Newest first, before `before_seq` when given.
+    std::vector<SweepRecord> list_sweeps(std::optional<std::int64_t> before_seq,
+                                         std::int64_t limit) const;
+    // The sweep's jobs in the order they were made.
+    std::vector<JobRecord> sweep_jobs(const std::string& sweep_id) const;
+    void erase_sweep(const std::string& id); // its record only; the jobs are erased one by one
+    // Sweeps that have no job left and were created before `before`.
+    std::vector<std::string> empty_sweeps_before(std::int64_t before) const;
+
+    // Inputs are content-addressed: inserting an existing id only adds a name it lacked.
     void insert_input(const InputRecord& r);
     std::optional<InputRecord> get_input(const std::string& id) const;
 

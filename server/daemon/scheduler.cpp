@@ -62,6 +62,20 @@ void Service::start_job(const JobRecord& r) {
                                      std::to_string(config_.max_spheres),
                                      std::string(wp::flag::max_steps),
                                      std::to_string(config_.max_steps)};
+    // Provenance (docs/results.md): what made the result, written into it by the worker.
+    if (worker_has_provenance_) {
+        for (const auto& [flag, value] :
+             {std::pair{wp::flag::job_id, std::optional<std::string>(r.id)},
+              std::pair{wp::flag::sweep_id, r.sweep_id},
+              std::pair{wp::flag::created_at,
+                        std::optional<std::string>(format_rfc3339(r.submitted_at))},
+              std::pair{wp::flag::input_name, r.input_name}}) {
+            if (value) {
+                argv.emplace_back(flag);
+                argv.push_back(*value);
+            }
+        }
+    }
     const bool resuming = worker_can_resume_ && fs::exists(fs::path(dir) / wp::checkpoint_file);
     if (resuming)
         argv.emplace_back(wp::flag::resume);

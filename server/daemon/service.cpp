@@ -36,7 +36,7 @@ namespace wp = proto::worker;
 
 Service::Service(asio::io_context& io, const Config& config, Metrics& metrics)
     : io_(io), config_(config), metrics_(metrics), strand_(asio::make_strand(io)),
-      sigchld_(strand_, SIGCHLD), sweep_timer_(strand_), shutdown_timer_(strand_),
+      sigchld_(strand_, SIGCHLD), tick_timer_(strand_), shutdown_timer_(strand_),
       started_(Clock::now()) {}
 
 Service::~Service() = default;
@@ -71,12 +71,13 @@ void Service::start() {
         throw std::runtime_error("'" + config_.worker_binary +
                                  " --help' printed nothing: is it dem-worker?");
     worker_can_resume_ = help.find(wp::flag::resume) != std::string::npos;
+    worker_has_provenance_ = help.find(wp::flag::job_id) != std::string::npos;
     if (!worker_can_resume_)
         log_warning("dem-worker has no --resume: jobs interrupted by a stop or crash of demd "
                     "restart from the beginning");
     recover();
     wait_sigchld();
-    sweep();
+    housekeeping();
     asio::post(strand_, [this] { guarded("schedule", [&] { schedule(); }); });
 }
 
@@ -131,26 +132,10 @@ Outcome Service::submit(const PreparedSubmit& p) {
                                           {{"field", "idempotency_key"}, {"job", existing->id}}));
         }
     }
-    json worker_spec = p.spec;
-    if (p.packing == PreparedSubmit::Packing::input) {
-        const auto in = store_->get_input(p.input_id);
-        if (!in)
-            return Outcome::fail(ApiError(ErrorCode::not_found,
-                                          "packing.input: no uploaded input '" + p.input_id +
-                                              "' (upload it with input.upload or POST "
-                                              "/v1/inputs)",
-                                          {{"field", "packing.input"}, {"id", p.input_id}}));
-        if (static_cast<std::size_t>(in->spheres) > config_.max_spheres)
-            return Outcome::fail(ApiError(
-                ErrorCode::limit_exceeded,
-                "packing.input: " + std::to_string(in->spheres) + " spheres exceed the limit of " +
-                    std::to_string(config_.max_spheres) + " (limit max_spheres)",
-                {{"field", "packing.input"}, {"limit", "max_spheres"}}, 422));
-        worker_spec["packing"]["path"] = input_path(p.input_id);
-        worker_spec["packing"].erase("input");
-    } else if (p.packing == PreparedSubmit::Packing::path) {
-        worker_spec["packing"]["path"] = p.packing_path; // its layout (columns) stays
-    }
+    JobRecord r;
+    json worker_spec;
+    if (auto e = prepare_job(p, r, worker_spec))
+        return Outcome::fail(std::move(*e));
     const auto counts = store_->count_by_state();
     if (static_cast<std::size_t>(counts.at(state::queued)) >= config_.max_queued_jobs)
         return Outcome::fail(
@@ -158,14 +143,58 @@ Outcome Service::submit(const PreparedSubmit& p) {
                      "the queue is full: " + std::to_string(config_.max_queued_jobs) +
                          " jobs waiting (limit max_queued_jobs)",
                      {{"limit", "max_queued_jobs"}}, 429));
+    if (auto e = create_job_folder(r, worker_spec))
+        return Outcome::fail(std::move(*e));
+    try {
+        store_->insert(r);
+    } catch (const std::exception& e) {
+        std::error_code ec;
+        fs::remove_all(job_dir(r.id), ec);
+        return Outcome::fail(storage_error("cannot store the job", e));
+    }
+    log_info("job " + r.id + ": submitted (" + r.name + ", priority " + std::to_string(r.priority) +
+             ")");
+    asio::post(strand_, [this] { guarded("schedule", [&] { schedule(); }); });
+    const auto stored = store_->get(r.id);
+    return Outcome::ok(job_json(*stored), 201);
+}
 
-    JobRecord r;
+std::optional<ApiError> Service::prepare_job(const PreparedSubmit& p, JobRecord& r,
+                                             json& worker_spec) {
+    worker_spec = p.spec;
+    if (p.packing == PreparedSubmit::Packing::input) {
+        const auto in = store_->get_input(p.input_id);
+        if (!in)
+            return ApiError(ErrorCode::not_found,
+                            "packing.input: no uploaded input '" + p.input_id +
+                                "' (upload it with input.upload or POST /v1/inputs)",
+                            {{"field", "packing.input"}, {"id", p.input_id}});
+        if (static_cast<std::size_t>(in->spheres) > config_.max_spheres)
+            return ApiError(ErrorCode::limit_exceeded,
+                            "packing.input: " + std::to_string(in->spheres) +
+                                " spheres exceed the limit of " +
+                                std::to_string(config_.max_spheres) + " (limit max_spheres)",
+                            {{"field", "packing.input"}, {"limit", "max_spheres"}}, 422);
+        worker_spec["packing"]["path"] = input_path(p.input_id);
+        worker_spec["packing"].erase("input");
+        r.input_id = p.input_id;
+        r.input_name = in->name.value_or(in->id);
+    } else if (p.packing == PreparedSubmit::Packing::path) {
+        worker_spec["packing"]["path"] = p.packing_path; // its layout (columns) stays
+        r.input_name = fs::path(p.packing_path).filename().string();
+    }
     r.name = p.name;
     r.priority = p.priority;
     r.spec = p.spec.dump();
     r.idempotency_key = p.idempotency_key;
     r.request_hash = p.request_hash;
     r.submitted_at = now_ms();
+    if (!p.parameters.is_null())
+        r.parameters = p.parameters.dump();
+    return std::nullopt;
+}
+
+std::optional<ApiError> Service::create_job_folder(JobRecord& r, const json& worker_spec) {
     for (int attempt = 0;; ++attempt) {
         r.id = random_hex(8);
         const std::string dir = job_dir(r.id);
@@ -173,23 +202,16 @@ Outcome Service::submit(const PreparedSubmit& p) {
         if (!fs::create_directory(dir, ec)) {
             if (attempt < 3 && !ec) // exists: a (very unlikely) id collision
                 continue;
-            return Outcome::fail(
-                ApiError(ErrorCode::internal, "cannot create the job folder: " + ec.message()));
+            return ApiError(ErrorCode::internal, "cannot create the job folder: " + ec.message());
         }
         try {
             write_file_atomically(dir + "/spec.json", worker_spec.dump(2) + "\n");
-            store_->insert(r);
         } catch (const std::exception& e) {
             fs::remove_all(dir, ec);
-            return Outcome::fail(storage_error("cannot store the job", e));
+            return storage_error("cannot store the job", e);
         }
-        break;
+        return std::nullopt;
     }
-    log_info("job " + r.id + ": submitted (" + r.name + ", priority " + std::to_string(r.priority) +
-             ")");
-    asio::post(strand_, [this] { guarded("schedule", [&] { schedule(); }); });
-    const auto stored = store_->get(r.id);
-    return Outcome::ok(job_json(*stored), 201);
 }
 
 json Service::status(const std::string& id) {
@@ -199,11 +221,19 @@ json Service::status(const std::string& id) {
     return job_json(*r);
 }
 
-json Service::list(const std::string& st, std::int64_t limit) {
+json Service::list(const JobFilter& filter) {
+    JobFilter f = filter;
+    f.limit = filter.limit + 1; // one more: is there a next page?
+    std::vector<JobRecord> rows = store_->list(f);
+    json next = nullptr;
+    if (static_cast<std::int64_t>(rows.size()) > filter.limit) {
+        rows.pop_back();
+        next = std::to_string(rows.back().seq);
+    }
     json jobs = json::array();
-    for (const JobRecord& r : store_->list(st, limit))
+    for (const JobRecord& r : rows)
         jobs.push_back(job_json(r));
-    return {{"jobs", jobs}};
+    return {{"jobs", jobs}, {"next_cursor", next}};
 }
 
 void Service::cancel(const std::string& id, Reply done) {
@@ -259,11 +289,9 @@ json Service::add_input(const InputRecord& rec) {
     store_->insert_input(rec);
     const auto stored = store_->get_input(rec.id);
     const InputRecord& r = stored ? *stored : rec;
-    return {{"id", r.id},
-            {"size", r.size},
-            {"spheres", r.spheres},
-            {"sha256", r.sha256},
-            {"created_at", format_rfc3339(r.created_at)}};
+    return {{"id", r.id},         {"name", r.name ? json(*r.name) : json(nullptr)},
+            {"size", r.size},     {"spheres", r.spheres},
+            {"sha256", r.sha256}, {"created_at", format_rfc3339(r.created_at)}};
 }
 
 std::optional<InputRecord> Service::input(const std::string& id) {
@@ -348,7 +376,7 @@ void Service::check_shutdown_done() {
                     "running and runs it again");
     stopped_ = true;
     shutdown_timer_.cancel();
-    sweep_timer_.cancel();
+    tick_timer_.cancel();
     boost::system::error_code ignored;
     sigchld_.cancel(ignored);
     auto done = std::move(shutdown_done_);

@@ -55,7 +55,19 @@ struct PreparedSubmit {
     std::string packing_path; // Packing::path: absolute
     std::int64_t priority = 0;
     std::optional<std::string> idempotency_key;
-    std::string request_hash; // SHA-256 of {"spec", "priority"}
+    std::string request_hash;  // SHA-256 of {"spec", "priority"}
+    nlohmann::json parameters; // a sweep's child: its point ({"model.kn": 1e5, ...}); else null
+};
+
+// A sweep validated off the strand (api.cpp): every child spec already checked.
+struct PreparedSweep {
+    std::string name;
+    std::string mode;          // "product" or "zip"
+    nlohmann::json parameters; // [[PATH, [VALUES...]], ...] in column order
+    std::int64_t priority = 0;
+    std::optional<std::string> idempotency_key;
+    std::string request_hash;
+    std::vector<PreparedSubmit> jobs; // one a point
 };
 
 // How a worker process ended, and what the daemon makes of it (docs/service.md, "Job states").
@@ -104,8 +116,20 @@ public:
     // ---- everything below: on strand() only ----
     Outcome submit(const PreparedSubmit& p);
     nlohmann::json status(const std::string& id);
-    nlohmann::json list(const std::string& state, std::int64_t limit);
+    // Newest first; "next_cursor" names the next page (null on the last).
+    nlohmann::json list(const JobFilter& filter);
     void cancel(const std::string& id, Reply done);
+    // Removes an ended or queued job's record and folder (a running one: conflict), and its
+    // input once no job reads it.
+    nlohmann::json delete_job(const std::string& id);
+
+    // Sweeps (sweeps.cpp): every child stored in one transaction, or none.
+    Outcome submit_sweep(const PreparedSweep& p);
+    nlohmann::json sweep_status(const std::string& id);
+    nlohmann::json sweep_list(std::optional<std::int64_t> before_seq, std::int64_t limit);
+    nlohmann::json sweep_cancel(const std::string& id);
+    nlohmann::json delete_sweep(const std::string& id);
+    std::string sweep_table(const std::string& id); // table.csv
     nlohmann::json add_input(const InputRecord& rec);
     std::optional<InputRecord> input(const std::string& id);
     // The job's folder and state; throws ApiError not_found.
@@ -133,7 +157,7 @@ private:
     void read_worker(const std::shared_ptr<RunningJob>& j);
     void on_worker_line(RunningJob& j, const std::string& line);
     void wait_sigchld();
-    void sweep();
+    void housekeeping(); // every second: reap, watchdog, retries, retention
     void reap();
     void kill_stalled(); // the watchdog: workers silent for worker_stall_seconds
     void maybe_finalize(const std::shared_ptr<RunningJob>& j);
@@ -143,6 +167,13 @@ private:
     nlohmann::json job_json(const JobRecord& r);
     void recover();
     void check_shutdown_done();
+    // The checks and the worker's spec of one job to be stored; its folder with spec.json.
+    std::optional<ApiError> prepare_job(const PreparedSubmit& p, JobRecord& r,
+                                        nlohmann::json& worker_spec);
+    std::optional<ApiError> create_job_folder(JobRecord& r, const nlohmann::json& worker_spec);
+    void remove_job_files(const std::string& id, const std::optional<std::string>& orphan_input);
+    void apply_retention(); // --retention-days: ended jobs older than that are deleted
+    nlohmann::json sweep_json(const SweepRecord& s, bool with_jobs);
 
     // A job's end as the store must record it. When the store cannot (disk full, I/O error) it
     // waits here, retried every second, and the daemon goes on: the worker is gone either way.
@@ -162,9 +193,11 @@ private:
     Strand strand_;
     std::unique_ptr<JobStore> store_;
     asio::signal_set sigchld_;
-    asio::steady_timer sweep_timer_;
+    asio::steady_timer tick_timer_;
+    std::chrono::steady_clock::time_point last_retention_{};
     asio::steady_timer shutdown_timer_;
     bool worker_can_resume_ = false;
+    bool worker_has_provenance_ = false; // dem-worker takes --job-id and the like
     bool shutting_down_ = false;
     bool stopped_ = false; // shutdown complete: no timers re-armed
     std::function<void()> shutdown_done_;

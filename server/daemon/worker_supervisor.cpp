@@ -96,10 +96,10 @@ void Service::wait_sigchld() {
     });
 }
 
-void Service::sweep() {
+void Service::housekeeping() {
     // A safety net beside SIGCHLD (signals coalesce).
-    sweep_timer_.expires_after(std::chrono::seconds(1));
-    sweep_timer_.async_wait([this](const boost::system::error_code& ec) {
+    tick_timer_.expires_after(std::chrono::seconds(1));
+    tick_timer_.async_wait([this](const boost::system::error_code& ec) {
         if (ec || stopped_)
             return;
         guarded("reap", [&] { reap(); });
@@ -107,10 +107,12 @@ void Service::sweep() {
         // After a store error (disk full), ends not yet recorded and jobs not yet started are
         // retried here: nothing else may come to wake them.
         guarded("recording ends", [&] { retry_pending_ends(); });
-        if (!shutting_down_)
+        if (!shutting_down_) {
+            guarded("retention", [&] { apply_retention(); });
             guarded("schedule", [&] { schedule(); });
+        }
         if (!stopped_)
-            sweep();
+            housekeeping();
     });
 }
 

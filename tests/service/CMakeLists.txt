@@ -4,7 +4,7 @@
 find_package(Boost 1.74 REQUIRED)
 find_package(OpenSSL REQUIRED COMPONENTS Crypto)
 
-dem_test(test_daemon_units unit SOURCES test_daemon_units.cpp LIBS dem::daemon_lib)
+dem_test(test_daemon_units unit SOURCES test_daemon_units.cpp LIBS dem::daemon_lib dem::client_lib)
 
 dem_test(test_service service SOURCES test_service.cpp
   LIBS dem::h5 Boost::headers OpenSSL::Crypto Threads::Threads)
@@ -26,3 +26,11 @@ target_compile_definitions(test_hardening PRIVATE
   DEM_CLIENT_BIN="$<TARGET_FILE:dem-client>"
   DEM_WORKER_BIN="$<TARGET_FILE:dem-worker>")
 add_dependencies(test_hardening demd dem-client dem-worker)
+
+dem_test(test_sweeps service SOURCES test_sweeps.cpp
+  LIBS dem::h5 Boost::headers OpenSSL::Crypto Threads::Threads)
+target_compile_definitions(test_sweeps PRIVATE
+  DEMD_BIN="$<TARGET_FILE:demd>"
+  DEM_CLIENT_BIN="$<TARGET_FILE:dem-client>"
+  DEM_WORKER_BIN="$<TARGET_FILE:dem-worker>")
+add_dependencies(test_sweeps demd dem-client dem-worker)

@@ -8,7 +8,11 @@
 #include "server/daemon/job_store.hpp"
 #include "server/daemon/jsonrpc.hpp"
 #include "server/daemon/service.hpp"
+#include "server/daemon/sweep_points.hpp"
+#include "server/daemon/sweep_table.hpp"
 #include "server/daemon/util.hpp"
+
+#include "client/sweep_args.hpp"
 
 #include <gtest/gtest.h>
 
@@ -518,9 +522,23 @@ JobRecord job(const std::string& id, std::int64_t priority = 0,
     return r;
 }
 
+// job.list's filter: state, name prefix, sweep, since, cursor (before seq), limit.
+JobFilter filter(std::string state = {}, std::string name = {}, std::string sweep = {},
+                 std::optional<std::int64_t> since = {}, std::optional<std::int64_t> before = {},
+                 std::int64_t limit = 100) {
+    JobFilter f;
+    f.state = std::move(state);
+    f.name_prefix = std::move(name);
+    f.sweep_id = std::move(sweep);
+    f.since = since;
+    f.before_seq = before;
+    f.limit = limit;
+    return f;
+}
+
 TEST(JobStore, MigratesToTheLatestVersion) {
     JobStore s(":memory:");
-    EXPECT_EQ(s.schema_version(), 2);
+    EXPECT_EQ(s.schema_version(), 3);
     Statement st(s.database(), "SELECT count(*) FROM schema_version");
     ASSERT_TRUE(st.step());
     EXPECT_EQ(st.int64(0), 1);
@@ -534,8 +552,8 @@ TEST(JobStore, ReopeningAppliesNothingAndANewerDatabaseIsRefused) {
         s.insert(job("a"));
     }
     {
-        JobStore s(path); // migrations 1 and 2 must not run again (they would fail)
-        EXPECT_EQ(s.schema_version(), 2);
+        JobStore s(path); // migrations 1 to 3 must not run again (they would fail)
+        EXPECT_EQ(s.schema_version(), 3);
         EXPECT_TRUE(s.get("a").has_value());
         s.database().exec("UPDATE schema_version SET version = 99");
     }
@@ -549,17 +567,17 @@ TEST(JobStore, AFailedMigrationRollsBackWithItsVersion) {
         testing::TempDir() + "/store_fail_" + std::to_string(::getpid()) + ".db";
     std::filesystem::remove(path);
     auto migrations = JobStore::default_migrations();
-    migrations.push_back({3, "CREATE TABLE extra (x INTEGER); INSERT INTO nowhere VALUES (1);"});
+    migrations.push_back({4, "CREATE TABLE extra (x INTEGER); INSERT INTO nowhere VALUES (1);"});
     EXPECT_THROW(JobStore(path, migrations), SqliteError);
     {
-        JobStore s(path); // the first two applied, the third rolled back
-        EXPECT_EQ(s.schema_version(), 2);
+        JobStore s(path); // the first three applied, the fourth rolled back
+        EXPECT_EQ(s.schema_version(), 3);
         EXPECT_THROW(Statement(s.database(), "SELECT * FROM extra"), SqliteError);
     }
     migrations.back().sql = "CREATE TABLE extra (x INTEGER);";
     {
         JobStore s(path, migrations);
-        EXPECT_EQ(s.schema_version(), 3);
+        EXPECT_EQ(s.schema_version(), 4);
         Statement(s.database(), "SELECT * FROM extra").step();
     }
     for (const char* suffix : {"", "-wal", "-shm"})
@@ -635,11 +653,11 @@ TEST(JobStore, QueueOrderIsPriorityThenFifo) {
         s.mark_running(next->id, 1);
     }
     EXPECT_EQ(order, (std::vector<std::string>{"high", "mid1", "mid2", "low1"}));
-    const auto all = s.list("", 10);
+    const auto all = s.list(filter());
     ASSERT_EQ(all.size(), 4u);
     EXPECT_EQ(all.front().id, "mid2"); // newest first
-    EXPECT_EQ(s.list("running", 2).size(), 2u);
-    EXPECT_TRUE(s.list("queued", 10).empty());
+    EXPECT_EQ(s.list(filter("running", {}, {}, {}, {}, 2)).size(), 2u);
+    EXPECT_TRUE(s.list(filter("queued")).empty());
 }
 
 TEST(JobStore, IdempotencyKeysAreUnique) {
@@ -659,13 +677,14 @@ TEST(JobStore, IdempotencyKeysAreUnique) {
     EXPECT_EQ(found->id, "a");
     EXPECT_EQ(found->request_hash, std::optional<std::string>("h-a"));
     EXPECT_FALSE(s.find_by_idempotency_key("key-2"));
-    EXPECT_EQ(s.list("", 100).size(), 3u);
+    EXPECT_EQ(s.list(filter()).size(), 3u);
 }
 
 TEST(JobStore, Inputs) {
     JobStore s(":memory:");
-    s.insert_input({"in-1", 100, 4, "abc", 5});
-    s.insert_input({"in-1", 999, 9, "zzz", 6}); // content-addressed: the first one stays
+    s.insert_input({"in-1", 100, 4, "abc", 5, std::nullopt});
+    s.insert_input(
+        {"in-1", 999, 9, "zzz", 6, std::nullopt}); // content-addressed: the first one stays
     const auto in = s.get_input("in-1");
     ASSERT_TRUE(in);
     EXPECT_EQ(in->size, 100);
@@ -689,6 +708,236 @@ TEST(JobStore, WritesSurviveReopen) {
     EXPECT_EQ(s.get("a")->state, "running");
     for (const char* suffix : {"", "-wal", "-shm"})
         std::filesystem::remove(path + suffix);
+}
+
+TEST(JobStore, ListFiltersAndPages) {
+    JobStore s(":memory:");
+    const std::vector<std::string> names = {"j0", "j1", "j2", "j3", "j4", "j5", "j6"};
+    for (int k = 0; k < 7; ++k) {
+        JobRecord r = job(names[static_cast<std::size_t>(k)]);
+        r.name = k < 4 ? "relax-" : "tilt-";
+        r.name += std::to_string(k);
+        r.submitted_at = 1000 * k;
+        if (k % 2 == 1)
+            r.sweep_id = "sw-1";
+        s.insert(r);
+    }
+    s.mark_running("j6", 1);
+    auto ids = [](const std::vector<JobRecord>& rows) {
+        std::vector<std::string> out;
+        for (const JobRecord& r : rows)
+            out.push_back(r.id);
+        return out;
+    };
+    EXPECT_EQ(ids(s.list(filter({}, "tilt"))), (std::vector<std::string>{"j6", "j5", "j4"}));
+    EXPECT_EQ(ids(s.list(filter({}, {}, "sw-1"))), (std::vector<std::string>{"j5", "j3", "j1"}));
+    EXPECT_EQ(ids(s.list(filter({}, {}, {}, 5000))), (std::vector<std::string>{"j6", "j5"}));
+    EXPECT_EQ(ids(s.list(filter("queued", "relax", "sw-1"))),
+              (std::vector<std::string>{"j3", "j1"}));
+    // "%" and "_" are not patterns: the prefix is compared as it is.
+    EXPECT_TRUE(s.list(filter({}, "relax%")).empty());
+    EXPECT_TRUE(s.list(filter({}, "_elax")).empty());
+    // Pages: newest first, each before the last one's seq.
+    std::vector<std::string> seen;
+    std::optional<std::int64_t> cursor;
+    for (int page = 0; page < 10; ++page) {
+        const auto rows = s.list(filter({}, {}, {}, {}, cursor, 3));
+        for (const JobRecord& r : rows)
+            seen.push_back(r.id);
+        if (rows.size() < 3)
+            break;
+        cursor = rows.back().seq;
+    }
+    EXPECT_EQ(seen, (std::vector<std::string>{"j6", "j5", "j4", "j3", "j2", "j1", "j0"}));
+}
+
+TEST(JobStore, EraseRemovesTheRecordAndAnInputNoJobReads) {
+    JobStore s(":memory:");
+    s.insert_input({"in-a", 10, 1, "sha", 1, "a.txt"});
+    for (const char* id : {"x", "y"}) {
+        JobRecord r = job(id);
+        r.input_id = "in-a";
+        s.insert(r);
+    }
+    s.mark_running("y", 2);
+    EXPECT_THROW(s.erase("y"), StateError); // running
+    EXPECT_TRUE(s.get("y"));
+    EXPECT_EQ(s.erase("x"), std::nullopt); // y still reads in-a
+    EXPECT_FALSE(s.get("x"));
+    EXPECT_TRUE(s.get_input("in-a"));
+    s.finish("y", {"succeeded", {}, {}, {}, {}, 0}, 10);
+    EXPECT_EQ(s.ended_before(11, 10), (std::vector<std::string>{"y"}));
+    EXPECT_TRUE(s.ended_before(10, 10).empty());
+    EXPECT_EQ(s.erase("y"), std::optional<std::string>("in-a"));
+    EXPECT_FALSE(s.get_input("in-a"));
+    EXPECT_THROW(s.erase("y"), StateError);
+}
+
+TEST(JobStore, SweepsAreStoredWithTheirJobsOrNotAtAll) {
+    JobStore s(":memory:");
+    SweepRecord sw{0, "sw-1", "kn", "product", R"([["model.kn",[1,2]]])", 0, "key", "h", 5};
+    std::vector<JobRecord> jobs = {job("a"), job("b")};
+    for (JobRecord& j : jobs)
+        j.sweep_id = "sw-1";
+    s.insert_sweep(sw, jobs);
+    EXPECT_EQ(s.sweep_jobs("sw-1").size(), 2u);
+    EXPECT_EQ(s.find_sweep_by_idempotency_key("key")->id, "sw-1");
+    // A second sweep whose second job collides: neither the sweep nor its first job stays.
+    SweepRecord other{0, "sw-2", "kn", "zip", "[]", 0, std::nullopt, std::nullopt, 6};
+    std::vector<JobRecord> bad = {job("c"), job("a")};
+    EXPECT_THROW(s.insert_sweep(other, bad), SqliteError);
+    EXPECT_FALSE(s.get_sweep("sw-2"));
+    EXPECT_FALSE(s.get("c"));
+    EXPECT_EQ(s.list_sweeps(std::nullopt, 10).size(), 1u);
+    EXPECT_TRUE(s.empty_sweeps_before(100).empty());
+    s.erase("a");
+    s.erase("b");
+    EXPECT_EQ(s.empty_sweeps_before(100), (std::vector<std::string>{"sw-1"}));
+    s.erase_sweep("sw-1");
+    EXPECT_FALSE(s.get_sweep("sw-1"));
+}
+
+TEST(SweepPoints, ProductTurnsTheLastParameterFastest) {
+    const json base = {{"name", "b"}, {"model", {{"kn", 1}, {"gravity", {0, 0, -1}}}}};
+    const auto params =
+        parse_sweep_parameters({{"model.kn", {1e5, 1e6}}, {"model.gravity.0", {0.0, 0.1, 0.2}}});
+    EXPECT_EQ(sweep_size(params, SweepMode::product), 6u);
+    const auto points = expand_sweep(base, params, SweepMode::product);
+    ASSERT_EQ(points.size(), 6u);
+    // Paths in order: model.gravity.0 before model.kn; the last one turns fastest.
+    EXPECT_EQ(points[0].parameters, (json{{"model.gravity.0", 0.0}, {"model.kn", 1e5}}));
+    EXPECT_EQ(points[1].parameters, (json{{"model.gravity.0", 0.0}, {"model.kn", 1e6}}));
+    EXPECT_EQ(points[5].parameters, (json{{"model.gravity.0", 0.2}, {"model.kn", 1e6}}));
+    EXPECT_EQ(points[5].spec["model"]["gravity"], (json{0.2, 0, -1}));
+    EXPECT_EQ(points[5].spec["model"]["kn"], 1e6);
+    EXPECT_EQ(points[5].spec["name"], "b");
+    EXPECT_EQ(base["model"]["kn"], 1); // the base is not changed
+}
+
+TEST(SweepPoints, ZipPairsEqualLists) {
+    const json base = json::object();
+    const auto params =
+        parse_sweep_parameters({{"material.youngs_modulus", {1e7, 1e8}}, {"run.dt", {5e-4, 2e-4}}});
+    const auto points = expand_sweep(base, params, SweepMode::zip);
+    ASSERT_EQ(points.size(), 2u);
+    EXPECT_EQ(points[1].spec,
+              (json{{"material", {{"youngs_modulus", 1e8}}}, {"run", {{"dt", 2e-4}}}}));
+    const auto unequal = parse_sweep_parameters({{"a", {1, 2}}, {"b", {1, 2, 3}}});
+    EXPECT_THROW(sweep_size(unequal, SweepMode::zip), SweepError);
+    EXPECT_EQ(sweep_size(unequal, SweepMode::product), 6u);
+}
+
+TEST(SweepPoints, BadParametersNameThePath) {
+    auto message = [](const json& parameters, const json& base = json::object()) {
+        try {
+            expand_sweep(base, parse_sweep_parameters(parameters), SweepMode::product);
+        } catch (const SweepError& e) {
+            return e.field + ": " + e.what();
+        }
+        return std::string("no error");
+    };
+    EXPECT_EQ(message(json::array()).rfind("parameters: expected an object", 0), 0u);
+    EXPECT_EQ(message({{"model.kn", json::array()}}),
+              "parameters.model.kn: expected a non-empty array of values");
+    EXPECT_EQ(message({{"model.kn", 5}}),
+              "parameters.model.kn: expected a non-empty array of values");
+    EXPECT_EQ(message({{"model..kn", {1}}}),
+              "parameters.model..kn: 'model..kn' has an empty segment");
+    EXPECT_EQ(message({{"model.gravity.0", {1}}}),
+              "parameters.model.gravity.0: 'model.gravity' is not in the base spec: give the "
+              "array there to sweep one of its elements");
+    EXPECT_EQ(message({{"model.gravity.3", {1}}}, {{"model", {{"gravity", {0, 0, -1}}}}}),
+              "parameters.model.gravity.3: 'model.gravity' has 3 elements: there is no element 3");
+    EXPECT_EQ(message({{"name.x", {1}}}, {{"name", "n"}}),
+              "parameters.name.x: 'name' is a string, not an object or an array");
+    EXPECT_EQ(message({{"model", {json::object()}}, {"model.kn", {1}}}),
+              "parameters.model.kn: 'model.kn' lies inside 'model', also swept");
+    // A product too large to count saturates instead of overflowing.
+    std::vector<SweepParameter> huge;
+    for (int k = 0; k < 40; ++k)
+        huge.push_back({std::string(1, static_cast<char>('a' + k % 26)) + std::to_string(k),
+                        std::vector<json>(1000, 1)});
+    EXPECT_EQ(sweep_size(huge, SweepMode::product), std::numeric_limits<std::size_t>::max());
+}
+
+TEST(SweepTable, OneRowAJobWithTheStagesHeadlines) {
+    JobRecord a = job("a");
+    a.state = "succeeded";
+    a.parameters = R"({"model.kn":100000.0})";
+    a.spec = R"({"protocol":[{"kind":"relax"},{"kind":"tilt"}]})";
+    a.stop_reason = "avalanche";
+    a.summary = R"({"steps":120,"final_mean_height":9.5,
+        "analysis":{"contact_number_interior":5.5,"packing_fraction_final":0.63,"pressure":2.25},
+        "stages":[{"kind":"relax"},{"kind":"tilt","avalanche_angle":28.5,
+                   "sliding_fraction_before":0.03,"precursors":[{"angle":1},{"angle":2}]}]})";
+    JobRecord b = job("b");
+    b.parameters = R"({"model.kn":"a, \"b\""})";
+    b.spec = a.spec;
+    const std::string csv = sweep_csv({"model.kn"}, {a, b});
+    EXPECT_EQ(csv, "model.kn,id,state,steps,stop_reason,final_mean_height,contact_number,"
+                   "packing_fraction,pressure,avalanche_angle,sliding_fraction_before,"
+                   "precursors\r\n"
+                   "100000.0,a,succeeded,120,avalanche,9.5,5.5,0.63,2.25,28.5,0.03,2\r\n"
+                   "\"a, \"\"b\"\"\",b,queued,,,,,,,,,\r\n");
+    // Two tilts: their columns are told apart by the stage's index.
+    b.spec = R"({"protocol":[{"kind":"tilt"},{"kind":"relax"},{"kind":"tilt"}]})";
+    const auto cols = stage_columns({b});
+    ASSERT_EQ(cols.size(), 6u);
+    EXPECT_EQ(cols[0].column, "stage0.avalanche_angle");
+    EXPECT_EQ(cols[3].column, "stage2.avalanche_angle");
+}
+
+TEST(SweepArgs, SetOptionValues) {
+    using dem::client::parse_set_option;
+    auto [path, values] = parse_set_option("model.kn=1e5,1e6,1e7");
+    EXPECT_EQ(path, "model.kn");
+    EXPECT_EQ(values, (json{1e5, 1e6, 1e7}));
+    std::tie(path, values) = parse_set_option("model.gravity=[0,0,-1],[0.1,0,-1]");
+    EXPECT_EQ(values, (json{{0, 0, -1}, {0.1, 0, -1}}));
+    std::tie(path, values) = parse_set_option("name=a,\"b,c\",true");
+    EXPECT_EQ(values, (json{"a", "b,c", true}));
+    EXPECT_THROW(parse_set_option("model.kn"), dem::client::SetOptionError);
+    EXPECT_THROW(parse_set_option("=1,2"), dem::client::SetOptionError);
+    EXPECT_THROW(parse_set_option("model.kn=1,,2"), dem::client::SetOptionError);
+}
+
+TEST(HttpRoutes, SweepsAndDeletion) {
+    HttpRoute r = route_request("POST", "/v1/sweeps");
+    EXPECT_EQ(r.method, "sweep.submit");
+    EXPECT_EQ(r.body, HttpRoute::Body::json_params);
+    EXPECT_EQ(route_request("GET", "/v1/sweeps?limit=5&cursor=12").params,
+              (json{{"limit", 5}, {"cursor", "12"}}));
+    EXPECT_EQ(route_request("GET", "/v1/sweeps/sw-1").method, "sweep.status");
+    EXPECT_EQ(route_request("DELETE", "/v1/sweeps/sw-1").method, "sweep.delete");
+    EXPECT_EQ(route_request("POST", "/v1/sweeps/sw-1/cancel").method, "sweep.cancel");
+    r = route_request("GET", "/v1/sweeps/sw-1/table.csv");
+    EXPECT_EQ(r.method, "sweep.table");
+    EXPECT_EQ(r.answer, HttpRoute::Answer::csv);
+    EXPECT_EQ(route_request("DELETE", "/v1/jobs/ab12").method, "job.delete");
+    EXPECT_EQ(route_request("PUT", "/v1/jobs/ab12").error->details.at("allow"), "GET, DELETE");
+    r = route_request("GET", "/v1/jobs?state=queued&name=tilt&sweep=sw-1&since=2026-01-01T00:00:00Z"
+                             "&limit=10&cursor=99");
+    EXPECT_EQ(r.params, (json{{"state", "queued"},
+                              {"name", "tilt"},
+                              {"sweep", "sw-1"},
+                              {"since", "2026-01-01T00:00:00Z"},
+                              {"limit", 10},
+                              {"cursor", "99"}}));
+    EXPECT_EQ(route_request("GET", "/v1/jobs?limit=-1").kind, HttpRoute::Kind::error);
+}
+
+TEST(Config, SweepAndRetentionSettings) {
+    Config c;
+    apply_setting(c, "max-sweep-jobs", "20", "test");
+    apply_setting(c, "retention-days", "0.5", "test");
+    apply_setting(c, "retention-interval", "10", "test");
+    EXPECT_EQ(c.max_sweep_jobs, 20u);
+    EXPECT_EQ(c.retention_days, 0.5);
+    EXPECT_EQ(c.retention_interval, 10);
+    apply_setting(c, "retention-days", "off", "test");
+    EXPECT_EQ(c.retention_days, 0);
+    EXPECT_THROW(apply_setting(c, "retention-days", "-1", "test"), ConfigError);
+    EXPECT_THROW(apply_setting(c, "max-sweep-jobs", "0", "test"), ConfigError);
 }
 
 } // namespace
