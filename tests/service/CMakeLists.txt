@@ -34,3 +34,9 @@ target_compile_definitions(test_sweeps PRIVATE
   DEM_CLIENT_BIN="$<TARGET_FILE:dem-client>"
   DEM_WORKER_BIN="$<TARGET_FILE:dem-worker>")
 add_dependencies(test_sweeps demd dem-client dem-worker)
+
+# The README's service commands, run as written (tests/service/readme_commands.sh).
+add_test(NAME ReadmeServiceCommands
+  COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/readme_commands.sh ${PROJECT_SOURCE_DIR}
+    ${PROJECT_BINARY_DIR})
+set_tests_properties(ReadmeServiceCommands PROPERTIES LABELS service TIMEOUT 600)
