@@ -66,14 +66,15 @@ const char* usage =
                           Cartesian product or, with --zip, the lists paired; prints its id
   sweep-status ID         the sweep's state and its jobs' headline numbers
   sweep-table ID [-o FILE]  table.csv: one row a job
-  sweep-list | sweep-cancel ID | sweep-delete ID
+  sweep-list [--limit N] [--cursor C] | sweep-cancel ID | sweep-delete ID
   ping | version
 
 Options: --server HOST:PORT (default $DEM_SERVER, else 127.0.0.1:8740), --json (machine-
 readable output on stdout, one JSON document per line), --token-file F (default: $DEM_TOKEN).
-Exit status: 0 ok (for watch, wait, submit --wait: the job succeeded), 1 error, 2 bad spec,
-3 job failed, 4 job cancelled, 5 not found, 6 connection error, 7 unauthorized, 8 refused
-(limit, conflict, shutting down), 9 checksum mismatch, 64 usage.
+Exit status: 0 ok (for watch, wait, submit --wait: the job succeeded; sweep --wait: all its
+jobs did), 1 error, 2 bad spec, 3 job failed, 4 job cancelled, 5 not found (or deleted),
+6 connection error, 7 unauthorized, 8 refused (limit, conflict, shutting down), 9 checksum
+mismatch, 64 usage.
 )";
 
 struct UsageError : std::runtime_error {
@@ -543,9 +544,19 @@ private:
     }
 
     int sweep_list() {
-        if (!o_.args.empty())
-            throw UsageError("sweep-list takes no arguments");
-        const json r = rpc_.call("sweep.list", json::object());
+        json params = json::object();
+        for (std::size_t k = 0; k < o_.args.size(); ++k) {
+            const std::string& a = o_.args[k];
+            if (k + 1 >= o_.args.size())
+                throw UsageError("sweep-list: " + a + " needs a value");
+            if (a == "--cursor")
+                params["cursor"] = o_.args[++k];
+            else if (a == "--limit")
+                params["limit"] = integer_option(a, o_.args[++k]);
+            else
+                throw UsageError("sweep-list: unknown option '" + a + "'");
+        }
+        const json r = rpc_.call("sweep.list", params);
         if (o_.json_output) {
             out(r);
             return exit_ok;
@@ -555,6 +566,8 @@ private:
             std::printf("%-20s  %-24s  %-9s  %5s  %s\n", str(sw, "id").c_str(),
                         str(sw, "name").substr(0, 24).c_str(), str(sw, "state").c_str(),
                         str(sw, "size").c_str(), str(sw, "created_at").c_str());
+        if (r.contains("next_cursor") && r["next_cursor"].is_string())
+            std::cout << "more: --cursor " << r["next_cursor"].get<std::string>() << "\n";
         return exit_ok;
     }
 
@@ -657,6 +670,12 @@ private:
             }
         }
         const std::string state = str(job, "state");
+        if (job.value("deleted", false)) {
+            if (o_.json_output)
+                out(job);
+            std::cerr << "dem-client: job " << id << " was deleted before it ran\n";
+            return exit_not_found;
+        }
         if (show) {
             show_job(job, true);
         } else if (o_.json_output) {

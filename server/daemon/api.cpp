@@ -453,8 +453,8 @@ void Api::sweep_submit(const Params& p, Reply reply) {
             for (const auto& [path, value] : point.parameters.items())
                 label += (label.empty() ? "" : ", ") + path + "=" + value.dump();
             if (ps.name.empty())
-                ps.name = name.value_or(child.name);
-            child.name += " [" + label + "]";
+                ps.name = name && !name->empty() ? *name : child.name;
+            child.name = ps.name + " [" + label + "]"; // job.list's name prefix finds them
             ps.jobs.push_back(std::move(child));
         }
         ps.request_hash = sha256_hex(json{
@@ -584,11 +584,12 @@ void Api::upload(const Params& p, Reply reply) {
                            {{"field", "columns"}});
         }
     }
-    on_pool(reply, [this, text = t->get<std::string>(), name, layout](Reply r) {
+    on_pool(reply, [this, text = std::make_shared<const std::string>(t->get<std::string>()), name,
+                    layout](Reply r) {
         const proto::PackingLimits limits{config_.max_spheres};
         proto::PackingData data;
         try {
-            data = proto::parse_packing_text(text, limits, layout);
+            data = proto::parse_packing_text(*text, limits, layout);
             const double length_unit = proto::resolve_length_unit(std::nullopt, data);
             proto::validate_packing(data, proto::min_separation_per_length_unit * length_unit,
                                     limits);
@@ -596,9 +597,9 @@ void Api::upload(const Params& p, Reply reply) {
             throw packing_error(e, "text", name);
         }
         InputRecord rec;
-        rec.sha256 = sha256_hex(text);
+        rec.sha256 = sha256_hex(*text);
         rec.id = "in-" + rec.sha256.substr(0, 32);
-        rec.size = static_cast<std::int64_t>(text.size());
+        rec.size = static_cast<std::int64_t>(text->size());
         rec.spheres = static_cast<std::int64_t>(data.positions.size());
         rec.created_at = now_ms();
         if (!name.empty())
@@ -607,16 +608,22 @@ void Api::upload(const Params& p, Reply reply) {
         std::error_code ec;
         if (!fs::exists(path, ec)) {
             try {
-                write_file_atomically(path, text);
+                write_file_atomically(path, *text);
             } catch (const std::exception& e) {
                 throw storage_error("cannot store the input", e);
             }
         }
-        boost::asio::post(service_.strand(), [this, rec, r] {
+        boost::asio::post(service_.strand(), [this, rec, r, text, path] {
             guarded(r, [&] {
                 try {
+                    // An orphan removed between the check above and now: written again.
+                    std::error_code missing;
+                    if (!fs::exists(path, missing))
+                        write_file_atomically(path, *text);
                     r(Outcome::ok(service_.add_input(rec), 201));
                 } catch (const SqliteError& e) {
+                    throw storage_error("cannot store the input", e);
+                } catch (const std::system_error& e) {
                     throw storage_error("cannot store the input", e);
                 }
             });

@@ -190,6 +190,8 @@ void apply_setting(Config& c, const std::string& key, const std::string& value,
         c.retention_days = value == "off" || value == "0" ? 0 : days(value, w);
     else if (key == "retention-interval")
         c.retention_interval = seconds(value, w);
+    else if (key == "orphan-input-grace")
+        c.orphan_input_grace = seconds(value, w);
     else if (key == "request-timeout")
         c.request_timeout = seconds(value, w);
     else if (key == "idle-timeout")
@@ -373,7 +375,10 @@ line) and an HTTP/JSON API. Both listen on 127.0.0.1 by default. See docs/servic
   --max-sweep-jobs N         jobs one sweep may make (default 1000)
   --retention-days N         delete ended jobs (records and files) N days after they ended
                              (fractions allowed; default off)
-  --retention-interval S     how often to look for them (default 3600)
+  --retention-interval S     how often to look for them, and for uploaded inputs that no
+                             job reads any more (default 3600)
+  --orphan-input-grace S     such an input is removed once it was last uploaded S seconds
+                             ago (default 600)
   --request-timeout S        seconds to receive a request once started, and the first one
                              of a connection at all (default 10)
   --idle-timeout S           idle connections are closed after S seconds (default 300)

@@ -56,6 +56,8 @@ struct Config {
     double watch_interval = 0.2;          // progress notifications at most this often per job
     double retention_days = 0;            // ended jobs older than this are deleted; 0: never
     double retention_interval = 3600;     // how often the retention looks for them
+    double orphan_input_grace = 600;      // an input no job reads is kept this long after its
+                                          // last upload
 };
 
 // Parses argv (argv[0] excluded from options). Returns nullopt when --help or --version was

@@ -131,7 +131,11 @@ ALTER TABLE jobs ADD COLUMN parameters TEXT;
 ALTER TABLE jobs ADD COLUMN input_id TEXT;
 ALTER TABLE jobs ADD COLUMN input_name TEXT;
 ALTER TABLE inputs ADD COLUMN name TEXT;
+ALTER TABLE inputs ADD COLUMN last_upload_at INTEGER;
+ALTER TABLE inputs ADD COLUMN used INTEGER NOT NULL DEFAULT 0;
 UPDATE jobs SET input_id = json_extract(spec, '$.packing.input') WHERE json_valid(spec);
+UPDATE inputs SET last_upload_at = created_at,
+    used = EXISTS (SELECT 1 FROM jobs WHERE jobs.input_id = inputs.id);
 CREATE INDEX jobs_sweep ON jobs (sweep_id, seq);
 CREATE INDEX jobs_input ON jobs (input_id);
 CREATE INDEX jobs_finished ON jobs (finished_at);
@@ -200,6 +204,10 @@ void JobStore::insert(const JobRecord& r) {
         .bind(10, r.input_id)
         .bind(11, r.input_name);
     s.run();
+    if (r.input_id) {
+        Statement used(db_, "UPDATE inputs SET used = 1 WHERE id = ?1");
+        used.bind(1, *r.input_id).run();
+    }
 }
 
 std::optional<JobRecord> JobStore::get(const std::string& id) const {
@@ -332,28 +340,31 @@ void JobStore::requeue(const std::string& id) {
     transition(id, state::running, "state = 'queued', worker_pid = NULL", {});
 }
 
-std::optional<std::string> JobStore::erase(const std::string& id) {
-    Transaction t(db_);
-    const auto r = get(id);
-    if (!r)
-        throw StateError("no job '" + id + "'");
+void JobStore::erase(const std::string& id) {
     Statement del(db_, "DELETE FROM jobs WHERE id = ?1 AND state != 'running'");
     del.bind(1, id).run();
-    if (db_.changes() != 1)
-        throw StateError("job " + id + " is running");
-    std::optional<std::string> orphan;
-    if (r->input_id) {
-        Statement users(db_, "SELECT count(*) FROM jobs WHERE input_id = ?1");
-        users.bind(1, *r->input_id);
-        users.step();
-        if (users.int64(0) == 0) {
-            Statement drop(db_, "DELETE FROM inputs WHERE id = ?1");
-            drop.bind(1, *r->input_id).run();
-            orphan = r->input_id;
-        }
-    }
-    t.commit();
-    return orphan;
+    if (db_.changes() == 1)
+        return;
+    if (!get(id))
+        throw StateError("no job '" + id + "'");
+    throw StateError("job " + id + " is running");
+}
+
+std::vector<std::string> JobStore::orphan_inputs(std::int64_t uploaded_before) const {
+    Statement s(db_, "SELECT id FROM inputs WHERE used = 1 AND last_upload_at < ?1 AND NOT "
+                     "EXISTS (SELECT 1 FROM jobs WHERE jobs.input_id = inputs.id)");
+    s.bind(1, uploaded_before);
+    std::vector<std::string> out;
+    while (s.step())
+        out.push_back(s.text(0));
+    return out;
+}
+
+bool JobStore::erase_input(const std::string& id, std::int64_t uploaded_before) {
+    Statement s(db_, "DELETE FROM inputs WHERE id = ?1 AND last_upload_at < ?2 AND NOT EXISTS "
+                     "(SELECT 1 FROM jobs WHERE jobs.input_id = inputs.id)");
+    s.bind(1, id).bind(2, uploaded_before).run();
+    return db_.changes() == 1;
 }
 
 std::vector<std::string> JobStore::ended_before(std::int64_t before, std::int64_t limit) const {
@@ -444,10 +455,11 @@ void JobStore::insert_input(const InputRecord& r) {
         .bind(5, r.created_at)
         .bind(6, r.name);
     s.run();
-    if (r.name) {
-        Statement name(db_, "UPDATE inputs SET name = ?2 WHERE id = ?1 AND name IS NULL");
-        name.bind(1, r.id).bind(2, r.name).run();
-    }
+    // Uploaded again: its name when it had none, and the time, which keeps it from being removed
+    // as an orphan before the job that is about to read it is submitted.
+    Statement again(db_, "UPDATE inputs SET name = COALESCE(name, ?2), last_upload_at = ?3 "
+                         "WHERE id = ?1");
+    again.bind(1, r.id).bind(2, r.name).bind(3, r.created_at).run();
 }
 
 std::optional<InputRecord> JobStore::get_input(const std::string& id) const {

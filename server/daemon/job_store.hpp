@@ -145,10 +145,12 @@ public:
     // running -> queued (the worker stopped to be resumed later); the pid is cleared.
     void requeue(const std::string& id);
 
-    // Deletes the job's record (any state but running; the caller checks). Returns the input it
-    // read when no other job reads it any more (its record is deleted too), for the caller to
-    // remove its file.
-    std::optional<std::string> erase(const std::string& id);
+    // Deletes the job's record (any state but running: StateError).
+    void erase(const std::string& id);
+    // Inputs a job has read, that no job reads any more and that were last uploaded before
+    // `uploaded_before`; erase_input deletes one of them (false: it is in use or new again).
+    std::vector<std::string> orphan_inputs(std::int64_t uploaded_before) const;
+    bool erase_input(const std::string& id, std::int64_t uploaded_before);
     // Ended jobs that finished before `before` (ms since the epoch), oldest first.
     std::vector<std::string> ended_before(std::int64_t before, std::int64_t limit) const;
 
@@ -165,7 +167,8 @@ public:
     // Sweeps that have no job left and were created before `before`.
     std::vector<std::string> empty_sweeps_before(std::int64_t before) const;
 
-    // Inputs are content-addressed: inserting an existing id only adds a name it lacked.
+    // Inputs are content-addressed: inserting an existing id only adds a name it lacked and
+    // records the upload's time (created_at) as its last.
     void insert_input(const InputRecord& r);
     std::optional<InputRecord> get_input(const std::string& id) const;
 

@@ -119,8 +119,8 @@ public:
     // Newest first; "next_cursor" names the next page (null on the last).
     nlohmann::json list(const JobFilter& filter);
     void cancel(const std::string& id, Reply done);
-    // Removes an ended or queued job's record and folder (a running one: conflict), and its
-    // input once no job reads it.
+    // Removes an ended or queued job's record and folder (a running one: conflict), and the
+    // inputs no job reads any more.
     nlohmann::json delete_job(const std::string& id);
 
     // Sweeps (sweeps.cpp): every child stored in one transaction, or none.
@@ -171,8 +171,11 @@ private:
     std::optional<ApiError> prepare_job(const PreparedSubmit& p, JobRecord& r,
                                         nlohmann::json& worker_spec);
     std::optional<ApiError> create_job_folder(JobRecord& r, const nlohmann::json& worker_spec);
-    void remove_job_files(const std::string& id, const std::optional<std::string>& orphan_input);
-    void apply_retention(); // --retention-days: ended jobs older than that are deleted
+    void remove_job_files(const std::string& id);
+    void remove_orphan_inputs();
+    // Every retention_interval: ended jobs older than retention_days are deleted (when set),
+    // and inputs no job reads any more.
+    void apply_retention();
     nlohmann::json sweep_json(const SweepRecord& s, bool with_jobs);
 
     // A job's end as the store must record it. When the store cannot (disk full, I/O error) it

@@ -195,7 +195,11 @@ json Service::delete_sweep(const std::string& id) {
                            {{"id", id}, {"job", j.id}});
     for (const JobRecord& j : jobs)
         delete_job(j.id);
-    store_->erase_sweep(id);
+    try {
+        store_->erase_sweep(id);
+    } catch (const SqliteError& e) {
+        throw storage_error("cannot delete the sweep", e);
+    }
     log_info("sweep " + id + ": deleted with its " + std::to_string(jobs.size()) + " jobs");
     return {{"id", id}, {"deleted", true}, {"jobs", jobs.size()}};
 }

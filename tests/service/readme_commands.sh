@@ -10,7 +10,10 @@ build=$(cd "$2" && pwd)
 work=$(mktemp -d /tmp/readme-commands.XXXXXX)
 demd_pid=
 cleanup() {
-  [ -n "$demd_pid" ] && kill -TERM "$demd_pid" 2>/dev/null && wait "$demd_pid" 2>/dev/null
+  if [ -n "$demd_pid" ]; then
+    kill -TERM "$demd_pid" 2>/dev/null || true
+    wait "$demd_pid" 2>/dev/null || true
+  fi
   rm -rf "$work"
 }
 trap cleanup EXIT
@@ -57,7 +60,7 @@ for cmd in "${commands[@]}"; do
   case "$cmd" in
   build/server/daemon/demd*)
     mkdir -p "$work/data"
-    eval "$cmd" >demd.out 2>demd.log &
+    eval "exec $cmd" >demd.out 2>demd.log & # exec: $! is demd itself
     demd_pid=$!
     for _ in $(seq 1 200); do
       [ -s "$work/data/demd.json" ] && break
@@ -87,7 +90,8 @@ for cmd in "${commands[@]}"; do
   esac
 done
 
-# What the commands left: the fetched files, the sweep's table, the deleted job.
+# What the commands left: the fetched files, the sweep's table, the deleted job; and demd stops
+# cleanly.
 for f in result.h5 summary.json result.xdmf log.txt spec.json; do
   [ -s "results/$f" ] || { echo "fetch -o results/ left no results/$f"; ls -la results; exit 1; }
 done
@@ -105,3 +109,8 @@ assert not os.path.exists(os.path.join(work, "data/jobs", job)), "the deleted jo
 print("README commands: fetched", len(os.listdir(os.path.join(work, "results"))), "files,",
       len(rows), "sweep rows, job", job, "deleted")
 PY
+kill -TERM "$demd_pid"
+code=0
+wait "$demd_pid" || code=$?
+demd_pid=
+[ "$code" -eq 0 ] || { echo "demd exited $code after SIGTERM"; tail -5 demd.log; exit 1; }

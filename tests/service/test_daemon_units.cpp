@@ -751,9 +751,10 @@ TEST(JobStore, ListFiltersAndPages) {
     EXPECT_EQ(seen, (std::vector<std::string>{"j6", "j5", "j4", "j3", "j2", "j1", "j0"}));
 }
 
-TEST(JobStore, EraseRemovesTheRecordAndAnInputNoJobReads) {
+TEST(JobStore, EraseAndTheInputsNoJobReadsAnyMore) {
     JobStore s(":memory:");
     s.insert_input({"in-a", 10, 1, "sha", 1, "a.txt"});
+    s.insert_input({"in-new", 10, 1, "sha2", 1, std::nullopt}); // read by no job yet
     for (const char* id : {"x", "y"}) {
         JobRecord r = job(id);
         r.input_id = "in-a";
@@ -762,15 +763,24 @@ TEST(JobStore, EraseRemovesTheRecordAndAnInputNoJobReads) {
     s.mark_running("y", 2);
     EXPECT_THROW(s.erase("y"), StateError); // running
     EXPECT_TRUE(s.get("y"));
-    EXPECT_EQ(s.erase("x"), std::nullopt); // y still reads in-a
+    s.erase("x");
     EXPECT_FALSE(s.get("x"));
-    EXPECT_TRUE(s.get_input("in-a"));
+    EXPECT_TRUE(s.orphan_inputs(100).empty()); // y still reads in-a
     s.finish("y", {"succeeded", {}, {}, {}, {}, 0}, 10);
     EXPECT_EQ(s.ended_before(11, 10), (std::vector<std::string>{"y"}));
     EXPECT_TRUE(s.ended_before(10, 10).empty());
-    EXPECT_EQ(s.erase("y"), std::optional<std::string>("in-a"));
-    EXPECT_FALSE(s.get_input("in-a"));
+    s.erase("y");
     EXPECT_THROW(s.erase("y"), StateError);
+    // in-a is an orphan once its last upload is old enough; in-new was never read by a job.
+    EXPECT_EQ(s.orphan_inputs(100), (std::vector<std::string>{"in-a"}));
+    EXPECT_TRUE(s.orphan_inputs(1).empty());
+    s.insert_input({"in-a", 10, 1, "sha", 50, "b.txt"}); // uploaded again at 50
+    EXPECT_EQ(s.get_input("in-a")->name, std::optional<std::string>("a.txt")); // the first name
+    EXPECT_FALSE(s.erase_input("in-a", 40));                                   // within its grace
+    EXPECT_TRUE(s.get_input("in-a"));
+    EXPECT_TRUE(s.erase_input("in-a", 100));
+    EXPECT_FALSE(s.get_input("in-a"));
+    EXPECT_TRUE(s.get_input("in-new"));
 }
 
 TEST(JobStore, SweepsAreStoredWithTheirJobsOrNotAtAll) {
@@ -931,6 +941,8 @@ TEST(Config, SweepAndRetentionSettings) {
     apply_setting(c, "max-sweep-jobs", "20", "test");
     apply_setting(c, "retention-days", "0.5", "test");
     apply_setting(c, "retention-interval", "10", "test");
+    apply_setting(c, "orphan-input-grace", "30", "test");
+    EXPECT_EQ(c.orphan_input_grace, 30);
     EXPECT_EQ(c.max_sweep_jobs, 20u);
     EXPECT_EQ(c.retention_days, 0.5);
     EXPECT_EQ(c.retention_interval, 10);

@@ -95,6 +95,7 @@ TEST(Sweeps, ColumnOverKnFromTheClientMatchesHertzForEveryJob) {
         ASSERT_EQ(job.at("state"), "succeeded") << job.dump();
         EXPECT_EQ(job.at("sweep"), sweep_id);
         EXPECT_EQ(job.at("parameters"), (json{{"model.kn", kn}}));
+        EXPECT_EQ(job.at("name").get<std::string>().rfind("column [model.kn=", 0), 0u);
         EXPECT_EQ(job.at("summary").at("stop_reason"), "converged");
         // The physics: the floor's overlap under the column's weight (m = g = d = 1). At rest to
         // a kinetic energy of 1e-16 the residual is far below 1e-4 of it.
@@ -265,7 +266,8 @@ TEST(Sweeps, CancelAndDelete) {
 }
 
 TEST(Jobs, DeleteRefusesARunningJobAndRemovesTheRestWithTheirInput) {
-    Daemon d({"--workers", "1"});
+    // Inputs no job reads go once last uploaded 3 s ago; looked for every second.
+    Daemon d({"--workers", "1", "--orphan-input-grace", "3", "--retention-interval", "1"});
     d.start();
     RpcConn c(d.rpc_port);
     std::string text;
@@ -297,10 +299,15 @@ TEST(Jobs, DeleteRefusesARunningJobAndRemovesTheRestWithTheirInput) {
     c.call("job.cancel", {{"id", running}});
     EXPECT_EQ(d.wait_final(running, 60).at("state"), "cancelled");
     const std::map<std::string, std::string> env = {{"DEM_SERVER", d.server()}};
+    // Uploaded again just before the delete (a client about to submit): kept for the grace,
+    // then removed, as no job reads it.
+    ASSERT_TRUE(c.call("input.upload", {{"text", text}}).contains("result"));
     const ClientResult r = run_client({"delete", running}, env);
     EXPECT_EQ(r.code, 0) << r.err;
     EXPECT_FALSE(fs::exists(d.job_dir(running)));
-    EXPECT_FALSE(fs::exists(input_file)); // no job reads it any more
+    EXPECT_TRUE(fs::exists(input_file));
+    EXPECT_TRUE(wait_for([&] { return !fs::exists(input_file); }, 10)) << d.log();
+    EXPECT_NE(d.log().find("removed (no job reads it any more)"), std::string::npos);
     EXPECT_EQ(error_code_of(c.call("job.delete", {{"id", running}})), "not_found");
     EXPECT_NE(d.log().find("deleted"), std::string::npos);
 }
