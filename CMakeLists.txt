@@ -12,15 +12,17 @@ endif()
 option(DEM_SANITIZE "Build with -fsanitize=address,undefined" OFF)
 option(DEM_BUILD_TESTS "Build the tests" ON)
 option(DEM_BUILD_BENCH "Build the benchmarks" ON)
-# The engine's pair loop vectorises with AVX2/AVX-512; the binaries then run only on CPUs like the
-# build machine's. Turn off for portable packages. -ffp-contract=off keeps the results the same
-# bits as without it (no fused multiply-adds).
-option(DEM_NATIVE "Optimise for the build machine's CPU (-march=native)" ON)
+# The engine's kernels are compiled for each vector path (portable, AVX2, AVX-512) and the best
+# one the CPU has runs (engine/isa.hpp): the binaries run on any x86-64. DEM_NATIVE compiles the
+# rest for the build machine's CPU too (the binaries then run only on CPUs like it).
+# -ffp-contract=off keeps every path the same bits (no fused multiply-adds).
+option(DEM_NATIVE "Optimise everything for the build machine's CPU (-march=native)" OFF)
 
 # Warnings are errors everywhere in the project (not in system headers).
-add_compile_options(-Wall -Wextra -Wpedantic -Wshadow -Wconversion -Wno-sign-conversion -Werror)
+add_compile_options(-Wall -Wextra -Wpedantic -Wshadow -Wconversion -Wno-sign-conversion -Werror
+  -ffp-contract=off)
 if(DEM_NATIVE)
-  add_compile_options(-march=native -ffp-contract=off)
+  add_compile_options(-march=native)
 endif()
 option(DEM_FUZZ "Build the libFuzzer targets of tests/fuzz (needs clang)" OFF)
 if(DEM_FUZZ)

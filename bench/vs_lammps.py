@@ -78,10 +78,15 @@ def seconds_after(out, warmup):
     return wall[-1] - wall[steps.index(warmup)]
 
 
-def run_demd(work, spec, warmup, worker=WORKER):
-    """Returns (seconds for the steps after warm-up, summary, peak KiB, h5 path)."""
+def run_demd(work, spec, warmup, worker=WORKER, isa=None):
+    """Returns (seconds for the steps after warm-up, summary, peak KiB, h5 path). isa: the vector
+    path (DEM_ISA) to run; None: the worker's own choice (the best the CPU has)."""
     path, out = write_run(work, spec)
-    stdout, _, rss = timed([worker, "--spec", path, "--out", out, "--quiet"])
+    env = dict(os.environ)
+    env.pop("DEM_ISA", None)
+    if isa:
+        env["DEM_ISA"] = isa
+    stdout, _, rss = timed([worker, "--spec", path, "--out", out, "--quiet"], env=env)
     summary = json.loads(stdout.strip().splitlines()[-1])["summary"]
     seconds = seconds_after(out, warmup) if warmup else summary["wall_seconds"]
     return seconds, summary, rss, os.path.join(out, "result.h5")
@@ -149,15 +154,18 @@ def section_check(tmp, skin):
     return d.max()
 
 
-def section_throughput(tmp, steps, warmup, reps, skins, baseline=None):
+def section_throughput(tmp, steps, warmup, reps, skins, baseline=None, isas=None):
     """LAMMPS and demd interleaved (A B A B), and with `baseline` (another build's dem-worker)
     a third run of each pairing: the speed of this build against that one, same machine, same
-    invocation."""
+    invocation. isas: demd's rows once per vector path (DEM_ISA), in the same interleaving."""
+    isas = isas or [None]
     print("\n== throughput: 36k paper relaxation, %d steps after %d warm-up, %d reps, "
-          "A B A B%s" % (steps, warmup, reps, ", baseline " + baseline if baseline else ""))
+          "A B A B%s%s" % (steps, warmup, reps, ", baseline " + baseline if baseline else "",
+                          ", vector paths " + " ".join(isas) if isas != [None] else ""))
     mobile = None
     rows = {}
     lammps = shutil.which("lmp") is not None
+    name = lambda isa: "demd" if isa is None else "demd " + isa
     for skin in skins:
         for rep in range(reps):
             for threads in (1, 2):
@@ -169,11 +177,13 @@ def section_throughput(tmp, steps, warmup, reps, skins, baseline=None):
                     rows.setdefault(("lammps", threads, skin), []).append((t, rss, shares))
                     line += " LAMMPS %d rank(s) %.2f s," % (threads, t)
                 spec = demd_spec(DATA36, warmup + steps, threads, skin, sample_every=warmup)
-                s, summary, rss2, _ = run_demd(os.path.join(tmp, "demd-%g-%d" % (skin, threads)),
-                                              spec, warmup)
-                mobile = summary["mobile"]
-                rows.setdefault(("demd", threads, skin), []).append((s, rss2, {}))
-                line += " demd %d thread(s) %.2f s" % (threads, s)
+                for isa in isas:
+                    s, summary, rss2, _ = run_demd(
+                        os.path.join(tmp, "demd-%g-%d" % (skin, threads)), spec, warmup, isa=isa)
+                    mobile = summary["mobile"]
+                    rows.setdefault((name(isa), threads, skin), []).append((s, rss2, {}))
+                    line += " %s (%s) %d thread(s) %.2f s" % (name(isa), summary.get("isa", "?"),
+                                                             threads, s)
                 if baseline:
                     b, _, rss3, _ = run_demd(os.path.join(tmp, "base-%g-%d" % (skin, threads)),
                                              spec, warmup, worker=baseline)
@@ -192,26 +202,50 @@ def section_throughput(tmp, steps, warmup, reps, skins, baseline=None):
     if lammps:
         print("\n| pairing | skin | demd / LAMMPS speed (median [min..max] over reps) |")
         print("|---|---|---|")
-        for skin in skins:
-            for th in (1, 2):
-                lam = [x[0] for x in rows[("lammps", th, skin)]]
-                dem = [x[0] for x in rows[("demd", th, skin)]]
-                ratios = [a / b for a, b in zip(lam, dem)]
-                print("| %d thread(s) vs %d rank(s) | %g | %s |" % (th, th, skin, spread(ratios)))
+        for isa in isas:
+            for skin in skins:
+                for th in (1, 2):
+                    lam = [x[0] for x in rows[("lammps", th, skin)]]
+                    dem = [x[0] for x in rows[(name(isa), th, skin)]]
+                    ratios = [a / b for a, b in zip(lam, dem)]
+                    print("| %s %d thread(s) vs %d rank(s) | %g | %s |" % (
+                        name(isa), th, th, skin, spread(ratios)))
         for skin in skins:
             sh = rows[("lammps", 1, skin)][0][2]
             print("LAMMPS 1 rank, skin %g, time shares %%: %s" % (skin, sh))
     else:
         print("no LAMMPS (lmp) on this machine: its rows are left out")
     if baseline:
-        print("\n| threads | skin | this build / baseline speed (median [min..max] over reps) |")
-        print("|---|---|---|")
-        for skin in skins:
-            for th in (1, 2):
-                base = [x[0] for x in rows[("demd-baseline", th, skin)]]
-                dem = [x[0] for x in rows[("demd", th, skin)]]
-                print("| %d | %g | %s |" % (th, skin, spread([a / b for a, b in zip(base, dem)])))
+        print("\n| this build | threads | skin | this build / baseline speed (median [min..max] "
+              "over reps) |")
+        print("|---|---|---|---|")
+        for isa in isas:
+            for skin in skins:
+                for th in (1, 2):
+                    base = [x[0] for x in rows[("demd-baseline", th, skin)]]
+                    dem = [x[0] for x in rows[(name(isa), th, skin)]]
+                    print("| %s | %d | %g | %s |" % (name(isa), th, skin,
+                                                    spread([a / b for a, b in zip(base, dem)])))
     return rows
+
+
+def cpu_header():
+    """The CPU model, family and the flags that pick the vector paths, from /proc/cpuinfo."""
+    info = {}
+    try:
+        with open("/proc/cpuinfo") as f:
+            for line in f:
+                if ":" in line:
+                    k, v = line.split(":", 1)
+                    info.setdefault(k.strip(), v.strip())
+    except OSError:
+        return "cpu: unknown (no /proc/cpuinfo)"
+    flags = set(info.get("flags", "").split())
+    have = " ".join("%s=%s" % (f, "yes" if f in flags else "no")
+                    for f in ("avx2", "fma", "avx512f", "avx512vl"))
+    return "cpu: %s, family %s, model %s; %s" % (info.get("model name", "?"),
+                                                info.get("cpu family", "?"),
+                                                info.get("model", "?"), have)
 
 
 CELL = 16.0  # side of the periodic cell, d
@@ -427,6 +461,9 @@ def main():
                          "once, for the machine's ceiling of the 2-thread efficiency")
     ap.add_argument("--rest-threads", type=int, default=2)
     ap.add_argument("--keep", action="store_true", help="keep the work folder")
+    ap.add_argument("--isa", nargs="*", metavar="PATH",
+                    help="run demd's throughput rows once per vector path (portable avx2 avx512, "
+                         "set as DEM_ISA); default: the best one the CPU has")
     ap.add_argument("--baseline-worker", metavar="DEM_WORKER",
                     help="another build's dem-worker: throughput also runs it, interleaved, and "
                          "gives this build's speed over it (e.g. a worktree of the last release)")
@@ -434,6 +471,11 @@ def main():
     print("machine: %s, %d cores; %s" % (os.uname().machine, os.cpu_count(),
           subprocess.run(["lmp", "-h"], capture_output=True, text=True).stdout.splitlines()[1]
           if shutil.which("lmp") else "no LAMMPS"))
+    print(cpu_header())
+    commit = subprocess.run(["git", "-C", ROOT, "describe", "--always", "--dirty"],
+                            capture_output=True, text=True).stdout.strip()
+    print("commit %s; dem-worker %s; vector path %s" % (commit or "?", WORKER, (
+        " ".join(a.isa) if a.isa else "the best the CPU has (DEM_ISA unset)")))
     if os.path.exists(PROBE):
         print(subprocess.run([PROBE], capture_output=True, text=True).stdout.strip())
     tmp = tempfile.mkdtemp(prefix="dem-bench-")
@@ -442,7 +484,8 @@ def main():
             section_check(tmp, 0.1)
         if "throughput" in a.only:
             section_throughput(tmp, a.steps, a.warmup, a.reps, a.skins,
-                               os.path.abspath(a.baseline_worker) if a.baseline_worker else None)
+                               os.path.abspath(a.baseline_worker) if a.baseline_worker else None,
+                               a.isa)
         if "scaling" in a.only:
             section_scaling(tmp, a.scaling_steps, 100, a.scaling_cells, a.scaling_rounds,
                             a.scaling_pair_max)

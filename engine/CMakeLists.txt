@@ -3,6 +3,8 @@ add_library(dem_engine
   neighbour_list.cpp
   simulation.cpp
   force_loop.cpp
+  isa.cpp
+  kernels.cpp
   scatter_plan.cpp
   simulation_state.cpp
   simulation_measures.cpp
@@ -15,7 +17,10 @@ add_library(dem_engine
 add_library(dem::engine ALIAS dem_engine)
 target_include_directories(dem_engine PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(dem_engine PUBLIC OpenMP::OpenMP_CXX)
-# -fno-math-errno lets sqrt vectorise (the engine never reads errno).
-target_compile_options(dem_engine PRIVATE -fno-math-errno $<$<CONFIG:Release>:-O3>)
+# -fno-math-errno lets sqrt vectorise (the engine never reads errno); -fno-trapping-math lets the
+# contact law's conditional divisions be computed for every lane and selected (the results are
+# the same; only masked AVX-512 could do without it). Neither changes a value.
+target_compile_options(dem_engine PRIVATE -fno-math-errno -fno-trapping-math
+  $<$<CONFIG:Release>:-O3>)
 add_subdirectory(analysis)
 add_subdirectory(protocol)

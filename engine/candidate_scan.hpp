@@ -4,9 +4,10 @@
 //
 // Two implementations with the same tests in the same order (the same list): a portable loop
 // without a branch per candidate (the accept test holds for about one candidate in eight, which
-// no predictor guesses), and with AVX-512 one that tests eight candidates at once and packs the
-// partners with a compress. The search is the largest part of a rebuild: a mobile sphere tests
-// dozens of candidates in its 27 cells.
+// no predictor guesses), and for the AVX-512 path one that tests eight candidates at once and
+// packs the partners with a compress. engine/kernels.hpp picks one for the vector path in use. The
+// search is the largest part of a rebuild: a mobile sphere tests dozens of candidates in its 27
+// cells.
 #pragma once
 
 #include "engine/avx512.hpp"
@@ -60,9 +61,10 @@ inline std::size_t scan_candidates_portable(const CandidateRows& c, std::uint32_
 // Eight candidates a pass (masked loads for a row's tail), the portable loop's arithmetic in its
 // order (no fused multiply-add), partners packed in order by a register compress and stored as
 // one vector (the compress into memory is microcoded and slow on AMD cores).
-inline std::size_t scan_candidates(const CandidateRows& c, std::uint32_t begin, std::uint32_t end,
-                                   double px, double py, double pz, double reach, std::int32_t key,
-                                   std::uint32_t* out, std::size_t used) noexcept {
+DEM_AVX512_TARGET inline std::size_t
+scan_candidates_avx512(const CandidateRows& c, std::uint32_t begin, std::uint32_t end, double px,
+                       double py, double pz, double reach, std::int32_t key, std::uint32_t* out,
+                       std::size_t used) noexcept {
     const __m512d vx = _mm512_set1_pd(px), vy = _mm512_set1_pd(py), vz = _mm512_set1_pd(pz);
     const __m512d vreach = _mm512_set1_pd(reach);
     const __m256i vkey = _mm256_set1_epi32(key);
@@ -86,12 +88,6 @@ inline std::size_t scan_candidates(const CandidateRows& c, std::uint32_t begin, 
         used += static_cast<std::size_t>(__builtin_popcount(partners));
     }
     return used;
-}
-#else
-inline std::size_t scan_candidates(const CandidateRows& c, std::uint32_t begin, std::uint32_t end,
-                                   double px, double py, double pz, double reach, std::int32_t key,
-                                   std::uint32_t* out, std::size_t used) noexcept {
-    return scan_candidates_portable(c, begin, end, px, py, pz, reach, key, out, used);
 }
 #endif
 

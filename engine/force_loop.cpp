@@ -3,7 +3,7 @@
 // pair order, the wall contacts; and the evaluations of the same law for the results.
 #include "engine/simulation.hpp"
 
-#include "engine/pair_kernel.hpp"
+#include "engine/kernels.hpp"
 #include "engine/parallel.hpp"
 
 #include <omp.h>
@@ -139,6 +139,7 @@ void Simulation::compute_forces() {
     Vec3* f = p_.force.data();
     Vec3* t = p_.torque.data();
     const bool hertzian = cp.tangential_damping == TangentialDamping::hertzian;
+    const Kernels::StepBlock step_block = active_kernels().step_block[hertzian ? 1 : 0];
 
     // Each pair once, in contiguous ranges of pairs, one per thread: gravity on the range's
     // spheres, then the contact law in vectorised blocks, and each pair's force and torque added to
@@ -202,9 +203,7 @@ void Simulation::compute_forces() {
                 ++upto;
             read_ahead(std::span(remote).subspan(read, upto - read));
             read = upto;
-            const double wb =
-                hertzian ? pair_block<true, true>(cp, dt, view, k0 - base, k1 - base, res)
-                         : pair_block<false, true>(cp, dt, view, k0 - base, k1 - base, res);
+            const double wb = step_block(cp, dt, view, k0 - base, k1 - base, res);
             worst_here = std::max(worst_here, wb);
             std::size_t ends_upto = ends_done;
             while (ends_upto < ends.size() && ends[ends_upto].pair < k1)
@@ -322,13 +321,11 @@ ContactForceList Simulation::contact_forces(double spring_dt) const {
                                    nl_.shear_z.data()};
     ContactForceList out;
     BlockResults res;
+    const Kernels::EvalBlock eval_block = active_kernels().eval_block[hertzian ? 1 : 0];
     const std::ptrdiff_t n_pairs = static_cast<std::ptrdiff_t>(nl_.first.size());
     for (std::ptrdiff_t k0 = 0; k0 < n_pairs; k0 += pair_block_size) {
         const std::ptrdiff_t k1 = std::min(n_pairs, k0 + pair_block_size);
-        if (hertzian)
-            pair_block<true, false>(cp, spring_dt, L, k0, k1, res);
-        else
-            pair_block<false, false>(cp, spring_dt, L, k0, k1, res);
+        eval_block(cp, spring_dt, L, k0, k1, res);
         for (std::ptrdiff_t q = 0; q < k1 - k0; ++q)
             if (res.touch[q] != 0)
                 out.pairs.push_back(

@@ -1,6 +1,6 @@
 #include "engine/neighbour_list.hpp"
 
-#include "engine/candidate_scan.hpp"
+#include "engine/kernels.hpp"
 #include "engine/parallel.hpp"
 #include "engine/vector_room.hpp"
 
@@ -505,6 +505,7 @@ void rebuild_neighbours(Particles& p, const Domain& domain, const std::vector<Wa
     // returns how many.
     const CandidateRows rows_of{bin.x.data(),      bin.y.data(),   bin.z.data(),
                                 bin.radius.data(), bin.key.data(), grid.items};
+    const Kernels::Scan scan = active_kernels().scan_candidates;
     auto add_partners = [&](std::size_t i, PairChunk& out) -> std::uint32_t {
         const Vec3 xi = p.position[i];
         const double reach = p.radius[i] + skin;
@@ -532,8 +533,8 @@ void rebuild_neighbours(Particles& p, const Domain& domain, const std::vector<Wa
         std::size_t used = out.used;
         const auto key_i = static_cast<std::int32_t>(i);
         for (int r = 0; r < rows; ++r)
-            used = scan_candidates(rows_of, row_begin[r], row_end[r], xi.x, xi.y, xi.z, reach,
-                                   key_i, out.second.data(), used);
+            used = scan(rows_of, row_begin[r], row_end[r], xi.x, xi.y, xi.z, reach, key_i,
+                        out.second.data(), used);
         const auto listed = static_cast<std::uint32_t>(used - out.used);
         out.used = used;
         return listed;

@@ -3,10 +3,10 @@
 // radii. Written to block arrays (in L1) that the contact law then reads contiguously.
 //
 // Two implementations with the same operations in the same order (the same bits): a portable
-// loop that the compiler vectorises with gathers, and with AVX-512 one that loads each sphere's
-// three coordinates at once (a masked load) and transposes eight pairs' loads in
-// registers. The gathers (20 per 8 pairs) are the largest cost of the portable loop; the loads
-// and shuffles that replace them are cheaper.
+// loop that the compiler vectorises with gathers (for each vector path, engine/kernels.cpp), and
+// for the AVX-512 path one that loads each sphere's three coordinates at once (a masked load)
+// and transposes eight pairs' loads in registers. The gathers (20 per 8 pairs) are the largest cost
+// of the portable loop; the loads and shuffles that replace them are cheaper.
 #pragma once
 
 #include "engine/avx512.hpp"
@@ -97,7 +97,8 @@ namespace detail {
 
 // Eight rows {a, b, c, 0, ...} (one sphere's vector each, in the low lanes) into three
 // registers of eight lanes.
-inline void transpose_rows(const __m512d* r, __m512d& a, __m512d& b, __m512d& c) noexcept {
+DEM_AVX512_TARGET inline void transpose_rows(const __m512d* r, __m512d& a, __m512d& b,
+                                             __m512d& c) noexcept {
     constexpr int low_halves = 0x44; // lanes 0-3 of the first operand, then lanes 0-3 of the second
     const __m512d t0 = _mm512_shuffle_f64x2(r[0], r[4], low_halves); // a0 b0 c0 . a4 b4 c4 .
     const __m512d t1 = _mm512_shuffle_f64x2(r[1], r[5], low_halves);
@@ -116,8 +117,8 @@ inline void transpose_rows(const __m512d* r, __m512d& a, __m512d& b, __m512d& c)
 
 // The three coordinates of eight spheres from a 3-per-sphere array (masked loads: nothing past
 // the sphere's three doubles is read).
-inline void load_vec3s(const double* base, const int* index, __m512d& a, __m512d& b,
-                       __m512d& c) noexcept {
+DEM_AVX512_TARGET inline void load_vec3s(const double* base, const int* index, __m512d& a,
+                                         __m512d& b, __m512d& c) noexcept {
     __m512d rows[8];
     for (int l = 0; l < 8; ++l)
         rows[l] = _mm512_maskz_loadu_pd(0x7, base + 3 * static_cast<std::ptrdiff_t>(index[l]));
@@ -130,8 +131,8 @@ inline void load_vec3s(const double* base, const int* index, __m512d& a, __m512d
 // the portable loop's, in its order (no fused multiply-add: the build has -ffp-contract=off and
 // the intrinsics are separate multiplies and adds).
 template <bool hertzian>
-inline void pair_geometry(const PairGeometryInputs& in, std::ptrdiff_t k0, std::ptrdiff_t len,
-                          PairGeometry& g) noexcept {
+DEM_AVX512_TARGET inline void pair_geometry_avx512(const PairGeometryInputs& in, std::ptrdiff_t k0,
+                                                   std::ptrdiff_t len, PairGeometry& g) noexcept {
     const std::ptrdiff_t vector_end = len - len % 8;
     const __m512d one = _mm512_set1_pd(1.0), zero = _mm512_setzero_pd();
     for (std::ptrdiff_t q = 0; q < vector_end; q += 8) {
@@ -188,12 +189,6 @@ inline void pair_geometry(const PairGeometryInputs& in, std::ptrdiff_t k0, std::
         _mm512_store_pd(g.vz + q, _mm512_sub_pd(_mm512_sub_pd(vza, vzb), cz));
     }
     pair_geometry_portable<hertzian>(in, k0, vector_end, len, g);
-}
-#else
-template <bool hertzian>
-inline void pair_geometry(const PairGeometryInputs& in, std::ptrdiff_t k0, std::ptrdiff_t len,
-                          PairGeometry& g) noexcept {
-    pair_geometry_portable<hertzian>(in, k0, 0, len, g);
 }
 #endif
 

@@ -32,8 +32,9 @@ struct alignas(64) BlockResults {
 // Pairs [k0, k1): the contact law on every pair, without branches, so that the loop vectorises;
 // pairs not in contact get zero force. Returns the largest overlap. With advance_springs (the
 // step) the springs are stored back (reset for pairs not in contact); without, they are only
-// read: an evaluation of the current state that changes nothing.
-template <bool hertzian, bool advance_springs>
+// read: an evaluation of the current state that changes nothing. avx512_geometry: the geometry by
+// the AVX-512 path's loads (a function of that target must call it).
+template <bool hertzian, bool advance_springs, bool avx512_geometry = false>
 double pair_block(const ContactParams& params, double dt,
                   const PairLoop<std::conditional_t<advance_springs, double, const double>>& L,
                   std::ptrdiff_t k0, std::ptrdiff_t k1, BlockResults& out) noexcept {
@@ -48,7 +49,12 @@ double pair_block(const ContactParams& params, double dt,
     // Split, each loop keeps its values in registers (one loop would spill).
     PairGeometry geo;
     const std::ptrdiff_t len = k1 - k0;
-    pair_geometry<hertzian>(L.in, k0, len, geo);
+#ifdef DEM_AVX512
+    if constexpr (avx512_geometry)
+        pair_geometry_avx512<hertzian>(L.in, k0, len, geo);
+    else
+#endif
+        pair_geometry_portable<hertzian>(L.in, k0, 0, len, geo);
 
     {
         const double* __restrict gnx = geo.nx;
@@ -71,7 +77,9 @@ double pair_block(const ContactParams& params, double dt,
         double* __restrict otz = out.tz;
 #pragma GCC ivdep
         for (std::ptrdiff_t q = 0; q < len; ++q) {
-            const bool touching = gtouch[q] != 0;
+            // The geometry wrote entries [0, len); the analyzer loses that count through len % 8.
+            const bool touching =
+                gtouch[q] != 0; // NOLINT(clang-analyzer-core.UndefinedBinaryOperatorResult)
             const Vec3 n{gnx[q], gny[q], gnz[q]};
             const Vec3 v_rel{gvx[q], gvy[q], gvz[q]};
             Vec3 spring{ssx[q], ssy[q], ssz[q]};

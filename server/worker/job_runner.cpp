@@ -1,5 +1,6 @@
 #include "server/worker/job_runner.hpp"
 
+#include "engine/isa.hpp"
 #include "engine/state_io.hpp"
 #include "server/worker/h5_file.hpp"
 #include "server/worker/result_analysis.hpp"
@@ -13,6 +14,7 @@
 #include <chrono>
 #include <cmath>
 #include <cstdio>
+#include <cstdlib>
 #include <cstring>
 #include <filesystem>
 #include <fstream>
@@ -327,6 +329,11 @@ JobOutcome run_job(const proto::JobSpec& spec, PreparedJob job, const std::strin
     say("dt " + std::to_string(job.config.dt) + (job.dt_from_default ? " (default)" : "") +
         ", gamma_n " + std::to_string(job.gamma_n) + ", threads " + std::to_string(threads) +
         ", skin " + std::to_string(job.config.neighbour.skin));
+    std::string has;
+    for (const engine::Isa a : engine::available_isas())
+        has += (has.empty() ? "" : ", ") + std::string(engine::to_string(a));
+    say(std::string("vector path ") + engine::to_string(engine::active_isa()) + " (this CPU has " +
+        has + (std::getenv("DEM_ISA") ? "; chosen by DEM_ISA)" : ")"));
     if (on_event)
         on_event(proto::worker::StartEvent{static_cast<std::int64_t>(n),
                                            static_cast<std::int64_t>(job.n_mobile), job.config.dt,
@@ -597,6 +604,7 @@ JobOutcome run_job(const proto::JobSpec& spec, PreparedJob job, const std::strin
         {"max_force", r.last.obs.max_force},
         {"neighbour_builds", sim.neighbours().builds},
         {"threads", threads},
+        {"isa", engine::to_string(engine::active_isa())},
         {"wall_seconds", r.wall_seconds},
         {"steps_per_second",
          r.wall_seconds > 0 ? static_cast<double>(r.steps) / r.wall_seconds : 0.0},

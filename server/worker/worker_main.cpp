@@ -1,6 +1,7 @@
 // dem-worker --spec job.json --out DIR: runs one relaxation without the daemon (and is what the
 // daemon launches). Progress goes to stdout as JSON lines; events, exit codes and the
 // checkpoint handshake are the worker protocol's (proto/worker_protocol.hpp).
+#include "engine/isa.hpp"
 #include "proto/codec.hpp"
 #include "proto/job_spec.hpp"
 #include "proto/worker_protocol.hpp"
@@ -164,6 +165,13 @@ int main(int argc, char** argv) {
     std::signal(SIGTERM, on_signal);
     std::signal(SIGINT, on_signal);
     std::signal(wp::suspend_signal, on_suspend);
+
+    // The vector path (DEM_ISA, else the best the CPU has): a path the CPU lacks is bad input.
+    try {
+        dem::engine::active_isa();
+    } catch (const dem::engine::IsaError& e) {
+        return bad_input(e.what(), {{"field", "DEM_ISA"}});
+    }
 
     dem::proto::JobSpec spec;
     dem::server::PreparedJob job;

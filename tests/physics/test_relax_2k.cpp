@@ -6,6 +6,7 @@
 // after about 1.03e5 steps with mean height +0.08 %, contact number 4.96 and mean displacement
 // 0.151 d. The bounds below are the issue's: they hold for any correct implementation of this law
 // (the path to rest is chaotic in detail, its statistics are not).
+#include "engine/isa.hpp"
 #include "proto/job_spec.hpp"
 #include "server/worker/h5_file.hpp"
 #include "server/worker/job_runner.hpp"
@@ -16,6 +17,7 @@
 
 #include <filesystem>
 #include <fstream>
+#include <iostream>
 #include <sstream>
 
 using namespace dem;
@@ -69,6 +71,43 @@ TEST(Relax2k, BitIdenticalRunsAndThreadCounts) {
         for (int k = 0; k < 3; ++k) {
             ASSERT_EQ(a[i][k], b[i][k]) << "sphere " << i << ": same input, same threads";
             ASSERT_EQ(a[i][k], c[i][k]) << "sphere " << i << ": 1 vs 2 threads";
+        }
+    }
+}
+
+// Every vector path this CPU has (engine/isa.hpp) gives the portable path's bits on the 36k
+// packing, 2 threads (every loop parallel, rebuilds and reorderings). The kernels' hertzian
+// branch: tests/unit/test_pair_geometry.cpp.
+TEST(Relax2k, EveryVectorPathHasThePortableBits) {
+    const engine::Isa before = engine::active_isa();
+    engine::use_isa(engine::Isa::portable);
+    const auto reference = run_steps(paper_dir, 300, 2);
+    for (const engine::Isa isa : engine::available_isas()) {
+        engine::use_isa(isa);
+        const auto x = run_steps(paper_dir, 300, 2);
+        ASSERT_EQ(x.size(), reference.size());
+        for (std::size_t i = 0; i < x.size(); ++i)
+            for (int k = 0; k < 3; ++k)
+                ASSERT_EQ(x[i][k], reference[i][k])
+                    << "sphere " << i << ": " << engine::to_string(isa) << " vs portable";
+    }
+    engine::use_isa(before);
+    EXPECT_GE(engine::available_isas().size(), 1u);
+    std::cout << "vector paths run: " << engine::available_isas().size() << " (best "
+              << engine::to_string(engine::best_isa()) << ")\n";
+}
+
+// A path the CPU lacks, or a name that is none, is refused with a message naming it.
+TEST(Relax2k, AnUnavailableVectorPathIsAClearError) {
+    EXPECT_FALSE(engine::isa_from_string("sse9"));
+    for (const engine::Isa isa : {engine::Isa::portable, engine::Isa::avx2, engine::Isa::avx512}) {
+        if (engine::cpu_has(isa))
+            continue;
+        try {
+            engine::use_isa(isa);
+            ADD_FAILURE() << engine::to_string(isa) << " accepted on a CPU without it";
+        } catch (const engine::IsaError& e) {
+            EXPECT_NE(std::string(e.what()).find(engine::to_string(isa)), std::string::npos);
         }
     }
 }

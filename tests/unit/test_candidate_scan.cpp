@@ -1,8 +1,8 @@
-// The AVX-512 candidate scan of the neighbour search against the portable loop: the same partners
-// in the same order for rows of every length around the vector width, with candidates at and
-// either side of the cut-off and of the key rule, and a row that ends at the arrays' end (the
-// masked loads read nothing past it).
-#include "engine/candidate_scan.hpp"
+// Each vector path's candidate scan of the neighbour search (engine/kernels.hpp) that this CPU
+// has, against the portable loop: the same partners in the same order for rows of every length
+// around the vector width, with candidates at and either side of the cut-off and of the key rule,
+// and a row that ends at the arrays' end (the masked loads read nothing past it).
+#include "engine/kernels.hpp"
 
 #include <gtest/gtest.h>
 
@@ -50,42 +50,43 @@ Candidates random_candidates(std::size_t n, double reach, unsigned seed) {
 
 } // namespace
 
-TEST(CandidateScan, VectorPathListsThePortablePartners) {
-#ifndef DEM_AVX512
-    GTEST_SKIP() << "built without AVX-512: only the portable loop exists";
-#endif
-    const double reach = 0.55;
-    const Candidates c = random_candidates(400, reach, 11);
-    std::size_t partners = 0, rejected = 0;
-    for (std::uint32_t begin : {0u, 3u, 17u})
-        for (std::uint32_t len = 0; len <= 33; ++len) {
-            const std::uint32_t end = begin + len;
-            for (std::int32_t key : {-1, 0, 20, 41}) {
-                std::vector<std::uint32_t> fast(len + 5 + candidate_scan_slack, 7u);
-                std::vector<std::uint32_t> portable(fast);
-                // Appended after 5 entries already there: the earlier ones must stay.
-                const std::size_t n_fast = scan_candidates(c.rows(), begin, end, 0.01, -0.02, 0.03,
-                                                           reach, key, fast.data(), 5);
-                const std::size_t n_portable = scan_candidates_portable(
-                    c.rows(), begin, end, 0.01, -0.02, 0.03, reach, key, portable.data(), 5);
-                ASSERT_EQ(n_fast, n_portable) << "begin " << begin << " len " << len;
-                for (std::size_t q = 0; q < n_fast; ++q)
-                    EXPECT_EQ(fast[q], portable[q]) << "entry " << q << " len " << len;
-                partners += n_fast - 5;
-                rejected += len - (n_fast - 5);
+TEST(CandidateScan, EveryVectorPathListsThePortablePartners) {
+    for (const Isa isa : available_isas()) {
+        SCOPED_TRACE(to_string(isa));
+        const Kernels::Scan scan_candidates = kernels_for(isa).scan_candidates;
+        const double reach = 0.55;
+        const Candidates c = random_candidates(400, reach, 11);
+        std::size_t partners = 0, rejected = 0;
+        for (std::uint32_t begin : {0u, 3u, 17u})
+            for (std::uint32_t len = 0; len <= 33; ++len) {
+                const std::uint32_t end = begin + len;
+                for (std::int32_t key : {-1, 0, 20, 41}) {
+                    std::vector<std::uint32_t> fast(len + 5 + candidate_scan_slack, 7u);
+                    std::vector<std::uint32_t> portable(fast);
+                    // Appended after 5 entries already there: the earlier ones must stay.
+                    const std::size_t n_fast = scan_candidates(c.rows(), begin, end, 0.01, -0.02,
+                                                               0.03, reach, key, fast.data(), 5);
+                    const std::size_t n_portable = scan_candidates_portable(
+                        c.rows(), begin, end, 0.01, -0.02, 0.03, reach, key, portable.data(), 5);
+                    ASSERT_EQ(n_fast, n_portable) << "begin " << begin << " len " << len;
+                    for (std::size_t q = 0; q < n_fast; ++q)
+                        EXPECT_EQ(fast[q], portable[q]) << "entry " << q << " len " << len;
+                    partners += n_fast - 5;
+                    rejected += len - (n_fast - 5);
+                }
             }
-        }
-    EXPECT_GT(partners, 500u); // both outcomes were exercised
-    EXPECT_GT(rejected, 500u);
-    // The last candidates of the arrays, in a row with a tail (masked loads).
-    std::vector<std::uint32_t> fast(32, 0), portable(32, 0);
-    const std::size_t n_fast =
-        scan_candidates(c.rows(), 387, 400, 0, 0, 0, reach, 41, fast.data(), 0);
-    const std::size_t n_portable =
-        scan_candidates_portable(c.rows(), 387, 400, 0, 0, 0, reach, 41, portable.data(), 0);
-    ASSERT_EQ(n_fast, n_portable);
-    for (std::size_t q = 0; q < n_fast; ++q)
-        EXPECT_EQ(fast[q], portable[q]);
+        EXPECT_GT(partners, 500u); // both outcomes were exercised
+        EXPECT_GT(rejected, 500u);
+        // The last candidates of the arrays, in a row with a tail (masked loads).
+        std::vector<std::uint32_t> fast(32, 0), portable(32, 0);
+        const std::size_t n_fast =
+            scan_candidates(c.rows(), 387, 400, 0, 0, 0, reach, 41, fast.data(), 0);
+        const std::size_t n_portable =
+            scan_candidates_portable(c.rows(), 387, 400, 0, 0, 0, reach, 41, portable.data(), 0);
+        ASSERT_EQ(n_fast, n_portable);
+        for (std::size_t q = 0; q < n_fast; ++q)
+            EXPECT_EQ(fast[q], portable[q]);
+    }
 }
 
 TEST(CandidateScan, PartnersAreThoseWithinReachAndBelowTheKey) {
@@ -94,7 +95,8 @@ TEST(CandidateScan, PartnersAreThoseWithinReachAndBelowTheKey) {
     const double reach = 0.55;
     const Candidates c = random_candidates(64, reach, 3);
     std::vector<std::uint32_t> out(64 + candidate_scan_slack);
-    const std::size_t n = scan_candidates(c.rows(), 0, 64, 0, 0, 0, reach, 20, out.data(), 0);
+    const std::size_t n =
+        active_kernels().scan_candidates(c.rows(), 0, 64, 0, 0, 0, reach, 20, out.data(), 0);
     std::vector<std::uint32_t> expected;
     for (std::size_t s = 0; s < 64; ++s) {
         const double d = std::sqrt(c.x[s] * c.x[s] + c.y[s] * c.y[s] + c.z[s] * c.z[s]);

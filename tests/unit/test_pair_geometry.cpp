@@ -1,7 +1,9 @@
-// The AVX-512 pair geometry against the portable loop: the same bits for every pair, in contact
-// or not, with and without the per-pair masses, for block lengths that are and are not multiples
-// of the vector width, and with pairs on the last sphere of the arrays (the masked loads).
-#include "engine/pair_geometry.hpp"
+// The AVX-512 pair geometry against the portable loop, and each vector path's pair kernel
+// (engine/kernels.hpp) that this CPU has against the portable one: the same bits for every pair,
+// in contact or not, with and without the per-pair masses, for block lengths that are and are not
+// multiples of the vector width, and with pairs on the last sphere of the arrays (the masked
+// loads).
+#include "engine/kernels.hpp"
 
 #include <gtest/gtest.h>
 
@@ -50,7 +52,9 @@ void expect_same_bits(const Spheres& s, std::ptrdiff_t k0, std::ptrdiff_t len) {
     static PairGeometry fast, portable; // 36 KiB each: not on the test's stack
     std::memset(&fast, 0xff, sizeof fast);
     std::memset(&portable, 0xff, sizeof portable);
-    pair_geometry<hertzian>(in, k0, len, fast);
+#ifdef DEM_AVX512
+    pair_geometry_avx512<hertzian>(in, k0, len, fast);
+#endif
     pair_geometry_portable<hertzian>(in, k0, 0, len, portable);
     const auto n = static_cast<std::size_t>(len) * sizeof(double);
     for (const auto member : {&PairGeometry::nx, &PairGeometry::ny, &PairGeometry::nz,
@@ -63,9 +67,8 @@ void expect_same_bits(const Spheres& s, std::ptrdiff_t k0, std::ptrdiff_t len) {
 } // namespace
 
 TEST(PairGeometry, VectorPathHasThePortableBits) {
-#ifndef DEM_AVX512
-    GTEST_SKIP() << "built without AVX-512: only the portable loop exists";
-#endif
+    if (!cpu_has(Isa::avx512))
+        GTEST_SKIP() << "this CPU has no AVX-512";
     const Spheres s = random_pairs(200, 4 * pair_block_size, 7);
     std::size_t touching = 0;
     for (std::size_t k = 0; k < s.first.size(); ++k) {
@@ -86,4 +89,64 @@ TEST(PairGeometry, VectorPathHasThePortableBits) {
             expect_same_bits<false>(s, k0, len);
             expect_same_bits<true>(s, k0, len);
         }
+}
+
+// A step's and an evaluation's kernel on every path this CPU has: forces, torques, springs and
+// the largest overlap with the portable kernel's bits.
+TEST(PairKernel, EveryVectorPathHasThePortableBits) {
+    Spheres s = random_pairs(300, 3 * pair_block_size + 37, 11);
+    ContactParams cp;
+    cp.gamma_t = 3;
+    std::mt19937_64 rng(5);
+    std::uniform_real_distribution<double> u(-1e-3, 1e-3);
+    std::vector<double> spring0(3 * s.first.size());
+    for (double& x : spring0)
+        x = u(rng);
+    const auto n_pairs = static_cast<std::ptrdiff_t>(s.first.size());
+    for (const bool hertzian : {false, true}) {
+        cp.tangential_damping = hertzian ? TangentialDamping::hertzian : TangentialDamping::viscous;
+        // The portable kernel's results, block by block, then each other path's.
+        auto run = [&](Isa isa, std::vector<double>& springs, std::vector<double>& results,
+                       double& worst) {
+            springs = spring0;
+            const std::size_t n = s.first.size();
+            const PairLoop<double> L{{s.x.data(), s.v.data(), s.w.data(), s.rad.data(),
+                                      s.m_eff.data(), s.first.data(), s.second.data()},
+                                     springs.data(),
+                                     springs.data() + n,
+                                     springs.data() + 2 * n};
+            const PairLoop<const double> E{L.in, springs.data(), springs.data() + n,
+                                           springs.data() + 2 * n};
+            static BlockResults res;
+            results.clear();
+            worst = 0;
+            const Kernels& k = kernels_for(isa);
+            for (std::ptrdiff_t k0 = 0; k0 < n_pairs; k0 += pair_block_size) {
+                const std::ptrdiff_t k1 = std::min(n_pairs, k0 + pair_block_size);
+                worst = std::max(worst, k.eval_block[hertzian](cp, 1e-3, E, k0, k1, res));
+                for (const double* a : {res.fx, res.fy, res.fz, res.tx, res.ty, res.tz, res.touch})
+                    results.insert(results.end(), a, a + (k1 - k0));
+                worst = std::max(worst, k.step_block[hertzian](cp, 1e-3, L, k0, k1, res));
+                for (const double* a : {res.fx, res.fy, res.fz, res.tx, res.ty, res.tz})
+                    results.insert(results.end(), a, a + (k1 - k0));
+            }
+        };
+        std::vector<double> springs_ref, results_ref;
+        double worst_ref = 0;
+        run(Isa::portable, springs_ref, results_ref, worst_ref);
+        ASSERT_GT(worst_ref, 0);
+        for (const Isa isa : available_isas()) {
+            std::vector<double> springs, results;
+            double worst = 0;
+            run(isa, springs, results, worst);
+            ASSERT_EQ(results.size(), results_ref.size());
+            EXPECT_EQ(
+                std::memcmp(results.data(), results_ref.data(), results.size() * sizeof(double)), 0)
+                << to_string(isa) << " hertzian " << hertzian;
+            EXPECT_EQ(
+                std::memcmp(springs.data(), springs_ref.data(), springs.size() * sizeof(double)), 0)
+                << to_string(isa) << " hertzian " << hertzian;
+            EXPECT_EQ(worst, worst_ref);
+        }
+    }
 }
