@@ -31,13 +31,13 @@ template <bool hertzian>
 DEM_KERNEL(DEM_AVX2_FEATURES)
 double step_avx2(const ContactParams& cp, double dt, const PairLoop<double>& L, std::ptrdiff_t k0,
                  std::ptrdiff_t k1, BlockResults& out) noexcept {
-    return pair_block<hertzian, true>(cp, dt, L, k0, k1, out);
+    return pair_block<hertzian, true, GeometryPath::avx2>(cp, dt, L, k0, k1, out);
 }
 template <bool hertzian>
 DEM_KERNEL(DEM_AVX2_FEATURES)
 double eval_avx2(const ContactParams& cp, double dt, const PairLoop<const double>& L,
                  std::ptrdiff_t k0, std::ptrdiff_t k1, BlockResults& out) noexcept {
-    return pair_block<hertzian, false>(cp, dt, L, k0, k1, out);
+    return pair_block<hertzian, false, GeometryPath::avx2>(cp, dt, L, k0, k1, out);
 }
 DEM_KERNEL(DEM_AVX2_FEATURES)
 std::size_t scan_avx2(const CandidateRows& c, std::uint32_t begin, std::uint32_t end, double px,
@@ -50,13 +50,13 @@ template <bool hertzian>
 DEM_KERNEL(DEM_AVX512_FEATURES)
 double step_avx512(const ContactParams& cp, double dt, const PairLoop<double>& L, std::ptrdiff_t k0,
                    std::ptrdiff_t k1, BlockResults& out) noexcept {
-    return pair_block<hertzian, true, true>(cp, dt, L, k0, k1, out);
+    return pair_block<hertzian, true, GeometryPath::avx512>(cp, dt, L, k0, k1, out);
 }
 template <bool hertzian>
 DEM_KERNEL(DEM_AVX512_FEATURES)
 double eval_avx512(const ContactParams& cp, double dt, const PairLoop<const double>& L,
                    std::ptrdiff_t k0, std::ptrdiff_t k1, BlockResults& out) noexcept {
-    return pair_block<hertzian, false, true>(cp, dt, L, k0, k1, out);
+    return pair_block<hertzian, false, GeometryPath::avx512>(cp, dt, L, k0, k1, out);
 }
 DEM_KERNEL(DEM_AVX512_FEATURES)
 std::size_t scan_avx512(const CandidateRows& c, std::uint32_t begin, std::uint32_t end, double px,

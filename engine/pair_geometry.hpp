@@ -125,7 +125,88 @@ DEM_AVX512_TARGET inline void load_vec3s(const double* base, const int* index, _
     transpose_rows(rows, a, b, c);
 }
 
+// Four rows {a, b, c, 0} (one sphere's vector each) into three registers of four lanes.
+DEM_AVX2_TARGET inline void transpose_rows4(const __m256d* r, __m256d& a, __m256d& b,
+                                            __m256d& c) noexcept {
+    const __m256d t0 = _mm256_unpacklo_pd(r[0], r[1]); // a0 a1 c0 c1
+    const __m256d t1 = _mm256_unpackhi_pd(r[0], r[1]); // b0 b1 .  .
+    const __m256d t2 = _mm256_unpacklo_pd(r[2], r[3]); // a2 a3 c2 c3
+    const __m256d t3 = _mm256_unpackhi_pd(r[2], r[3]); // b2 b3 .  .
+    a = _mm256_permute2f128_pd(t0, t2, 0x20);
+    b = _mm256_permute2f128_pd(t1, t3, 0x20);
+    c = _mm256_permute2f128_pd(t0, t2, 0x31);
+}
+
+// The three coordinates of four spheres (masked loads: nothing past a sphere's three doubles).
+DEM_AVX2_TARGET inline void load_vec3s4(const double* base, const int* index, __m256d& a,
+                                        __m256d& b, __m256d& c) noexcept {
+    const __m256i three = _mm256_setr_epi64x(-1, -1, -1, 0);
+    __m256d rows[4];
+    for (int l = 0; l < 4; ++l)
+        rows[l] = _mm256_maskload_pd(base + 3 * static_cast<std::ptrdiff_t>(index[l]), three);
+    transpose_rows4(rows, a, b, c);
+}
+
 } // namespace detail
+
+// Pairs [k0, k0 + 4 * (len / 4)) with AVX2, four a pass, the rest with the portable loop: the
+// portable loop's operations in its order, as the AVX-512 version below.
+template <bool hertzian>
+DEM_AVX2_TARGET inline void pair_geometry_avx2(const PairGeometryInputs& in, std::ptrdiff_t k0,
+                                               std::ptrdiff_t len, PairGeometry& g) noexcept {
+    const std::ptrdiff_t vector_end = len - len % 4;
+    const __m256d one = _mm256_set1_pd(1.0);
+    for (std::ptrdiff_t q = 0; q < vector_end; q += 4) {
+        const std::ptrdiff_t k = k0 + q;
+        int ia[4], ib[4];
+        for (int l = 0; l < 4; ++l) {
+            ia[l] = static_cast<int>(in.first[k + l]);
+            ib[l] = static_cast<int>(in.second[k + l]);
+        }
+        __m256d xa, ya, za, xb, yb, zb;
+        detail::load_vec3s4(in.x, ia, xa, ya, za);
+        detail::load_vec3s4(in.x, ib, xb, yb, zb);
+        const __m256d dx = _mm256_sub_pd(xa, xb), dy = _mm256_sub_pd(ya, yb),
+                      dz = _mm256_sub_pd(za, zb);
+        const __m256d r2 = _mm256_add_pd(
+            _mm256_add_pd(_mm256_mul_pd(dx, dx), _mm256_mul_pd(dy, dy)), _mm256_mul_pd(dz, dz));
+        const __m256d ri =
+            _mm256_setr_pd(in.rad[ia[0]], in.rad[ia[1]], in.rad[ia[2]], in.rad[ia[3]]);
+        const __m256d rj =
+            _mm256_setr_pd(in.rad[ib[0]], in.rad[ib[1]], in.rad[ib[2]], in.rad[ib[3]]);
+        const __m256d sum_r = _mm256_add_pd(ri, rj);
+        const __m256d touching = _mm256_cmp_pd(r2, _mm256_mul_pd(sum_r, sum_r), _CMP_LT_OQ);
+        const __m256d r = _mm256_sqrt_pd(r2);
+        const __m256d inv_r = _mm256_div_pd(one, r);
+        const __m256d nx = _mm256_mul_pd(inv_r, dx), ny = _mm256_mul_pd(inv_r, dy),
+                      nz = _mm256_mul_pd(inv_r, dz);
+        _mm256_store_pd(g.xi + q, _mm256_and_pd(touching, _mm256_sub_pd(sum_r, r)));
+        _mm256_store_pd(g.touch + q, _mm256_and_pd(touching, one));
+        if constexpr (hertzian)
+            _mm256_store_pd(g.m_eff + q, _mm256_loadu_pd(in.m_eff + k));
+        else
+            _mm256_store_pd(g.m_eff + q, _mm256_setzero_pd());
+        __m256d wxa, wya, wza, wxb, wyb, wzb;
+        detail::load_vec3s4(in.w, ia, wxa, wya, wza);
+        detail::load_vec3s4(in.w, ib, wxb, wyb, wzb);
+        const __m256d sx = _mm256_add_pd(_mm256_mul_pd(ri, wxa), _mm256_mul_pd(rj, wxb));
+        const __m256d sy = _mm256_add_pd(_mm256_mul_pd(ri, wya), _mm256_mul_pd(rj, wyb));
+        const __m256d sz = _mm256_add_pd(_mm256_mul_pd(ri, wza), _mm256_mul_pd(rj, wzb));
+        const __m256d cx = _mm256_sub_pd(_mm256_mul_pd(sy, nz), _mm256_mul_pd(sz, ny));
+        const __m256d cy = _mm256_sub_pd(_mm256_mul_pd(sz, nx), _mm256_mul_pd(sx, nz));
+        const __m256d cz = _mm256_sub_pd(_mm256_mul_pd(sx, ny), _mm256_mul_pd(sy, nx));
+        __m256d vxa, vya, vza, vxb, vyb, vzb;
+        detail::load_vec3s4(in.v, ia, vxa, vya, vza);
+        detail::load_vec3s4(in.v, ib, vxb, vyb, vzb);
+        _mm256_store_pd(g.nx + q, nx);
+        _mm256_store_pd(g.ny + q, ny);
+        _mm256_store_pd(g.nz + q, nz);
+        _mm256_store_pd(g.vx + q, _mm256_sub_pd(_mm256_sub_pd(vxa, vxb), cx));
+        _mm256_store_pd(g.vy + q, _mm256_sub_pd(_mm256_sub_pd(vya, vyb), cy));
+        _mm256_store_pd(g.vz + q, _mm256_sub_pd(_mm256_sub_pd(vza, vzb), cz));
+    }
+    pair_geometry_portable<hertzian>(in, k0, vector_end, len, g);
+}
 
 // Pairs [k0, k0 + 8 * (len / 8)) with AVX-512, the rest with the portable loop. Each operation is
 // the portable loop's, in its order (no fused multiply-add: the build has -ffp-contract=off and

@@ -32,9 +32,10 @@ struct alignas(64) BlockResults {
 // Pairs [k0, k1): the contact law on every pair, without branches, so that the loop vectorises;
 // pairs not in contact get zero force. Returns the largest overlap. With advance_springs (the
 // step) the springs are stored back (reset for pairs not in contact); without, they are only
-// read: an evaluation of the current state that changes nothing. avx512_geometry: the geometry by
-// the AVX-512 path's loads (a function of that target must call it).
-template <bool hertzian, bool advance_springs, bool avx512_geometry = false>
+// read: an evaluation of the current state that changes nothing. geometry: whose loads compute the
+// geometry (the hand-written AVX2 or AVX-512 ones need a function of that target to call them).
+enum class GeometryPath { portable, avx2, avx512 };
+template <bool hertzian, bool advance_springs, GeometryPath geometry = GeometryPath::portable>
 double pair_block(const ContactParams& params, double dt,
                   const PairLoop<std::conditional_t<advance_springs, double, const double>>& L,
                   std::ptrdiff_t k0, std::ptrdiff_t k1, BlockResults& out) noexcept {
@@ -50,8 +51,10 @@ double pair_block(const ContactParams& params, double dt,
     PairGeometry geo;
     const std::ptrdiff_t len = k1 - k0;
 #ifdef DEM_AVX512
-    if constexpr (avx512_geometry)
+    if constexpr (geometry == GeometryPath::avx512)
         pair_geometry_avx512<hertzian>(L.in, k0, len, geo);
+    else if constexpr (geometry == GeometryPath::avx2)
+        pair_geometry_avx2<hertzian>(L.in, k0, len, geo);
     else
 #endif
         pair_geometry_portable<hertzian>(L.in, k0, 0, len, geo);

@@ -1,8 +1,8 @@
-// The AVX-512 pair geometry against the portable loop, and each vector path's pair kernel
-// (engine/kernels.hpp) that this CPU has against the portable one: the same bits for every pair,
-// in contact or not, with and without the per-pair masses, for block lengths that are and are not
-// multiples of the vector width, and with pairs on the last sphere of the arrays (the masked
-// loads).
+// The hand-written AVX2 and AVX-512 pair geometry against the portable loop, and each vector path's
+// pair kernel (engine/kernels.hpp) that this CPU has against the portable one: the same bits for
+// every pair, in contact or not, with and without the per-pair masses, for block lengths that are
+// and are not multiples of the vector width, and with pairs on the last sphere of the arrays (the
+// masked loads).
 #include "engine/kernels.hpp"
 
 #include <gtest/gtest.h>
@@ -46,14 +46,17 @@ Spheres random_pairs(std::size_t n_spheres, std::size_t n_pairs, unsigned seed) 
 }
 
 template <bool hertzian>
-void expect_same_bits(const Spheres& s, std::ptrdiff_t k0, std::ptrdiff_t len) {
+void expect_same_bits(const Spheres& s, std::ptrdiff_t k0, std::ptrdiff_t len, Isa isa) {
     const PairGeometryInputs in{s.x.data(),     s.v.data(),     s.w.data(),     s.rad.data(),
                                 s.m_eff.data(), s.first.data(), s.second.data()};
     static PairGeometry fast, portable; // 36 KiB each: not on the test's stack
     std::memset(&fast, 0xff, sizeof fast);
     std::memset(&portable, 0xff, sizeof portable);
 #ifdef DEM_AVX512
-    pair_geometry_avx512<hertzian>(in, k0, len, fast);
+    if (isa == Isa::avx512)
+        pair_geometry_avx512<hertzian>(in, k0, len, fast);
+    else
+        pair_geometry_avx2<hertzian>(in, k0, len, fast);
 #endif
     pair_geometry_portable<hertzian>(in, k0, 0, len, portable);
     const auto n = static_cast<std::size_t>(len) * sizeof(double);
@@ -61,14 +64,14 @@ void expect_same_bits(const Spheres& s, std::ptrdiff_t k0, std::ptrdiff_t len) {
                               &PairGeometry::xi, &PairGeometry::touch, &PairGeometry::m_eff,
                               &PairGeometry::vx, &PairGeometry::vy, &PairGeometry::vz})
         EXPECT_EQ(std::memcmp(fast.*member, portable.*member, n), 0)
-            << "k0 " << k0 << " len " << len << " hertzian " << hertzian;
+            << to_string(isa) << " k0 " << k0 << " len " << len << " hertzian " << hertzian;
 }
 
 } // namespace
 
-TEST(PairGeometry, VectorPathHasThePortableBits) {
-    if (!cpu_has(Isa::avx512))
-        GTEST_SKIP() << "this CPU has no AVX-512";
+TEST(PairGeometry, HandWrittenPathsHaveThePortableBits) {
+    if (!cpu_has(Isa::avx2))
+        GTEST_SKIP() << "this CPU has neither AVX2 nor AVX-512";
     const Spheres s = random_pairs(200, 4 * pair_block_size, 7);
     std::size_t touching = 0;
     for (std::size_t k = 0; k < s.first.size(); ++k) {
@@ -86,8 +89,11 @@ TEST(PairGeometry, VectorPathHasThePortableBits) {
                                      std::ptrdiff_t{8}, std::ptrdiff_t{0}})
         for (const std::ptrdiff_t k0 :
              {std::ptrdiff_t{0}, std::ptrdiff_t{3}, 2 * pair_block_size}) {
-            expect_same_bits<false>(s, k0, len);
-            expect_same_bits<true>(s, k0, len);
+            for (const Isa isa : {Isa::avx2, Isa::avx512})
+                if (cpu_has(isa)) {
+                    expect_same_bits<false>(s, k0, len, isa);
+                    expect_same_bits<true>(s, k0, len, isa);
+                }
         }
 }
 
