@@ -389,7 +389,8 @@ def section_scaling(tmp, steps, warmup, cells=(1, 8, 16), rounds=1, pair_max=400
                                     " | ".join(effs)), flush=True)
 
 
-def section_rest(tmp, skin, threads):
+def section_rest(tmp, skin, threads, isas=None):
+    """LAMMPS once, then demd once per vector path in isas (None: the best the CPU has)."""
     print("\n== time to rest: 36k, tangential damping 25 xi^1/2 v_t (demd 'hertzian' gamma_t 50 "
           "= LAMMPS gt 100), stop at (KE + Erot) per mobile sphere < 1e-8, checked every 100 steps")
     t, nsteps, _, _, log = run_lammps(os.path.join(tmp, "lmp-rest"), threads, 400000, 0, skin,
@@ -400,9 +401,13 @@ def section_rest(tmp, skin, threads):
     # (LAMMPS drops such a sphere instead); the wall touches no sphere of the packing itself.
     walled = {"type": "cylinder", "axis": "z", "center": [0, 0], "radius": 15.2, "bottom": 0.0,
               "walls": True}
-    s, summary, _, h5 = run_demd(os.path.join(tmp, "demd-rest"),
-                                 demd_spec(DATA36, 400000, threads, skin, gamma_t=50,
-                                           damping="hertzian", stop=stop, container=walled), 0)
+    runs = []
+    for isa in isas or [None]:
+        s, summary, _, h5 = run_demd(os.path.join(tmp, "demd-rest"),
+                                     demd_spec(DATA36, 400000, threads, skin, gamma_t=50,
+                                               damping="hertzian", stop=stop, container=walled),
+                                     0, isa=isa)
+        runs.append((summary.get("isa", isa or "?"), s, summary))
     import numpy as np
     lam = np.loadtxt(os.path.join(tmp, "lmp-rest", "final.txt"), skiprows=9)
     lam = lam[np.argsort(lam[:, 0])]
@@ -417,10 +422,12 @@ def section_rest(tmp, skin, threads):
     print("|---|---|---|---|---|---|")
     print("| LAMMPS | %d | %d | %.1f | %.3f | %+.3f %% |" % (threads, nsteps, t, z_l,
                                                            100 * (h_l - 1)))
-    print("| demd | %d | %d | %.1f | %.3f | %+.3f %% |" % (
-        threads, summary["steps"], s, summary["contact_number_mobile"],
-        100 * (summary["final_mean_height_normalised"] - 1)))
-    print("demd / LAMMPS wall time: %.3f" % (s / t))
+    for isa, s, summary in runs:
+        print("| demd %s | %d | %d | %.1f | %.3f | %+.3f %% |" % (
+            isa, threads, summary["steps"], s, summary["contact_number_mobile"],
+            100 * (summary["final_mean_height_normalised"] - 1)))
+    for isa, s, _ in runs:
+        print("demd %s / LAMMPS wall time: %.3f" % (isa, s / t))
 
 
 def contact_number(x, mobile):
@@ -490,7 +497,7 @@ def main():
             section_scaling(tmp, a.scaling_steps, 100, a.scaling_cells, a.scaling_rounds,
                             a.scaling_pair_max)
         if "rest" in a.only:
-            section_rest(tmp, 0.1, a.rest_threads)
+            section_rest(tmp, 0.1, a.rest_threads, a.isa)
     finally:
         if a.keep:
             print("work folder:", tmp)
