@@ -43,7 +43,7 @@ DEM_KERNEL(DEM_AVX2_FEATURES)
 std::size_t scan_avx2(const CandidateRows& c, std::uint32_t begin, std::uint32_t end, double px,
                       double py, double pz, double reach, std::int32_t key, std::uint32_t* out,
                       std::size_t used) noexcept {
-    return scan_candidates_portable(c, begin, end, px, py, pz, reach, key, out, used);
+    return scan_candidates_avx2(c, begin, end, px, py, pz, reach, key, out, used);
 }
 
 template <bool hertzian>
