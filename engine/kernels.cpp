@@ -8,74 +8,42 @@ namespace dem::engine {
 
 namespace {
 
-template <bool hertzian>
-double step_portable(const ContactParams& cp, double dt, const PairLoop<double>& L,
-                     std::ptrdiff_t k0, std::ptrdiff_t k1, BlockResults& out) noexcept {
-    return pair_block<hertzian, true>(cp, dt, L, k0, k1, out);
-}
-template <bool hertzian>
-double eval_portable(const ContactParams& cp, double dt, const PairLoop<const double>& L,
-                     std::ptrdiff_t k0, std::ptrdiff_t k1, BlockResults& out) noexcept {
-    return pair_block<hertzian, false>(cp, dt, L, k0, k1, out);
-}
-std::size_t scan_portable(const CandidateRows& c, std::uint32_t begin, std::uint32_t end, double px,
-                          double py, double pz, double reach, std::int32_t key, std::uint32_t* out,
-                          std::size_t used) noexcept {
-    return scan_candidates_portable(c, begin, end, px, py, pz, reach, key, out, used);
-}
+// One path's kernels and their table: `attributes` their target (none: the build's), `geometry`
+// whose loads compute the pairs' geometry, `scan` its candidate scan. (An attribute list cannot be
+// parenthesised.)
+// NOLINTBEGIN(bugprone-macro-parentheses)
+#define DEM_PATH_KERNELS(path, attributes, geometry, scan)                                         \
+    template <bool hertzian>                                                                       \
+    attributes double step_##path(const ContactParams& cp, double dt, const PairLoop<double>& L,   \
+                                  std::ptrdiff_t k0, std::ptrdiff_t k1,                            \
+                                  BlockResults& out) noexcept {                                    \
+        return pair_block<hertzian, true, geometry>(cp, dt, L, k0, k1, out);                       \
+    }                                                                                              \
+    template <bool hertzian>                                                                       \
+    attributes double eval_##path(const ContactParams& cp, double dt,                              \
+                                  const PairLoop<const double>& L, std::ptrdiff_t k0,              \
+                                  std::ptrdiff_t k1, BlockResults& out) noexcept {                 \
+        return pair_block<hertzian, false, geometry>(cp, dt, L, k0, k1, out);                      \
+    }                                                                                              \
+    attributes std::size_t scan_##path(const CandidateRows& c, std::uint32_t begin,                \
+                                       std::uint32_t end, double px, double py, double pz,         \
+                                       double reach, std::int32_t key, std::uint32_t* out,         \
+                                       std::size_t used) noexcept {                                \
+        return scan(c, begin, end, px, py, pz, reach, key, out, used);                             \
+    }                                                                                              \
+    const Kernels path##_kernels{{&step_##path<false>, &step_##path<true>},                        \
+                                 {&eval_##path<false>, &eval_##path<true>},                        \
+                                 &scan_##path};
+// NOLINTEND(bugprone-macro-parentheses)
 
+DEM_PATH_KERNELS(portable, , GeometryPath::portable, scan_candidates_portable)
 #ifdef DEM_AVX512
-#define DEM_KERNEL(features) __attribute__((target(features), flatten))
-
-template <bool hertzian>
-DEM_KERNEL(DEM_AVX2_FEATURES)
-double step_avx2(const ContactParams& cp, double dt, const PairLoop<double>& L, std::ptrdiff_t k0,
-                 std::ptrdiff_t k1, BlockResults& out) noexcept {
-    return pair_block<hertzian, true, GeometryPath::avx2>(cp, dt, L, k0, k1, out);
-}
-template <bool hertzian>
-DEM_KERNEL(DEM_AVX2_FEATURES)
-double eval_avx2(const ContactParams& cp, double dt, const PairLoop<const double>& L,
-                 std::ptrdiff_t k0, std::ptrdiff_t k1, BlockResults& out) noexcept {
-    return pair_block<hertzian, false, GeometryPath::avx2>(cp, dt, L, k0, k1, out);
-}
-DEM_KERNEL(DEM_AVX2_FEATURES)
-std::size_t scan_avx2(const CandidateRows& c, std::uint32_t begin, std::uint32_t end, double px,
-                      double py, double pz, double reach, std::int32_t key, std::uint32_t* out,
-                      std::size_t used) noexcept {
-    return scan_candidates_avx2(c, begin, end, px, py, pz, reach, key, out, used);
-}
-
-template <bool hertzian>
-DEM_KERNEL(DEM_AVX512_FEATURES)
-double step_avx512(const ContactParams& cp, double dt, const PairLoop<double>& L, std::ptrdiff_t k0,
-                   std::ptrdiff_t k1, BlockResults& out) noexcept {
-    return pair_block<hertzian, true, GeometryPath::avx512>(cp, dt, L, k0, k1, out);
-}
-template <bool hertzian>
-DEM_KERNEL(DEM_AVX512_FEATURES)
-double eval_avx512(const ContactParams& cp, double dt, const PairLoop<const double>& L,
-                   std::ptrdiff_t k0, std::ptrdiff_t k1, BlockResults& out) noexcept {
-    return pair_block<hertzian, false, GeometryPath::avx512>(cp, dt, L, k0, k1, out);
-}
-DEM_KERNEL(DEM_AVX512_FEATURES)
-std::size_t scan_avx512(const CandidateRows& c, std::uint32_t begin, std::uint32_t end, double px,
-                        double py, double pz, double reach, std::int32_t key, std::uint32_t* out,
-                        std::size_t used) noexcept {
-    return scan_candidates_avx512(c, begin, end, px, py, pz, reach, key, out, used);
-}
+DEM_PATH_KERNELS(avx2, __attribute__((target(DEM_AVX2_FEATURES), flatten)), GeometryPath::avx2,
+                 scan_candidates_avx2)
+DEM_PATH_KERNELS(avx512, __attribute__((target(DEM_AVX512_FEATURES), flatten)),
+                 GeometryPath::avx512, scan_candidates_avx512)
 #endif
-
-const Kernels portable_kernels{{&step_portable<false>, &step_portable<true>},
-                               {&eval_portable<false>, &eval_portable<true>},
-                               &scan_portable};
-#ifdef DEM_AVX512
-const Kernels avx2_kernels{
-    {&step_avx2<false>, &step_avx2<true>}, {&eval_avx2<false>, &eval_avx2<true>}, &scan_avx2};
-const Kernels avx512_kernels{{&step_avx512<false>, &step_avx512<true>},
-                             {&eval_avx512<false>, &eval_avx512<true>},
-                             &scan_avx512};
-#endif
+#undef DEM_PATH_KERNELS
 
 } // namespace
 

@@ -7,6 +7,7 @@
 #include <filesystem>
 #include <fstream>
 #include <iostream>
+#include <limits>
 #include <thread>
 
 #ifndef DEM_VERSION
@@ -68,7 +69,9 @@ std::size_t bytes(const std::string& v, const std::string& where) {
     return static_cast<std::size_t>(integer(digits, where, 1, (1LL << 40) / scale) * scale);
 }
 
-double seconds(const std::string& v, const std::string& where) {
+// A positive, finite number no larger than `most`, or an error naming what was expected.
+double positive_number(const std::string& v, const std::string& where, const char* what,
+                       double most) {
     std::size_t used = 0;
     double x = 0;
     try {
@@ -76,22 +79,17 @@ double seconds(const std::string& v, const std::string& where) {
     } catch (const std::exception&) {
         used = 0;
     }
-    if (used != v.size() || v.empty() || !std::isfinite(x) || x <= 0)
-        throw ConfigError(where + ": expected a positive number of seconds, got '" + v + "'");
+    if (used != v.size() || v.empty() || !std::isfinite(x) || x <= 0 || x > most)
+        throw ConfigError(where + ": expected a positive number of " + what + ", got '" + v + "'");
     return x;
 }
 
+double seconds(const std::string& v, const std::string& where) {
+    return positive_number(v, where, "seconds", std::numeric_limits<double>::max());
+}
+
 double days(const std::string& v, const std::string& where) {
-    std::size_t used = 0;
-    double x = 0;
-    try {
-        x = std::stod(v, &used);
-    } catch (const std::exception&) {
-        used = 0;
-    }
-    if (used != v.size() || v.empty() || !std::isfinite(x) || x <= 0 || x > 1e6)
-        throw ConfigError(where + ": expected a positive number of days (or off), got '" + v + "'");
-    return x;
+    return positive_number(v, where, "days (or off)", 1e6);
 }
 
 bool boolean(const std::string& v, const std::string& where) {

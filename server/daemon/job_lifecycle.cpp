@@ -36,16 +36,9 @@ json Service::delete_job(const std::string& id) {
     log_info("job " + id + ": deleted (was " + r->state + ")");
     guarded("removing inputs", [&] { remove_orphan_inputs(); });
     // Watchers of a queued job hear its end: the last object, marked deleted.
-    if (const auto it = watchers_.find(id); it != watchers_.end()) {
-        json job = job_json(*r);
-        job["deleted"] = true;
-        const std::vector<Watcher> list = it->second;
-        for (const Watcher& w : list)
-            watch_jobs_.erase(w.token);
-        watchers_.erase(id);
-        for (const Watcher& w : list)
-            w.fn("end", job);
-    }
+    json job = job_json(*r);
+    job["deleted"] = true;
+    end_watchers(id, job);
     return {{"id", id}, {"deleted", true}, {"state", r->state}};
 }
 

@@ -14,15 +14,6 @@ json job_to_json(const JobRecord& r, const json* live_progress) {
     auto time_or_null = [](const std::optional<std::int64_t>& t) -> json {
         return t ? json(format_rfc3339(*t)) : json(nullptr);
     };
-    auto parse_or_null = [](const std::optional<std::string>& s) -> json {
-        if (!s)
-            return nullptr;
-        try {
-            return json::parse(*s);
-        } catch (const json::exception&) {
-            return nullptr;
-        }
-    };
     json j = {{"id", r.id},
               {"name", r.name},
               {"state", r.state},
@@ -30,14 +21,14 @@ json job_to_json(const JobRecord& r, const json* live_progress) {
               {"submitted_at", format_rfc3339(r.submitted_at)},
               {"started_at", time_or_null(r.started_at)},
               {"finished_at", time_or_null(r.finished_at)},
-              {"progress", live_progress ? *live_progress : parse_or_null(r.progress)},
+              {"progress", live_progress ? *live_progress : parse_json_or_null(r.progress)},
               {"stop_reason", r.stop_reason ? json(*r.stop_reason) : json(nullptr)},
               {"error", nullptr},
-              {"summary", parse_or_null(r.summary)},
+              {"summary", parse_json_or_null(r.summary)},
               {"cancel_requested", r.cancel_requested},
               {"attempts", r.attempts},
               {"sweep", r.sweep_id ? json(*r.sweep_id) : json(nullptr)},
-              {"parameters", parse_or_null(r.parameters)}};
+              {"parameters", parse_json_or_null(r.parameters)}};
     if (r.error_code)
         j["error"] = {{"code", *r.error_code}, {"message", r.error_message.value_or("")}};
     return j;

@@ -56,6 +56,14 @@ SweepRecord read_sweep(const Statement& s) {
     return r;
 }
 
+// The first column of every row: an id.
+std::vector<std::string> read_ids(Statement& s) {
+    std::vector<std::string> out;
+    while (s.step())
+        out.push_back(s.text(0));
+    return out;
+}
+
 std::vector<JobRecord> read_jobs(Statement& s) {
     std::vector<JobRecord> out;
     while (s.step())
@@ -354,10 +362,7 @@ std::vector<std::string> JobStore::orphan_inputs(std::int64_t uploaded_before) c
     Statement s(db_, "SELECT id FROM inputs WHERE used = 1 AND last_upload_at < ?1 AND NOT "
                      "EXISTS (SELECT 1 FROM jobs WHERE jobs.input_id = inputs.id)");
     s.bind(1, uploaded_before);
-    std::vector<std::string> out;
-    while (s.step())
-        out.push_back(s.text(0));
-    return out;
+    return read_ids(s);
 }
 
 bool JobStore::erase_input(const std::string& id, std::int64_t uploaded_before) {
@@ -371,10 +376,7 @@ std::vector<std::string> JobStore::ended_before(std::int64_t before, std::int64_
     Statement s(db_, "SELECT id FROM jobs WHERE state IN ('succeeded', 'failed', 'cancelled') "
                      "AND finished_at < ?1 ORDER BY finished_at LIMIT ?2");
     s.bind(1, before).bind(2, limit);
-    std::vector<std::string> out;
-    while (s.step())
-        out.push_back(s.text(0));
-    return out;
+    return read_ids(s);
 }
 
 void JobStore::insert_sweep(const SweepRecord& r, const std::vector<JobRecord>& jobs) {
@@ -439,10 +441,7 @@ std::vector<std::string> JobStore::empty_sweeps_before(std::int64_t before) cons
     Statement s(db_, "SELECT id FROM sweeps WHERE created_at < ?1 AND NOT EXISTS "
                      "(SELECT 1 FROM jobs WHERE jobs.sweep_id = sweeps.id)");
     s.bind(1, before);
-    std::vector<std::string> out;
-    while (s.step())
-        out.push_back(s.text(0));
-    return out;
+    return read_ids(s);
 }
 
 void JobStore::insert_input(const InputRecord& r) {

@@ -163,6 +163,8 @@ private:
     void maybe_finalize(const std::shared_ptr<RunningJob>& j);
     void finalize(const std::shared_ptr<RunningJob>& j);
     void notify(const std::string& id, const std::string& kind);
+    // Tells the job's watchers of its end with this object, and drops them.
+    void end_watchers(const std::string& id, const nlohmann::json& job);
     void notify_progress(const std::shared_ptr<RunningJob>& j);
     nlohmann::json job_json(const JobRecord& r);
     void recover();

@@ -1,5 +1,7 @@
 #include "server/daemon/sweep_table.hpp"
 
+#include "server/daemon/util.hpp"
+
 #include <map>
 
 namespace dem::server::daemon {
@@ -19,19 +21,9 @@ const std::map<std::string, std::vector<std::string>>& stage_headlines() {
     return table;
 }
 
-json parse_or_null(const std::optional<std::string>& s) {
-    if (!s)
-        return nullptr;
-    try {
-        return json::parse(*s);
-    } catch (const json::exception&) {
-        return nullptr;
-    }
-}
-
 std::vector<std::string> stage_kinds(const JobRecord& job) {
     std::vector<std::string> kinds;
-    const json spec = parse_or_null(job.spec);
+    const json spec = parse_json_or_null(job.spec);
     if (!spec.is_object() || !spec.contains("protocol") || !spec["protocol"].is_array())
         return kinds;
     for (const json& stage : spec["protocol"])
@@ -103,7 +95,7 @@ std::vector<StageColumn> stage_columns(const std::vector<JobRecord>& jobs) {
 }
 
 json job_headline(const JobRecord& job, const std::vector<StageColumn>& stages) {
-    const json s = parse_or_null(job.summary);
+    const json s = parse_json_or_null(job.summary);
     const json analysis = value_at(s, "analysis");
     json h = {{"steps", value_at(s, "steps")},
               {"stop_reason", job.stop_reason ? json(*job.stop_reason) : json(nullptr)},
@@ -142,7 +134,7 @@ std::string sweep_csv(const std::vector<std::string>& parameter_paths,
         header.push_back(csv_field(h));
     row(header);
     for (const JobRecord& j : jobs) {
-        const json params = parse_or_null(j.parameters);
+        const json params = parse_json_or_null(j.parameters);
         const json h = job_headline(j, stages);
         std::vector<std::string> fields;
         for (const std::string& p : parameter_paths)

@@ -35,6 +35,18 @@ std::string sweep_state(const std::map<std::string, std::int64_t>& n) {
     return state::succeeded;
 }
 
+// The sweep's parameters as stored ([[PATH, [VALUES...]], ...]) as {PATH: [VALUES...]}, in
+// column order (nlohmann's objects keep their keys sorted, as the paths are).
+json stored_parameters(const SweepRecord& s) {
+    json out = json::object();
+    const json stored = parse_json_or_null(s.parameters);
+    if (stored.is_array())
+        for (const json& p : stored)
+            if (p.is_array() && p.size() == 2 && p[0].is_string())
+                out[p[0].get<std::string>()] = p[1];
+    return out;
+}
+
 ApiError no_sweep(const std::string& id) {
     return ApiError(ErrorCode::not_found, "no sweep '" + id + "'", {{"id", id}});
 }
@@ -50,12 +62,7 @@ json Service::sweep_json(const SweepRecord& s, bool with_jobs) {
                                                {state::cancelled, 0}};
     for (const JobRecord& j : jobs)
         ++counts[j.state];
-    json parameters = json::object();
-    try {
-        for (const json& p : json::parse(s.parameters))
-            parameters[p.at(0).get<std::string>()] = p.at(1);
-    } catch (const json::exception&) {
-    }
+    const json parameters = stored_parameters(s);
     json o = {{"id", s.id},
               {"name", s.name},
               {"mode", s.mode},
@@ -69,13 +76,8 @@ json Service::sweep_json(const SweepRecord& s, bool with_jobs) {
         const std::vector<StageColumn> stages = stage_columns(jobs);
         json list = json::array();
         for (const JobRecord& j : jobs) {
-            json params = nullptr;
-            try {
-                params = j.parameters ? json::parse(*j.parameters) : json(nullptr);
-            } catch (const json::exception&) {
-            }
             list.push_back({{"id", j.id},
-                            {"parameters", params},
+                            {"parameters", parse_json_or_null(j.parameters)},
                             {"state", j.state},
                             {"headline", job_headline(j, stages)}});
         }
@@ -208,12 +210,10 @@ std::string Service::sweep_table(const std::string& id) {
     const auto s = store_->get_sweep(id);
     if (!s)
         throw no_sweep(id);
+    const json parameters = stored_parameters(*s); // kept: items() is a view of it
     std::vector<std::string> paths;
-    try {
-        for (const json& p : json::parse(s->parameters))
-            paths.push_back(p.at(0).get<std::string>());
-    } catch (const json::exception&) {
-    }
+    for (const auto& [path, values] : parameters.items())
+        paths.push_back(path);
     return sweep_csv(paths, store_->sweep_jobs(id));
 }
 

@@ -51,6 +51,13 @@ unsigned days_in_month(std::int64_t y, unsigned m) {
 
 } // namespace
 
+nlohmann::json parse_json_or_null(const std::optional<std::string>& text) {
+    if (!text)
+        return nullptr;
+    nlohmann::json j = nlohmann::json::parse(*text, nullptr, false);
+    return j.is_discarded() ? nlohmann::json(nullptr) : j;
+}
+
 std::string sha256_file(const std::string& path) {
     std::ifstream f(path, std::ios::binary);
     if (!f)

@@ -4,6 +4,8 @@
 
 #include "proto/codec.hpp"
 
+#include <nlohmann/json.hpp>
+
 #include <array>
 #include <cstddef>
 #include <cstdint>
@@ -21,6 +23,9 @@ using proto::random_hex;
 using proto::Sha256;
 using proto::sha256_hex;
 using proto::to_hex;
+
+// A stored JSON text parsed, or null when absent or not JSON (a damaged record shows as null).
+nlohmann::json parse_json_or_null(const std::optional<std::string>& text);
 
 // SHA-256 of a whole file; throws std::runtime_error when it cannot be read.
 std::string sha256_file(const std::string& path);

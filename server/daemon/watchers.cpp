@@ -48,16 +48,26 @@ void Service::notify(const std::string& id, const std::string& kind) {
     if (!r)
         return;
     const json job = job_json(*r);
+    if (kind == "end" || is_terminal(r->state)) {
+        end_watchers(id, job);
+        return;
+    }
     // Copy: a callback must not see the list change under it.
     const std::vector<Watcher> list = it->second;
-    const bool end = kind == "end" || is_terminal(r->state);
-    if (end) {
-        for (const Watcher& w : list)
-            watch_jobs_.erase(w.token);
-        watchers_.erase(id);
-    }
     for (const Watcher& w : list)
-        w.fn(end ? "end" : kind, job);
+        w.fn(kind, job);
+}
+
+void Service::end_watchers(const std::string& id, const json& job) {
+    const auto it = watchers_.find(id);
+    if (it == watchers_.end())
+        return;
+    const std::vector<Watcher> list = it->second; // the callbacks may watch again
+    for (const Watcher& w : list)
+        watch_jobs_.erase(w.token);
+    watchers_.erase(id);
+    for (const Watcher& w : list)
+        w.fn("end", job);
 }
 
 std::uint64_t Service::watch(const std::string& id, WatchFn fn) {

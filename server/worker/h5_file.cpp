@@ -358,26 +358,16 @@ void H5File::write_attribute(const std::string& object_path, const std::string& 
 
 void H5File::write_attribute(const std::string& object_path, const std::string& name,
                              double value) {
-    const std::string label = attribute_label(object_path, name);
-    const H5Handle obj = open_object(object_path, "cannot open object");
-    const htri_t found = H5Aexists(obj.get(), name.c_str());
-    if (found < 0 || (found > 0 && H5Adelete(obj.get(), name.c_str()) < 0)) {
-        fail("cannot replace", label);
-    }
-    const H5Handle space(H5Screate(H5S_SCALAR), H5Kind::dataspace);
-    const H5Handle attr(
-        H5Acreate2(obj.get(), name.c_str(), H5T_IEEE_F64LE, space.get(), H5P_DEFAULT, H5P_DEFAULT),
-        H5Kind::attribute);
-    if (!space || !attr) {
-        fail("cannot create", label);
-    }
-    if (H5Awrite(attr.get(), H5T_NATIVE_DOUBLE, &value) < 0) {
-        fail("cannot write", label);
-    }
+    write_scalar_attribute(object_path, name, H5T_IEEE_F64LE, H5T_NATIVE_DOUBLE, &value);
 }
 
 void H5File::write_attribute(const std::string& object_path, const std::string& name,
                              std::int64_t value) {
+    write_scalar_attribute(object_path, name, H5T_STD_I64LE, H5T_NATIVE_INT64, &value);
+}
+
+void H5File::write_scalar_attribute(const std::string& object_path, const std::string& name,
+                                    hid_t file_type, hid_t memory_type, const void* value) {
     const std::string label = attribute_label(object_path, name);
     require_open(label);
     const H5Handle obj = open_object(object_path, "cannot open object");
@@ -387,12 +377,12 @@ void H5File::write_attribute(const std::string& object_path, const std::string& 
     }
     const H5Handle space(H5Screate(H5S_SCALAR), H5Kind::dataspace);
     const H5Handle attr(
-        H5Acreate2(obj.get(), name.c_str(), H5T_STD_I64LE, space.get(), H5P_DEFAULT, H5P_DEFAULT),
+        H5Acreate2(obj.get(), name.c_str(), file_type, space.get(), H5P_DEFAULT, H5P_DEFAULT),
         H5Kind::attribute);
     if (!space || !attr) {
         fail("cannot create", label);
     }
-    if (H5Awrite(attr.get(), H5T_NATIVE_INT64, &value) < 0) {
+    if (H5Awrite(attr.get(), memory_type, value) < 0) {
         fail("cannot write", label);
     }
 }

@@ -115,6 +115,9 @@ private:
     std::size_t open_dataset(const std::string& path, H5Handle& dataset, bool integer_only);
     void read_all(const std::string& path, const H5Handle& dataset, hid_t mem_type, void* out);
     H5Handle open_object(const std::string& object_path, const char* what);
+    // A scalar attribute (replaced when it exists) of the given file and memory types.
+    void write_scalar_attribute(const std::string& object_path, const std::string& name,
+                                hid_t file_type, hid_t memory_type, const void* value);
     H5Handle open_attribute(const std::string& object_path, const std::string& name);
     [[noreturn]] void fail(const std::string& what, const std::string& object) const;
     void require_open(const std::string& object) const;

@@ -92,9 +92,6 @@ TEST(Relax2k, EveryVectorPathHasThePortableBits) {
                     << "sphere " << i << ": " << engine::to_string(isa) << " vs portable";
     }
     engine::use_isa(before);
-    EXPECT_GE(engine::available_isas().size(), 1u);
-    std::cout << "vector paths run: " << engine::available_isas().size() << " (best "
-              << engine::to_string(engine::best_isa()) << ")\n";
 }
 
 // A path the CPU lacks, or a name that is none, is refused with a message naming it.

@@ -13,6 +13,7 @@
 #include <boost/beast/http.hpp>
 #include <gtest/gtest.h>
 #include <nlohmann/json.hpp>
+#include <openssl/evp.h>
 
 #include <dirent.h>
 #include <fcntl.h>
@@ -41,6 +42,27 @@ namespace http = beast::http;
 using nlohmann::json;
 using tcp = asio::ip::tcp;
 using Clock = std::chrono::steady_clock;
+
+// SHA-256 in hex, by OpenSSL directly (not by the project's codec that the daemon uses).
+inline std::string sha256_hex(const std::string& data) {
+    unsigned char d[EVP_MAX_MD_SIZE];
+    unsigned int n = 0;
+    EVP_Digest(data.data(), data.size(), d, &n, EVP_sha256(), nullptr);
+    static const char* digits = "0123456789abcdef";
+    std::string out;
+    for (unsigned int i = 0; i < n; ++i) {
+        out += digits[d[i] >> 4];
+        out += digits[d[i] & 15];
+    }
+    return out;
+}
+
+// The error code of a JSON-RPC answer ("data.code"), "" when it is a result.
+inline std::string error_code_of(const json& rpc_answer) {
+    if (!rpc_answer.contains("error"))
+        return "";
+    return rpc_answer.at("error").at("data").at("code").get<std::string>();
+}
 
 inline std::string read_file(const std::string& path) {
     std::ifstream f(path, std::ios::binary);

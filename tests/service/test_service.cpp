@@ -4,27 +4,12 @@
 #include "server/worker/h5_file.hpp"
 #include "service_harness.hpp"
 
-#include <openssl/evp.h>
-
 #include <atomic>
 #include <mutex>
 #include <set>
 
 namespace demd_test {
 namespace {
-
-std::string sha256_hex(const std::string& data) {
-    unsigned char d[EVP_MAX_MD_SIZE];
-    unsigned int n = 0;
-    EVP_Digest(data.data(), data.size(), d, &n, EVP_sha256(), nullptr);
-    static const char* digits = "0123456789abcdef";
-    std::string out;
-    for (unsigned int i = 0; i < n; ++i) {
-        out += digits[d[i] >> 4];
-        out += digits[d[i] & 15];
-    }
-    return out;
-}
 
 std::string base64_decode(const std::string& in) {
     std::string out(in.size() / 4 * 3 + 3, '\0');
@@ -37,10 +22,6 @@ std::string base64_decode(const std::string& in) {
         ++pad;
     out.resize(out.size() - pad);
     return out;
-}
-
-std::string error_code_of(const json& rpc_answer) {
-    return rpc_answer.at("error").at("data").at("code").get<std::string>();
 }
 
 json submit(RpcConn& c, const json& spec, const json& extra = json::object()) {

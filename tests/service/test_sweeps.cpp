@@ -3,34 +3,12 @@
 #include "server/worker/h5_file.hpp"
 #include "service_harness.hpp"
 
-#include <openssl/evp.h>
-
 #include <cmath>
 #include <set>
 #include <sstream>
 
 namespace demd_test {
 namespace {
-
-std::string sha256_hex(const std::string& data) {
-    unsigned char d[EVP_MAX_MD_SIZE];
-    unsigned int n = 0;
-    EVP_Digest(data.data(), data.size(), d, &n, EVP_sha256(), nullptr);
-    static const char* digits = "0123456789abcdef";
-    std::string out;
-    for (unsigned int i = 0; i < n; ++i) {
-        out += digits[d[i] >> 4];
-        out += digits[d[i] & 15];
-    }
-    return out;
-}
-
-// The error code of a JSON-RPC answer, "" when it is a result.
-std::string error_code_of(const json& rpc_answer) {
-    if (!rpc_answer.contains("error"))
-        return "";
-    return rpc_answer.at("error").at("data").at("code").get<std::string>();
-}
 
 std::vector<std::string> csv_lines(const std::string& csv) {
     std::vector<std::string> out;
@@ -98,14 +76,16 @@ TEST(Sweeps, ColumnOverKnFromTheClientMatchesHertzForEveryJob) {
         EXPECT_EQ(job.at("name").get<std::string>().rfind("column [model.kn=", 0), 0u);
         EXPECT_EQ(job.at("summary").at("stop_reason"), "converged");
         // The physics: the floor's overlap under the column's weight (m = g = d = 1). At rest to
-        // a kinetic energy of 1e-16 the residual is far below 1e-4 of it.
+        // a kinetic energy of 1e-16 per sphere (speeds of 1.4e-8), an oscillation about the
+        // equilibrium has amplitude v / omega, omega = (1.5 k_n xi^(1/2))^(1/2) >= 34 here: below
+        // 1e-9 d, at most 4e-7 of the overlap (2.9e-4 d at k_n 1e6). 1e-5 leaves room for that.
         auto f = dem::server::H5File::open_read(d.job_dir(id) + "/result.h5");
         const std::vector<double> x = f.read_doubles("/particles/final/position");
         double z_min = 1e9;
         for (std::size_t i = 2; i < x.size(); i += 3)
             z_min = std::min(z_min, x[i]);
         const double expected = std::pow(column_n / kn, 2.0 / 3.0);
-        EXPECT_NEAR((0.5 - z_min) / expected, 1.0, 1e-4) << "k_n " << kn;
+        EXPECT_NEAR((0.5 - z_min) / expected, 1.0, 1e-5) << "k_n " << kn;
         // The spec stored with the result is the base with the point's value.
         const json spec = json::parse(f.read_string_attribute("/", "spec"));
         EXPECT_EQ(spec.at("model").at("kn"), kn);
@@ -207,7 +187,7 @@ TEST(Sweeps, OneBadPointRefusesTheWholeSweepAndQueuesNothing) {
 TEST(Sweeps, Kill9MidSweepLosesNoJobAndRunsNoneTwice) {
     Daemon d({"--workers", "1"});
     d.start();
-    // Four children of about a second each, one at a time.
+    // Four children, one at a time, each long enough to be killed while it runs.
     const json base = tiny_spec(40'000, "kill-sweep", 8);
     RpcConn c(d.rpc_port);
     const json sw = c.call("sweep.submit",
