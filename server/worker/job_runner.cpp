@@ -2,7 +2,7 @@
 
 #include "engine/isa.hpp"
 #include "engine/state_io.hpp"
-#include "server/worker/h5_file.hpp"
+#include "server/h5/h5_file.hpp"
 #include "server/worker/result_analysis.hpp"
 #include "server/worker/stages.hpp"
 #include "server/worker/vec3_rows.hpp"

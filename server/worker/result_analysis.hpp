@@ -5,7 +5,7 @@
 #include "engine/analysis/analysis.hpp"
 #include "engine/simulation.hpp"
 #include "proto/job_spec.hpp"
-#include "server/worker/h5_file.hpp"
+#include "server/h5/h5_file.hpp"
 #include "server/worker/job_setup.hpp"
 
 #include <nlohmann/json.hpp>

@@ -12,7 +12,7 @@
 #include "engine/setup.hpp"
 #include "proto/job_spec.hpp"
 #include "proto/worker_protocol.hpp"
-#include "server/worker/h5_file.hpp"
+#include "server/h5/h5_file.hpp"
 
 #include <nlohmann/json.hpp>
 

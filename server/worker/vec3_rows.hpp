@@ -2,7 +2,7 @@
 #pragma once
 
 #include "engine/vec3.hpp"
-#include "server/worker/h5_file.hpp"
+#include "server/h5/h5_file.hpp"
 
 #include <string>
 #include <vector>

@@ -1,7 +1,7 @@
 // Checkpoints: a run saved and restored mid-way continues bit for bit as the uninterrupted run,
 // in the engine, and through dem-worker killed with SIGKILL and restarted with --resume.
 #include "proto/job_spec.hpp"
-#include "server/worker/h5_file.hpp"
+#include "server/h5/h5_file.hpp"
 #include "server/worker/job_setup.hpp"
 #include "shipped_examples.hpp"
 

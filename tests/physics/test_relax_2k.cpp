@@ -8,7 +8,7 @@
 // (the path to rest is chaotic in detail, its statistics are not).
 #include "engine/isa.hpp"
 #include "proto/job_spec.hpp"
-#include "server/worker/h5_file.hpp"
+#include "server/h5/h5_file.hpp"
 #include "server/worker/job_runner.hpp"
 #include "server/worker/job_setup.hpp"
 #include "shipped_examples.hpp"

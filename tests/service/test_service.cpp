@@ -1,7 +1,7 @@
 // Service tests (label "service"): a real demd on 127.0.0.1 port 0, real dem-worker processes,
 // the real dem-client, real files. Tiny jobs (64 spheres, a few thousand steps) keep each test
 // to seconds.
-#include "server/worker/h5_file.hpp"
+#include "server/h5/h5_file.hpp"
 #include "service_harness.hpp"
 
 #include <atomic>

@@ -1,6 +1,6 @@
 // Sweeps, job deletion and retention, listing filters and pages, and provenance (service
 // label): a real demd, real dem-worker processes, the real dem-client.
-#include "server/worker/h5_file.hpp"
+#include "server/h5/h5_file.hpp"
 #include "service_harness.hpp"
 
 #include <cmath>

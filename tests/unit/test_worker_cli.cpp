@@ -2,7 +2,7 @@
 // can end, and the errors it gives for bad input.
 #include "proto/codec.hpp"
 #include "proto/worker_protocol.hpp"
-#include "server/worker/h5_file.hpp"
+#include "server/h5/h5_file.hpp"
 
 #include <gtest/gtest.h>
 #include <nlohmann/json.hpp>

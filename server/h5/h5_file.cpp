@@ -1,4 +1,4 @@
-#include "server/worker/h5_file.hpp"
+#include "server/h5/h5_file.hpp"
 
 #include <fcntl.h>
 #include <unistd.h>
