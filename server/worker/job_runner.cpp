@@ -2,6 +2,7 @@
 
 #include "engine/isa.hpp"
 #include "engine/state_io.hpp"
+#include "proto/series_text.hpp"
 #include "server/h5/h5_file.hpp"
 #include "server/worker/result_analysis.hpp"
 #include "server/worker/stages.hpp"
@@ -91,9 +92,11 @@ struct Series {
     std::vector<double> time, mean_height, mean_height_normalised, kinetic_energy,
         kinetic_energy_total, kinetic_translational, kinetic_rotational, max_velocity, max_force,
         mean_force, mean_displacement, max_overlap, wall_seconds;
+    std::vector<std::int64_t> stage; // not in the checkpoint: stage_of_step gives it again
 
-    void add(const engine::Sample& s, double overlap) {
+    void add(const engine::Sample& s, double overlap, std::int64_t stage_index) {
         step.push_back(s.step);
+        stage.push_back(stage_index);
         time.push_back(s.time);
         mean_height.push_back(s.obs.mean_height);
         mean_height_normalised.push_back(s.mean_height_normalised);
@@ -109,6 +112,26 @@ struct Series {
         wall_seconds.push_back(s.wall_seconds);
     }
 
+    // Sample i as a line of series.csv, in proto::series::columns order.
+    proto::series::Row row(std::size_t i) const {
+        return {static_cast<double>(step[i]),
+                time[i],
+                mean_height[i],
+                mean_height_normalised[i],
+                kinetic_energy[i],
+                kinetic_energy_total[i],
+                kinetic_translational[i],
+                kinetic_rotational[i],
+                max_velocity[i],
+                max_force[i],
+                mean_force[i],
+                mean_displacement[i],
+                max_overlap[i],
+                wall_seconds[i],
+                static_cast<double>(stage[i])};
+    }
+
+    // The doubles, for the checkpoint.
     template <class F>
     void for_each_column(F&& f) {
         f(time);
@@ -125,6 +148,68 @@ struct Series {
         f(max_overlap);
         f(wall_seconds);
     }
+};
+
+// The stage a sample at `step` was taken in: the first stage not ended before it (a sample at
+// the step where one stage ends and the next begins is the ending stage's last).
+std::int64_t stage_of_step(const std::vector<StageRecord>& stages, std::int64_t step) {
+    for (std::size_t k = 0; k < stages.size(); ++k)
+        if (!stages[k].ended || step <= stages[k].end_step)
+            return static_cast<std::int64_t>(k);
+    return stages.empty() ? 0 : static_cast<std::int64_t>(stages.size() - 1);
+}
+
+// series.csv (proto/series_text.hpp): the samples so far, which demd reads for the live series
+// of a running job. Written whole when the run starts (a resume's samples come from its
+// checkpoint), then a sample a line, flushed at each progress report. A failed write ends the
+// file (logged once), not the run: result.h5 holds the series.
+class SeriesLog {
+public:
+    SeriesLog(const std::string& path, const Series& series,
+              std::function<void(const std::string&)> say)
+        : path_(path), say_(std::move(say)), file_(std::fopen(path.c_str(), "w")) {
+        if (!file_) {
+            fail();
+            return;
+        }
+        put(proto::series::header_line());
+        for (std::size_t i = 0; i < series.step.size(); ++i)
+            put(proto::series::format_row(series.row(i)));
+        flush();
+    }
+    ~SeriesLog() {
+        if (file_)
+            std::fclose(file_);
+    }
+    SeriesLog(const SeriesLog&) = delete;
+    SeriesLog& operator=(const SeriesLog&) = delete;
+
+    void append_last(const Series& series) {
+        if (file_ && !series.step.empty())
+            put(proto::series::format_row(series.row(series.step.size() - 1)));
+    }
+    void flush() {
+        if (file_ && std::fflush(file_) != 0)
+            fail();
+    }
+
+private:
+    void put(const std::string& line) {
+        if (std::fwrite(line.data(), 1, line.size(), file_) != line.size())
+            fail();
+    }
+    void fail() {
+        const int e = errno;
+        say_(path_ + ": " + (e ? std::strerror(e) : "write failed") +
+             "; the live series stops here (result.h5 will hold the whole series)");
+        if (file_)
+            std::fclose(file_);
+        file_ = nullptr;
+    }
+
+    std::string path_;
+    std::function<void(const std::string&)> say_;
+    std::FILE* file_ = nullptr;
 };
 
 // checkpoint.bin: magic, the spec it belongs to, the run's provenance (JSON: created_at and
@@ -348,6 +433,9 @@ JobOutcome run_job(const proto::JobSpec& spec, PreparedJob job, const std::strin
         if (r.created_at && !given.created_at)
             created_at = *r.created_at;
         current = r.stage;
+        series.stage.clear();
+        for (const std::int64_t step : series.step)
+            series.stage.push_back(stage_of_step(stages, step));
         rc.resumed = true;
         rc.held_at_start = r.held;
         rc.wall_seconds_before = r.wall_seconds;
@@ -356,6 +444,7 @@ JobOutcome run_job(const proto::JobSpec& spec, PreparedJob job, const std::strin
         if (on_event)
             on_event(proto::worker::ResumedEvent{sim.step_count()});
     }
+    SeriesLog series_log((fs::path(out_dir) / proto::series::file_name).string(), series, say);
     auto last_checkpoint = std::chrono::steady_clock::now();
     using clock = std::chrono::steady_clock;
     auto last_report = clock::now() - std::chrono::seconds(10);
@@ -403,6 +492,7 @@ JobOutcome run_job(const proto::JobSpec& spec, PreparedJob job, const std::strin
             return;
         last_report = now;
         last_reported_step = s.step;
+        series_log.flush(); // the live series has what the progress says
         const double rate = s.wall_seconds > 0 ? static_cast<double>(s.step) / s.wall_seconds : 0;
         const double eta = estimate_eta(series, rc, rate);
         proto::worker::ProgressEvent p;
@@ -422,8 +512,10 @@ JobOutcome run_job(const proto::JobSpec& spec, PreparedJob job, const std::strin
     };
     // The job's series has each step once: a stage's first sample is the last one's final.
     auto add_to_series = [&](const engine::Sample& s) {
-        if (series.step.empty() || s.step > series.step.back())
-            series.add(s, sim.max_overlap_fraction());
+        if (series.step.empty() || s.step > series.step.back()) {
+            series.add(s, sim.max_overlap_fraction(), stage_of_step(stages, s.step));
+            series_log.append_last(series);
+        }
     };
     auto checkpoint_due = [&] {
         return std::chrono::duration<double>(clock::now() - last_checkpoint).count() >=
@@ -536,6 +628,7 @@ JobOutcome run_job(const proto::JobSpec& spec, PreparedJob job, const std::strin
         const std::size_t k = std::min(current, stages.size() - 1);
         report(r.last, last_progress(spec.protocol[k], k, stages[k]), true);
     }
+    series_log.flush();
 
     JobOutcome out;
     out.relaxation = r;
@@ -675,6 +768,7 @@ JobOutcome run_job(const proto::JobSpec& spec, PreparedJob job, const std::strin
             h5.write("/series/mean_displacement", series.mean_displacement);
             h5.write("/series/max_overlap", series.max_overlap);
             h5.write("/series/wall_seconds", series.wall_seconds);
+            h5.write("/series/stage", series.stage);
             h5.write_attribute("/", "spec", full_spec.dump());
             h5.write_attribute("/", "engine_version", engine_version());
             // Provenance: strings, a null written as "" (docs/results.md).
