@@ -9,7 +9,7 @@ packages=(
   nlohmann-json3-dev libhdf5-dev hdf5-tools
   libgtest-dev libgmock-dev googletest libbenchmark-dev
   libboost-dev libsqlite3-dev sqlite3 libssl-dev
-  python3 python3-numpy python3-h5py python3-matplotlib
+  python3 python3-numpy python3-h5py python3-matplotlib python3-jsonschema
   curl procps
 )
 

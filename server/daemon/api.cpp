@@ -2,6 +2,8 @@
 
 #include "proto/job_spec.hpp"
 #include "proto/packing_text.hpp"
+#include "proto/series_text.hpp"
+#include "server/daemon/job_results.hpp"
 #include "server/daemon/metrics.hpp"
 #include "server/daemon/sweep_points.hpp"
 #include "server/daemon/util.hpp"
@@ -261,6 +263,8 @@ const std::vector<Api::Method>& Api::method_table() {
         {"job.delete", {"id"}, &Api::remove},
         {"job.files", {"id"}, &Api::files},
         {"job.fetch", {"id", "file", "offset", "length"}, &Api::fetch},
+        {"job.series", {"id", "since", "fields", "limit"}, &Api::series},
+        {"job.analysis", {"id"}, &Api::analysis},
         {"job.watch", {"id"}, nullptr},
         {"input.upload", {"text", "name", "columns"}, &Api::upload},
         {"sweep.submit",
@@ -653,16 +657,78 @@ void Api::files(const Params& p, Reply reply) {
     });
 }
 
+void Api::series(const Params& p, Reply reply) {
+    const std::string id = p.job_id();
+    SeriesQuery q;
+    q.since = p.integer("since", -1, -1, std::numeric_limits<std::int64_t>::max());
+    const auto most = static_cast<std::int64_t>(config_.max_series_samples);
+    // A larger limit is not an error: an answer holds at most max_series_samples, and the
+    // next one is asked for from its last step.
+    q.limit = static_cast<std::size_t>(
+        std::min(p.integer("limit", most, 1, std::numeric_limits<std::int64_t>::max()), most));
+    if (const json* fields = p.get("fields"); fields != nullptr && !fields->is_null()) {
+        std::string names;
+        for (const auto name : proto::series::columns)
+            names += (names.empty() ? "" : ", ") + std::string(name);
+        if (!fields->is_array())
+            throw ApiError(ErrorCode::invalid_params,
+                           "fields: expected an array of column names (" + names + ")",
+                           {{"field", "fields"}});
+        for (const json& f : *fields) {
+            const auto k =
+                f.is_string() ? proto::series::column_index(f.get<std::string>()) : std::nullopt;
+            if (!k)
+                throw ApiError(ErrorCode::invalid_params,
+                               "fields: " +
+                                   (f.is_string() ? quoted(f.get<std::string>())
+                                                  : std::string(f.type_name())) +
+                                   " is not a column of the series (" + names + ")",
+                               {{"field", "fields"}});
+            if (*k != 0 && std::find(q.columns.begin(), q.columns.end(), *k) == q.columns.end())
+                q.columns.push_back(*k);
+        }
+        std::sort(q.columns.begin(), q.columns.end());
+        if (q.columns.empty())
+            q.columns.push_back(0); // only step
+    }
+    boost::asio::post(service_.strand(), [this, id, q, reply] {
+        guarded(reply, [&] {
+            const auto [dir, st] = service_.job_dir_and_state(id);
+            files_.post([dir = dir, q, reply] {
+                guarded(reply, [&] { reply(Outcome::ok(read_job_series(dir, q))); });
+            });
+        });
+    });
+}
+
+void Api::analysis(const Params& p, Reply reply) {
+    const std::string id = p.job_id();
+    boost::asio::post(service_.strand(), [this, id, reply] {
+        guarded(reply, [&] {
+            const auto [dir, st] = service_.job_dir_and_state(id);
+            files_.post([id, dir = dir, st = st, reply] {
+                guarded(reply, [&] { reply(Outcome::ok(read_job_analysis(dir, id, st))); });
+            });
+        });
+    });
+}
+
+namespace {
+std::string job_file_list() {
+    std::string names;
+    for (const auto n : job_file_names)
+        names += std::string(names.empty() ? "" : ", ") + std::string(n);
+    return names;
+}
+} // namespace
+
 void Api::fetch(const Params& p, Reply reply) {
     const std::string file = p.string("file", 256);
-    if (!is_job_file(file)) {
-        std::string names;
-        for (const auto n : job_file_names)
-            names += std::string(names.empty() ? "" : ", ") + std::string(n);
+    if (!is_job_file(file))
         throw ApiError(ErrorCode::bad_file,
-                       "file: " + quoted(file) + " is not a job file (one of " + names + ")",
+                       "file: " + quoted(file) + " is not a job file (one of " + job_file_list() +
+                           ")",
                        {{"field", "file"}, {"file", file}});
-    }
     const std::string id = p.job_id();
     const auto offset = static_cast<std::uint64_t>(
         p.integer("offset", 0, 0, std::numeric_limits<std::int64_t>::max()));
@@ -730,8 +796,7 @@ void Api::unwatch(std::uint64_t token) {
 void Api::open_job_file(const std::string& id, const std::string& name, Opened done) {
     if (!is_job_file(name)) {
         done(ApiError(ErrorCode::bad_file,
-                      quoted(name) + " is not a job file (result.h5, result.xdmf, "
-                                     "summary.json, log.txt, spec.json)",
+                      quoted(name) + " is not a job file (one of " + job_file_list() + ")",
                       {{"file", name}}),
              std::nullopt);
         return;

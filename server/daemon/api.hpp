@@ -76,6 +76,8 @@ private:
     PreparedSubmit prepare_submit(const nlohmann::json& spec) const;
     void files(const Params& p, Reply reply);
     void fetch(const Params& p, Reply reply);
+    void series(const Params& p, Reply reply);   // job.series
+    void analysis(const Params& p, Reply reply); // job.analysis
     void upload(const Params& p, Reply reply);
 
     // Runs f on the service strand; ApiError and other exceptions become the reply.

@@ -3,6 +3,7 @@
 #include <sys/stat.h>
 #include <unistd.h>
 
+#include <cctype>
 #include <cmath>
 #include <filesystem>
 #include <fstream>
@@ -100,6 +101,30 @@ bool boolean(const std::string& v, const std::string& where) {
     throw ConfigError(where + ": expected true or false, got '" + v + "'");
 }
 
+// A browser origin, scheme://host[:port] without a path, or "*"; "off" or "" for none. It is
+// sent back verbatim in Access-Control-Allow-Origin, so nothing else may pass.
+std::string cors_origin(const std::string& v, const std::string& where) {
+    if (v.empty() || v == "off")
+        return "";
+    if (v == "*")
+        return v;
+    const auto scheme = v.find("://");
+    bool ok = scheme != std::string::npos &&
+              (v.substr(0, scheme) == "http" || v.substr(0, scheme) == "https");
+    ok = ok && v.size() > scheme + 3;
+    for (std::size_t i = scheme + 3; ok && i < v.size(); ++i) {
+        const char c = v[i];
+        ok = std::isalnum(static_cast<unsigned char>(c)) || c == '.' || c == '-' || c == ':' ||
+             c == '[' || c == ']';
+    }
+    if (!ok)
+        throw ConfigError(where +
+                          ": expected an origin like https://lab.example.org or "
+                          "http://localhost:8888 (no path), or *, got '" +
+                          v + "'");
+    return v;
+}
+
 // Flags that take no value on the command line.
 bool is_switch(const std::string& key) {
     return key == "allow-packing-paths";
@@ -184,6 +209,10 @@ void apply_setting(Config& c, const std::string& key, const std::string& value,
         c.max_queued_jobs = static_cast<std::size_t>(integer(value, w, 1, 100'000'000));
     else if (key == "max-sweep-jobs")
         c.max_sweep_jobs = static_cast<std::size_t>(integer(value, w, 1, 10'000'000));
+    else if (key == "max-series-samples")
+        c.max_series_samples = static_cast<std::size_t>(integer(value, w, 1, 100'000'000));
+    else if (key == "cors-origin")
+        c.cors_origin = cors_origin(value, w);
     else if (key == "retention-days")
         c.retention_days = value == "off" || value == "0" ? 0 : days(value, w);
     else if (key == "retention-interval")
@@ -371,6 +400,10 @@ line) and an HTTP/JSON API. Both listen on 127.0.0.1 by default. See docs/servic
   --max-inflight N           unanswered requests per JSON-RPC connection (default 32)
   --max-queued-jobs N        jobs waiting in the queue (default 10000)
   --max-sweep-jobs N         jobs one sweep may make (default 1000)
+  --max-series-samples N     samples in one answer of job.series (default 100000; ask again
+                             from the last step for the rest)
+  --cors-origin ORIGIN       let pages of ORIGIN (https://host[:port], or *) call the HTTP
+                             API from a browser (default: off, same origin only)
   --retention-days N         delete ended jobs (records and files) N days after they ended
                              (fractions allowed; default off)
   --retention-interval S     how often to look for them, and for uploaded inputs that no

@@ -32,6 +32,7 @@ struct Config {
     std::string token; // loaded from token_file
     std::string worker_binary;
     bool allow_packing_paths = false;
+    std::string cors_origin; // the origin (or "*") allowed to call the HTTP API; "": none
     int io_threads = 1;
 
     // Limits, each with its own error (docs/service.md).
@@ -45,6 +46,7 @@ struct Config {
     std::size_t max_inflight = 32;               // unanswered requests per JSON-RPC connection
     std::size_t max_queued_jobs = 10'000;        // queued jobs
     std::size_t max_sweep_jobs = 1'000;          // jobs of one sweep
+    std::size_t max_series_samples = 100'000;    // samples in one job.series answer
 
     // Deadlines and intervals (seconds unless said otherwise).
     double request_timeout = 10;          // to receive a request once started, the first at all

@@ -32,6 +32,8 @@ std::string content_type_of(std::string_view name) {
         return "application/xml";
     if (name.ends_with(".txt"))
         return "text/plain; charset=utf-8";
+    if (name.ends_with(".csv"))
+        return "text/csv; charset=utf-8";
     return "application/octet-stream";
 }
 

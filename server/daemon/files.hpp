@@ -19,8 +19,8 @@
 namespace dem::server::daemon {
 
 // The only names a client can fetch (docs/service.md), in listing order.
-inline constexpr std::array<std::string_view, 5> job_file_names{
-    "result.h5", "result.xdmf", "summary.json", "log.txt", "spec.json"};
+inline constexpr std::array<std::string_view, 6> job_file_names{
+    "result.h5", "result.xdmf", "summary.json", "series.csv", "log.txt", "spec.json"};
 
 bool is_job_file(std::string_view name);
 std::string content_type_of(std::string_view name);

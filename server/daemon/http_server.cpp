@@ -1,5 +1,6 @@
 #include "server/daemon/http_server.hpp"
 
+#include "server/daemon/assets.hpp"
 #include "server/daemon/http_range.hpp"
 #include "server/daemon/http_routes.hpp"
 #include "server/daemon/jsonrpc.hpp"
@@ -206,13 +207,20 @@ private:
     // After the headers, before the body: a request that needs the token and lacks it, or whose
     // body would pass the budget of all bodies being received, is answered at once and its body
     // never read (the connection then closes).
+    // The health check and the embedded files (the dashboard's pages sign in themselves) are
+    // answered without a token; an error route needs none to be refused.
+    static bool needs_token(HttpRoute::Kind kind) {
+        return kind != HttpRoute::Kind::error && kind != HttpRoute::Kind::health &&
+               kind != HttpRoute::Kind::asset;
+    }
+
     bool admit() {
         const auto& h = parser_->get();
         const HttpRoute route =
             route_request(std::string(h.method_string()), std::string(h.target()));
         t0_ = Clock::now();
-        if (route.kind != HttpRoute::Kind::error && route.kind != HttpRoute::Kind::health &&
-            api_.token_required() && !api_.authorized(bearer_token(h))) {
+        head_request_ = h.method() == http::verb::head;
+        if (needs_token(route.kind) && api_.token_required() && !api_.authorized(bearer_token(h))) {
             pattern_ = route.pattern;
             respond_error(ApiError(ErrorCode::unauthorized,
                                    "missing or wrong token: send 'Authorization: Bearer TOKEN'"),
@@ -273,11 +281,20 @@ private:
         HttpRoute route = route_request(verb, target);
         pattern_ = route.pattern;
         keep_alive_ = req_.keep_alive();
+        if (verb == "OPTIONS" && !cors_origin().empty() && route.error &&
+            route.error->code == ErrorCode::method_not_allowed) {
+            respond_preflight(route.error->details["allow"].get<std::string>());
+            return;
+        }
         if (route.kind == HttpRoute::Kind::error) {
             respond_error(*route.error, keep_alive_);
             return;
         }
-        if (route.kind != HttpRoute::Kind::health && api_.token_required() &&
+        if (route.kind == HttpRoute::Kind::asset) {
+            respond_asset(route.file);
+            return;
+        }
+        if (needs_token(route.kind) && api_.token_required() &&
             !api_.authorized(bearer_token(req_))) {
             respond_error(ApiError(ErrorCode::unauthorized,
                                    "missing or wrong token: send 'Authorization: Bearer TOKEN'"),
@@ -316,6 +333,7 @@ private:
             return;
         case HttpRoute::Kind::api:
             break;
+        case HttpRoute::Kind::asset:
         case HttpRoute::Kind::error:
             return;
         }
@@ -382,6 +400,60 @@ private:
         send_string(std::move(res), std::move(body), type, keep_alive_, std::to_string(status));
     }
 
+    // The origin allowed to call the API from a browser, when the request comes from it.
+    std::string cors_origin() const {
+        if (config_.cors_origin.empty())
+            return "";
+        const auto it = req_.find(http::field::origin);
+        if (it == req_.end())
+            return "";
+        if (config_.cors_origin == "*" || it->value() == config_.cors_origin)
+            return config_.cors_origin;
+        return "";
+    }
+
+    template <class Message>
+    void set_cors(Message& res) const {
+        if (config_.cors_origin.empty())
+            return;
+        res.set(http::field::vary, "Origin");
+        const std::string origin = cors_origin();
+        if (origin.empty())
+            return;
+        res.set(http::field::access_control_allow_origin, origin);
+        res.set(http::field::access_control_expose_headers,
+                "Content-Range, Content-Length, ETag, Last-Modified, Accept-Ranges");
+    }
+
+    // A CORS preflight (OPTIONS) of a route the origin may call: 204 with what it may send.
+    void respond_preflight(const std::string& allow) {
+        http::response<http::string_body> res{http::status::no_content, req_.version()};
+        res.set(http::field::access_control_allow_methods, allow);
+        res.set(http::field::access_control_allow_headers,
+                "Authorization, Content-Type, Idempotency-Key, Range");
+        res.set(http::field::access_control_max_age, "600");
+        send_string(std::move(res), "", "text/plain", keep_alive_, "204");
+    }
+
+    // An embedded file (the dashboard, the OpenAPI document): 304 when the client has it.
+    void respond_asset(const std::string& name) {
+        const Asset* a = find_asset(name);
+        if (a == nullptr) {
+            respond_error(
+                ApiError(ErrorCode::not_found, "no file " + quoted(name) + " in the dashboard"),
+                keep_alive_);
+            return;
+        }
+        const auto match = req_.find(http::field::if_none_match);
+        const bool fresh = match != req_.end() && match->value() == a->etag;
+        http::response<http::string_body> res{fresh ? http::status::not_modified : http::status::ok,
+                                              req_.version()};
+        res.set(http::field::etag, a->etag);
+        res.set(http::field::cache_control, "no-cache");
+        send_string(std::move(res), fresh ? std::string() : std::string(a->bytes),
+                    std::string(a->content_type), keep_alive_, "");
+    }
+
     void count(int status) {
         metrics_.count_request("http", pattern_, std::to_string(status),
                                std::chrono::duration<double>(Clock::now() - t0_).count());
@@ -391,10 +463,21 @@ private:
                      const std::string& type, bool keep_alive, const std::string&) {
         res.set(http::field::server, server_name);
         res.set(http::field::content_type, type);
-        res.set(http::field::cache_control, "no-store");
+        if (res.find(http::field::cache_control) == res.end())
+            res.set(http::field::cache_control, "no-store");
+        set_cors(res);
         res.keep_alive(keep_alive);
         res.body() = std::move(body);
         res.prepare_payload();
+        const int status = res.result_int();
+        if (status == 204 || status == 304) {
+            res.erase(http::field::content_length);
+        } else if (head_request_) {
+            // The headers a GET would get, without the body (RFC 9110, 9.3.2).
+            const std::size_t length = res.body().size();
+            res.body().clear();
+            res.content_length(length);
+        }
         count(res.result_int());
         auto sp = std::make_shared<http::response<http::string_body>>(std::move(res));
         stream_.expires_after(ms(config_.request_timeout));
@@ -464,6 +547,7 @@ private:
         res->set(http::field::etag, f.etag);
         res->set(http::field::last_modified, http_date(f.modified_ms));
         res->set(http::field::content_disposition, "attachment; filename=\"" + name + "\"");
+        set_cors(*res);
         if (partial)
             res->set(http::field::content_range, "bytes " + std::to_string(range.first) + "-" +
                                                      std::to_string(range.last) + "/" +
@@ -509,6 +593,7 @@ private:
     // ---- Server-Sent Events ----
 
     void start_events(const std::string& id) {
+        sse_id_ = id;
         auto self = shared_from_this();
         const auto ex = stream_.get_executor();
         api_.watch(
@@ -538,7 +623,10 @@ private:
         stream_.expires_never();
         std::string head = "HTTP/1.1 200 OK\r\nServer: " + std::string(server_name) +
                            "\r\nContent-Type: text/event-stream\r\nCache-Control: no-cache\r\n"
-                           "X-Accel-Buffering: no\r\nConnection: close\r\n\r\n";
+                           "X-Accel-Buffering: no\r\nConnection: close\r\n";
+        if (const std::string origin = cors_origin(); !origin.empty())
+            head += "Access-Control-Allow-Origin: " + origin + "\r\nVary: Origin\r\n";
+        head += "\r\n";
         sse_queue(std::move(head));
         sse_watch_close();
         sse_tick();
@@ -549,13 +637,59 @@ private:
             return;
         if (!sse_started_)
             sse_begin();
+        if (kind == "end") {
+            // The last samples first: the stream ends with the end event.
+            sse_end_job_ = job;
+            sse_end_pending_ = true;
+            sse_series();
+            return;
+        }
         if (kind == "progress" && sse_out_.size() > 64)
             return; // a slow reader: skip intermediate progress
-        std::string e = "id: " + std::to_string(++sse_seq_) + "\nevent: " + kind +
-                        "\ndata: " + job.dump(-1, ' ', false, json::error_handler_t::replace) +
-                        "\n\n";
-        sse_queue(std::move(e));
-        if (kind == "end") {
+        sse_send(kind, job);
+        sse_series();
+    }
+
+    void sse_send(const std::string& kind, const json& data) {
+        sse_queue("id: " + std::to_string(++sse_seq_) + "\nevent: " + kind +
+                  "\ndata: " + data.dump(-1, ' ', false, json::error_handler_t::replace) + "\n\n");
+    }
+
+    // A series event with the samples after the last one sent (job.series), one query at a
+    // time; a slow reader gets them later, in one event, instead of a growing queue.
+    void sse_series() {
+        if (sse_series_busy_) {
+            sse_series_again_ = true;
+            return;
+        }
+        if (sse_out_.size() > 64 && !sse_end_pending_)
+            return;
+        sse_series_busy_ = true;
+        sse_series_again_ = false;
+        const auto ex = stream_.get_executor();
+        api_.call("job.series", {{"id", sse_id_}, {"since", sse_series_step_}},
+                  [self = shared_from_this(), ex](Outcome o) {
+                      asio::post(ex, [self, o = std::move(o)] { self->sse_series_answer(o); });
+                  });
+    }
+
+    void sse_series_answer(const Outcome& o) {
+        sse_series_busy_ = false;
+        if (closed_ || sse_ended_)
+            return;
+        bool more = false;
+        if (!o.error && o.result.contains("step") && !o.result["step"].empty()) {
+            sse_series_step_ = o.result["step"].back().get<std::int64_t>();
+            more = o.result["step"].size() >= config_.max_series_samples;
+            sse_send("series", o.result);
+        }
+        if (more || sse_series_again_) {
+            sse_series();
+            return;
+        }
+        if (sse_end_pending_) {
+            sse_end_pending_ = false;
+            sse_send("end", sse_end_job_);
             sse_ended_ = true;
             sse_close_after_write_ = true;
         }
@@ -652,6 +786,7 @@ private:
     http::request<http::string_body> req_;
     std::string pattern_ = "unknown";
     bool keep_alive_ = true;
+    bool head_request_ = false; // the request being answered is a HEAD
     bool closed_ = false;
     Clock::time_point t0_{};
 
@@ -661,6 +796,12 @@ private:
     bool sse_close_after_write_ = false;
     std::uint64_t sse_token_ = 0;
     std::uint64_t sse_seq_ = 0;
+    std::string sse_id_;                // the job watched
+    std::int64_t sse_series_step_ = -1; // the last sample sent
+    bool sse_series_busy_ = false;      // a job.series query is under way
+    bool sse_series_again_ = false;     // progress came during it: ask again after
+    bool sse_end_pending_ = false;      // the job ended: its end event follows the last samples
+    json sse_end_job_;
     int sse_idle_ticks_ = 0;
     std::deque<std::string> sse_out_;
     std::array<char, 512> sse_in_{};

@@ -40,3 +40,11 @@ add_test(NAME ReadmeServiceCommands
   COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/readme_commands.sh ${PROJECT_SOURCE_DIR}
     ${PROJECT_BINARY_DIR})
 set_tests_properties(ReadmeServiceCommands PROPERTIES LABELS service TIMEOUT 600)
+
+dem_test(test_lab_api service SOURCES test_lab_api.cpp
+  LIBS dem::h5 Boost::headers OpenSSL::Crypto Threads::Threads)
+target_compile_definitions(test_lab_api PRIVATE
+  DEMD_BIN="$<TARGET_FILE:demd>"
+  DEM_CLIENT_BIN="$<TARGET_FILE:dem-client>"
+  DEM_WORKER_BIN="$<TARGET_FILE:dem-worker>")
+add_dependencies(test_lab_api demd dem-client dem-worker)

@@ -1,10 +1,13 @@
 // The pure pieces of demd (server/daemon/): base64, SHA-256, RFC 3339, JSON-RPC envelopes,
 // HTTP Range and routes, the mapping of worker exits and spec errors, the config reader, and
 // the SQLite job store on :memory: (migrations, state transitions, idempotency).
+#include "proto/series_text.hpp"
 #include "server/daemon/api.hpp"
+#include "server/daemon/assets.hpp"
 #include "server/daemon/config.hpp"
 #include "server/daemon/http_range.hpp"
 #include "server/daemon/http_routes.hpp"
+#include "server/daemon/job_results.hpp"
 #include "server/daemon/job_store.hpp"
 #include "server/daemon/jsonrpc.hpp"
 #include "server/daemon/service.hpp"
@@ -18,11 +21,14 @@
 
 #include <unistd.h>
 
+#include <cctype>
+#include <cmath>
 #include <csignal>
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
 #include <random>
+#include <set>
 
 namespace dem::server::daemon {
 namespace {
@@ -374,6 +380,138 @@ TEST(HttpRoutes, Errors) {
               ErrorCode::invalid_params);
     EXPECT_EQ(percent_decode("a%20b+c", true), std::optional<std::string>("a b c"));
     EXPECT_EQ(percent_decode("a%2", false), std::nullopt);
+}
+
+TEST(HttpRoutes, SeriesAnalysisAndTheDashboard) {
+    HttpRoute r = route_request("GET", "/v1/jobs/ab12/series?since=300&fields=time,stage&limit=7");
+    EXPECT_EQ(r.method, "job.series");
+    EXPECT_EQ(r.params,
+              (json{{"id", "ab12"}, {"since", 300}, {"fields", {"time", "stage"}}, {"limit", 7}}));
+    EXPECT_EQ(route_request("GET", "/v1/jobs/ab12/series?since=-1").error->details["field"],
+              "since");
+    EXPECT_EQ(route_request("GET", "/v1/jobs/ab12/series?step=1").error->code,
+              ErrorCode::invalid_params);
+    EXPECT_EQ(route_request("GET", "/v1/jobs/ab12/analysis").method, "job.analysis");
+    for (const char* page : {"/", "/jobs/ab12", "/sweeps/cd34"}) {
+        r = route_request("GET", page);
+        EXPECT_EQ(r.kind, HttpRoute::Kind::asset) << page;
+        EXPECT_EQ(r.file, "dashboard/index.html") << page;
+    }
+    EXPECT_EQ(route_request("GET", "/dashboard/app.js").file, "dashboard/app.js");
+    EXPECT_EQ(route_request("GET", "/v1/openapi.json").file, "openapi.json");
+    EXPECT_EQ(route_request("POST", "/").error->code, ErrorCode::method_not_allowed);
+    EXPECT_EQ(route_request("OPTIONS", "/v1/jobs").error->details["allow"], "GET, POST");
+    // Every page and asset a route names is in the binary.
+    for (const RouteSpec& spec : http_route_table()) {
+        if (spec.kind == HttpRoute::Kind::asset && !spec.asset.empty()) {
+            EXPECT_NE(find_asset(spec.asset), nullptr) << spec.asset;
+        }
+    }
+    EXPECT_NE(find_asset("dashboard/app.js"), nullptr);
+    EXPECT_EQ(find_asset("dashboard/none.js"), nullptr);
+}
+
+// proto/openapi.json documents exactly the routes the server answers.
+TEST(HttpRoutes, TheOpenApiDocumentHasEveryRouteAndNoOther) {
+    const json doc =
+        json::parse(std::ifstream(std::string(DEM_SOURCE_DIR) + "/proto/openapi.json"));
+    EXPECT_EQ(doc.at("openapi"), "3.1.0");
+    std::set<std::string> documented, answered;
+    for (const auto& [path, item] : doc.at("paths").items())
+        for (const auto& [verb, op] : item.items())
+            if (verb == "get" || verb == "post" || verb == "delete" || verb == "head" ||
+                verb == "put" || verb == "patch" || verb == "options")
+                documented.insert(verb + " " + path);
+    for (const RouteSpec& spec : http_route_table()) {
+        std::string verb(spec.verb);
+        for (char& c : verb)
+            c = static_cast<char>(std::tolower(static_cast<unsigned char>(c)));
+        answered.insert(verb + " " + std::string(spec.pattern));
+    }
+    for (const std::string& route : answered)
+        EXPECT_TRUE(documented.count(route)) << route << " is answered but not documented";
+    for (const std::string& route : documented)
+        EXPECT_TRUE(answered.count(route)) << route << " is documented but not answered";
+    // The served document is this file.
+    const Asset* served = find_asset("openapi.json");
+    ASSERT_NE(served, nullptr);
+    EXPECT_TRUE(json::parse(served->bytes) == doc) << "the embedded openapi.json is not the file";
+}
+
+// ---- the live series ----
+
+std::string series_text(int samples, int every = 100) {
+    namespace series = proto::series;
+    std::string text = series::header_line();
+    for (int i = 0; i < samples; ++i) {
+        series::Row row{};
+        for (std::size_t k = 0; k < series::column_count; ++k)
+            row[k] = 0.1 * i + static_cast<double>(k) / 3.0;
+        row[0] = i * every;
+        row[series::column_count - 1] = i < samples / 2 ? 0 : 1;
+        text += series::format_row(row);
+    }
+    return text;
+}
+
+TEST(SeriesText, RowsReadBackToTheSameBits) {
+    namespace series = proto::series;
+    series::Row row{};
+    row[0] = 1234567;
+    for (std::size_t k = 1; k + 1 < series::column_count; ++k)
+        row[k] = std::nextafter(1.0 / static_cast<double>(k), 2.0) *
+                 std::pow(10.0, -3.0 * static_cast<double>(k));
+    row[series::column_count - 1] = 3;
+    std::string line = series::format_row(row);
+    ASSERT_EQ(line.back(), '\n');
+    line.pop_back();
+    const auto back = series::parse_row(line);
+    ASSERT_TRUE(back);
+    for (std::size_t k = 0; k < series::column_count; ++k)
+        EXPECT_EQ((*back)[k], row[k]) << series::columns[k];
+    EXPECT_FALSE(series::parse_row(line + ",1"));
+    EXPECT_FALSE(series::parse_row(line.substr(0, line.rfind(','))));
+    EXPECT_FALSE(series::parse_row("1.5" + line.substr(line.find(','))));
+    EXPECT_EQ(series::column_index("kinetic_energy"), std::optional<std::size_t>(4));
+    EXPECT_FALSE(series::column_index("energy"));
+}
+
+TEST(SeriesText, SinceLimitFieldsAndAHalfWrittenLine) {
+    const std::string text = series_text(50);
+    for (const std::int64_t since : {-1, 0, 1, 99, 100, 2450, 4899, 4900, 100000}) {
+        SeriesQuery q;
+        q.since = since;
+        const json out = series_from_text(text, q);
+        std::vector<std::int64_t> want;
+        for (int i = 0; i < 50; ++i)
+            if (i * 100 > since)
+                want.push_back(i * 100);
+        EXPECT_EQ(out.at("step").get<std::vector<std::int64_t>>(), want) << since;
+        EXPECT_EQ(out.at("stage").size(), want.size());
+        EXPECT_EQ(out.size(), proto::series::column_count);
+    }
+    SeriesQuery q;
+    q.since = 1000;
+    q.limit = 3;
+    q.columns = {4, 14};
+    const json out = series_from_text(text, q);
+    EXPECT_EQ(out.at("step"), json({1100, 1200, 1300}));
+    EXPECT_EQ(out.at("stage"), json({0, 0, 0}));
+    EXPECT_DOUBLE_EQ(out.at("kinetic_energy")[0].get<double>(), 1.1 + 4.0 / 3.0);
+    EXPECT_EQ(out.size(), 3u);
+    // The worker is writing the last line, or has not written the header yet.
+    const std::string half = text.substr(0, text.size() - 10);
+    EXPECT_EQ(series_from_text(half, SeriesQuery{}).at("step").size(), 49u);
+    EXPECT_EQ(series_from_text(text.substr(0, 20), SeriesQuery{}).at("step").size(), 0u);
+    std::string other = proto::series::header_line();
+    other.replace(other.find("stage"), 5, "phase");
+    EXPECT_THROW(series_from_text(other + "0,0\n", SeriesQuery{}), ApiError);
+}
+
+TEST(SeriesText, AFolderWithoutFilesHasNoSamples) {
+    const json out = read_job_series("/nonexistent-demd-folder", SeriesQuery{});
+    EXPECT_TRUE(out.at("step").empty());
+    EXPECT_THROW(read_job_analysis("/nonexistent-demd-folder", "ab", "queued"), ApiError);
 }
 
 // ---- outcomes ----
@@ -950,6 +1088,29 @@ TEST(Config, SweepAndRetentionSettings) {
     EXPECT_EQ(c.retention_days, 0);
     EXPECT_THROW(apply_setting(c, "retention-days", "-1", "test"), ConfigError);
     EXPECT_THROW(apply_setting(c, "max-sweep-jobs", "0", "test"), ConfigError);
+}
+
+TEST(Config, CorsOriginAndSeriesLimit) {
+    Config c;
+    EXPECT_EQ(c.cors_origin, "");
+    apply_setting(c, "cors-origin", "http://localhost:8888", "test");
+    EXPECT_EQ(c.cors_origin, "http://localhost:8888");
+    apply_setting(c, "cors-origin", "*", "test");
+    EXPECT_EQ(c.cors_origin, "*");
+    apply_setting(c, "cors-origin", "off", "test");
+    EXPECT_EQ(c.cors_origin, "");
+    for (const char* bad : {"localhost:8888", "http://lab.org/path", "ftp://lab.org", "http://",
+                            "http://a b", "https://x\r\nSet-Cookie: y"}) {
+        try {
+            apply_setting(c, "cors-origin", bad, "demd.conf:4");
+            ADD_FAILURE() << bad;
+        } catch (const ConfigError& e) {
+            EXPECT_NE(std::string(e.what()).find("demd.conf:4"), std::string::npos);
+        }
+    }
+    apply_setting(c, "max-series-samples", "500", "test");
+    EXPECT_EQ(c.max_series_samples, 500u);
+    EXPECT_THROW(apply_setting(c, "max-series-samples", "0", "test"), ConfigError);
 }
 
 } // namespace
