@@ -10,6 +10,7 @@ packages=(
   libgtest-dev libgmock-dev googletest libbenchmark-dev
   libboost-dev libsqlite3-dev sqlite3 libssl-dev
   python3 python3-numpy python3-h5py python3-matplotlib python3-jsonschema
+  chromium fonts-dejavu-core
   curl procps
 )
 
