@@ -9,8 +9,8 @@ packages=(
   nlohmann-json3-dev libhdf5-dev hdf5-tools
   libgtest-dev libgmock-dev googletest libbenchmark-dev
   libboost-dev libsqlite3-dev sqlite3 libssl-dev
-  python3 python3-numpy python3-h5py python3-matplotlib python3-jsonschema
-  chromium fonts-dejavu-core
+  python3 python3-numpy python3-h5py python3-matplotlib python3-venv python3-jsonschema
+  python3-nbclient python3-nbformat python3-ipykernel chromium fonts-dejavu-core
   curl procps
 )
 
