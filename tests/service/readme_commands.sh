@@ -92,7 +92,7 @@ done
 
 # What the commands left: the fetched files, the sweep's table, the deleted job; and demd stops
 # cleanly.
-for f in result.h5 summary.json result.xdmf log.txt spec.json; do
+for f in result.h5 summary.json result.xdmf series.csv log.txt spec.json; do
   [ -s "results/$f" ] || { echo "fetch -o results/ left no results/$f"; ls -la results; exit 1; }
 done
 python3 - "$work" "$job_id" <<'PY'
@@ -101,6 +101,10 @@ work, job = sys.argv[1], sys.argv[2]
 s = json.load(open(os.path.join(work, "results/summary.json")))
 assert s["stop_reason"] == "converged", s["stop_reason"]
 assert s["job_id"] == job, (s["job_id"], job)
+series = json.load(open(os.path.join(work, "results/series.json")))
+assert sorted(series) == ["kinetic_energy", "step"], sorted(series)
+assert len(series["step"]) == len(series["kinetic_energy"]) > 100, len(series["step"])
+assert series["step"][-1] == s["steps"], (series["step"][-1], s["steps"])
 rows = list(csv.DictReader(open(os.path.join(work, "results/table.csv"))))
 assert len(rows) == 3, rows
 assert sorted(float(r["model.mu"]) for r in rows) == [0.2, 0.4, 0.5], rows
