@@ -46,6 +46,9 @@ constexpr std::string_view max_spheres = "--max-spheres";
 constexpr std::string_view max_steps = "--max-steps";
 constexpr std::string_view resume = "--resume";
 constexpr std::string_view quiet = "--quiet";
+// SIGTERM suspends (checkpoint, Exit::suspended) instead of cancelling, for a batch system that
+// sends it to requeue, preempt or end a job at its time limit; SIGINT still cancels.
+constexpr std::string_view term_suspends = "--term-suspends";
 // Provenance written into summary.json and result.h5 (docs/results.md, "Provenance"), each
 // with one value: the job's id, its sweep's id (absent: none), when the job was made (an RFC
 // 3339 UTC time, e.g. 2026-12-21T10:00:00.123Z; absent: when the worker started the run) and the

@@ -43,11 +43,13 @@ void emit(const wp::Event& e) {
 
 const char* usage =
     "usage: dem-worker --spec FILE|- --out DIR [--threads N] [--max-spheres N] [--max-steps N]\n"
-    "                  [--resume] [--quiet] [--job-id ID] [--sweep-id ID]\n"
+    "                  [--resume] [--quiet] [--term-suspends] [--job-id ID] [--sweep-id ID]\n"
     "                  [--created-at TIME] [--input-name NAME]\n"
     "Runs one DEM relaxation job. Progress: JSON lines on stdout. Writes DIR/checkpoint.bin\n"
     "every run.checkpoint_every_seconds; --resume continues from it when present.\n"
     "Signals: SIGTERM/SIGINT cancel (results written), SIGUSR1 checkpoint and exit.\n"
+    "  --term-suspends    SIGTERM checkpoints and exits too (a batch system's requeue,\n"
+    "                     preemption or time limit); SIGINT still cancels\n"
     "Exit: 0 done, 2 bad input, 3 step or wall-clock cap reached, 4 cancelled,\n"
     "5 numerical blow-up, 6 suspended (checkpoint written), 1 internal or I/O error.\n"
     "Provenance, written into summary.json and result.h5 (a resume is given the same):\n"
@@ -118,6 +120,7 @@ int main(int argc, char** argv) {
     int threads = 0;
     bool quiet = false;
     bool resume = false;
+    bool term_suspends = false;
     dem::proto::SpecLimits limits;
     try {
         for (int k = 1; k < argc; ++k) {
@@ -141,6 +144,8 @@ int main(int argc, char** argv) {
                 quiet = true;
             else if (a == wp::flag::resume)
                 resume = true;
+            else if (a == wp::flag::term_suspends)
+                term_suspends = true;
             else if (a == wp::flag::job_id)
                 provenance.job_id = parse_label(a, value(), true);
             else if (a == wp::flag::sweep_id)
@@ -162,7 +167,7 @@ int main(int argc, char** argv) {
         return wp::code(wp::Exit::bad_input);
     }
 
-    std::signal(SIGTERM, on_signal);
+    std::signal(SIGTERM, term_suspends ? on_suspend : on_signal);
     std::signal(SIGINT, on_signal);
     std::signal(wp::suspend_signal, on_suspend);
 

@@ -612,6 +612,50 @@ TEST_F(WorkerCli, BadProvenanceFlagsAreUsageErrors) {
 
 // A run suspended and resumed without the flags keeps its created_at (from the checkpoint); a
 // resume whose packing file changed meanwhile is refused.
+// --term-suspends (a batch system's requeue or time limit): SIGTERM checkpoints and exits 6,
+// and the run resumes from it; SIGINT still cancels.
+TEST_F(WorkerCli, TermSuspendsWhenAsked) {
+    std::ofstream(dir_ / "column.txt") << column_text();
+    json spec = base_spec();
+    spec["packing"] = {{"path", "column.txt"}};
+    spec["run"]["max_steps"] = 100000000;
+    spec["run"]["stop"] = nullptr;
+    std::ofstream(dir_ / "spec.json") << spec.dump();
+    auto start_and_signal = [&](int sig) {
+        std::filesystem::remove(dir_ / "stdout");
+        const pid_t pid = fork();
+        if (pid == 0) {
+            std::freopen((dir_ / "stdout").c_str(), "w", stdout);
+            execl(DEM_WORKER, DEM_WORKER, "--spec", (dir_ / "spec.json").c_str(), "--out",
+                  (dir_ / "out").c_str(), "--term-suspends", "--resume",
+                  static_cast<char*>(nullptr));
+            _exit(127);
+        }
+        for (int k = 0; k < 3000; ++k) {
+            std::ifstream out(dir_ / "stdout");
+            const std::string text((std::istreambuf_iterator<char>(out)),
+                                   std::istreambuf_iterator<char>());
+            if (text.find("\"event\":\"progress\"") != std::string::npos)
+                break;
+            std::this_thread::sleep_for(std::chrono::milliseconds(10));
+        }
+        kill(pid, sig);
+        int status = 0;
+        waitpid(pid, &status, 0);
+        return WIFEXITED(status) ? WEXITSTATUS(status) : 128 + WTERMSIG(status);
+    };
+    EXPECT_EQ(start_and_signal(SIGTERM),
+              dem::proto::worker::code(dem::proto::worker::Exit::suspended));
+    EXPECT_TRUE(exists("checkpoint.bin"));
+    EXPECT_FALSE(exists("result.h5"));
+    EXPECT_EQ(start_and_signal(SIGINT),
+              dem::proto::worker::code(dem::proto::worker::Exit::cancelled));
+    EXPECT_TRUE(exists("result.h5"));
+    std::ifstream log(dir_ / "out" / "log.txt");
+    const std::string text((std::istreambuf_iterator<char>(log)), std::istreambuf_iterator<char>());
+    EXPECT_NE(text.find("resumed from checkpoint"), std::string::npos) << text;
+}
+
 TEST_F(WorkerCli, ResumeKeepsTheProvenance) {
     std::ofstream(dir_ / "column.txt") << column_text();
     json spec = base_spec();
@@ -628,7 +672,16 @@ TEST_F(WorkerCli, ResumeKeepsTheProvenance) {
               (dir_ / "out").c_str(), static_cast<char*>(nullptr));
         _exit(127);
     }
-    std::this_thread::sleep_for(std::chrono::milliseconds(300));
+    // Signalled once it runs (its handlers are set before the start event), not after a fixed
+    // wait that a loaded machine or a sanitizer build can outlast.
+    for (int k = 0; k < 3000; ++k) {
+        std::ifstream out(dir_ / "stdout");
+        const std::string text((std::istreambuf_iterator<char>(out)),
+                               std::istreambuf_iterator<char>());
+        if (text.find("\"event\":\"start\"") != std::string::npos)
+            break;
+        std::this_thread::sleep_for(std::chrono::milliseconds(10));
+    }
     kill(pid, dem::proto::worker::suspend_signal);
     int status = 0;
     waitpid(pid, &status, 0);
