@@ -211,6 +211,12 @@ void print_job(const json& job) {
               << "submitted     " << str(job, "submitted_at") << "\n"
               << "started       " << str(job, "started_at") << "\n"
               << "finished      " << str(job, "finished_at") << "\n";
+    if (job.contains("executor") && job["executor"].is_string())
+        std::cout << "executor      " << str(job, "executor")
+                  << (job.value("slurm_job_id", json()).is_string()
+                          ? " (Slurm job " + str(job, "slurm_job_id") + ")"
+                          : std::string())
+                  << "\n";
     if (job.contains("progress") && job["progress"].is_object())
         std::cout << "progress      " << progress_line(job, false) << "\n";
     std::cout << "stop reason   " << str(job, "stop_reason") << "\n";

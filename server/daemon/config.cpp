@@ -3,6 +3,7 @@
 #include <sys/stat.h>
 #include <unistd.h>
 
+#include <algorithm>
 #include <cctype>
 #include <cmath>
 #include <filesystem>
@@ -125,6 +126,33 @@ std::string cors_origin(const std::string& v, const std::string& where) {
     return v;
 }
 
+// A partition or account name: passed to sbatch as one argument.
+std::string slurm_word(const std::string& v, const std::string& where) {
+    const bool ok = !v.empty() && std::all_of(v.begin(), v.end(), [](char ch) {
+        return std::isalnum(static_cast<unsigned char>(ch)) || ch == '_' || ch == '-' || ch == '.';
+    });
+    if (!ok)
+        throw ConfigError(where + ": expected a Slurm name (letters, digits, _ - .), got '" + v +
+                          "'");
+    return v;
+}
+
+// sbatch options as words (split at blanks; no shell: each word is one argument).
+std::vector<std::string> split_words(const std::string& v) {
+    std::vector<std::string> out;
+    std::string word;
+    for (const char ch : v + " ") {
+        if (ch == ' ' || ch == '\t') {
+            if (!word.empty())
+                out.push_back(word);
+            word.clear();
+        } else {
+            word += ch;
+        }
+    }
+    return out;
+}
+
 // Flags that take no value on the command line.
 bool is_switch(const std::string& key) {
     return key == "allow-packing-paths";
@@ -213,6 +241,22 @@ void apply_setting(Config& c, const std::string& key, const std::string& value,
         c.max_series_samples = static_cast<std::size_t>(integer(value, w, 1, 100'000'000));
     else if (key == "cors-origin")
         c.cors_origin = cors_origin(value, w);
+    else if (key == "executor") {
+        if (value != "local" && value != "slurm")
+            throw ConfigError(w + ": expected local or slurm, got '" + value + "'");
+        c.executor = value;
+    } else if (key == "slurm.partition")
+        c.slurm.partition = slurm_word(value, w);
+    else if (key == "slurm.account")
+        c.slurm.account = slurm_word(value, w);
+    else if (key == "slurm.extra_args")
+        c.slurm.extra_args = split_words(value);
+    else if (key == "slurm.poll_seconds")
+        c.slurm.poll_seconds = positive_number(value, w, "seconds", 3600);
+    else if (key == "slurm.worker")
+        c.slurm.worker = value;
+    else if (key == "slurm.signal_seconds")
+        c.slurm.signal_seconds = static_cast<int>(integer(value, w, 1, 65535));
     else if (key == "retention-days")
         c.retention_days = value == "off" || value == "0" ? 0 : days(value, w);
     else if (key == "retention-interval")
@@ -354,6 +398,12 @@ void finish_config(Config& c, const std::string& argv0) {
     if (::access(c.worker_binary.c_str(), X_OK) != 0)
         throw ConfigError("worker binary '" + c.worker_binary + "' is not executable");
     c.worker_binary = fs::absolute(c.worker_binary).string();
+    if (c.slurm.worker.empty())
+        c.slurm.worker = c.worker_binary;
+    if (c.executor == "slurm" && c.slurm.worker.front() != '/')
+        throw ConfigError("slurm.worker: expected an absolute path (as the compute nodes see "
+                          "it), got '" +
+                          c.slurm.worker + "'");
     if (!c.token_file.empty()) {
         std::ifstream f(c.token_file);
         if (!f)
@@ -402,6 +452,14 @@ line) and an HTTP/JSON API. Both listen on 127.0.0.1 by default. See docs/servic
   --max-sweep-jobs N         jobs one sweep may make (default 1000)
   --max-series-samples N     samples in one answer of job.series (default 100000; ask again
                              from the last step for the rest)
+  --executor local|slurm     run jobs as local dem-worker processes (default) or as Slurm
+                             batch jobs (docs/cluster.md; the data folder must be shared)
+  --slurm.partition P        sbatch --partition (default: the cluster's)
+  --slurm.account A          sbatch --account
+  --slurm.extra_args "..."   more sbatch options, e.g. "--qos=long --time=720"
+  --slurm.poll_seconds S     how often squeue/sacct are asked (default 5)
+  --slurm.worker PATH        dem-worker as the compute nodes see it (default: worker-binary)
+  --slurm.signal_seconds S   checkpoint S seconds before the time limit (default 120)
   --cors-origin ORIGIN       let pages of ORIGIN (https://host[:port], or *) call the HTTP
                              API from a browser (default: off, same origin only)
   --retention-days N         delete ended jobs (records and files) N days after they ended

@@ -22,6 +22,16 @@ struct Endpoint {
     std::string to_string() const;
 };
 
+// The Slurm executor's settings (docs/cluster.md).
+struct SlurmSettings {
+    std::string partition;               // sbatch --partition; "": the cluster's default
+    std::string account;                 // sbatch --account; "": none
+    std::vector<std::string> extra_args; // more sbatch options, after demd's own (they win)
+    double poll_seconds = 5;             // how often squeue/sacct are asked, and the events read
+    std::string worker;       // dem-worker as the compute nodes see it; "": worker_binary
+    int signal_seconds = 120; // --signal=B:USR1@S: checkpoint S s before the time limit
+};
+
 struct Config {
     std::string data_dir;
     Endpoint rpc{"127.0.0.1", 8740, true};
@@ -34,6 +44,8 @@ struct Config {
     bool allow_packing_paths = false;
     std::string cors_origin; // the origin (or "*") allowed to call the HTTP API; "": none
     int io_threads = 1;
+    std::string executor = "local"; // where jobs run: "local" (worker processes) or "slurm"
+    SlurmSettings slurm;
 
     // Limits, each with its own error (docs/service.md).
     std::size_t max_request_bytes = 64u << 20;   // HTTP request body

@@ -8,7 +8,7 @@ constexpr const char* job_columns =
     "seq, id, name, state, priority, spec, idempotency_key, request_hash, submitted_at, "
     "started_at, finished_at, progress, stop_reason, error_code, error_message, summary, "
     "exit_code, attempts, cancel_requested, worker_pid, sweep_id, parameters, input_id, "
-    "input_name";
+    "input_name, executor, slurm_job_id";
 
 constexpr const char* sweep_columns =
     "seq, id, name, mode, parameters, priority, idempotency_key, request_hash, created_at";
@@ -39,6 +39,8 @@ JobRecord read_job(const Statement& s) {
     r.parameters = s.opt_text(21);
     r.input_id = s.opt_text(22);
     r.input_name = s.opt_text(23);
+    r.executor = s.opt_text(24);
+    r.slurm_job_id = s.opt_text(25);
     return r;
 }
 
@@ -147,6 +149,12 @@ UPDATE inputs SET last_upload_at = created_at,
 CREATE INDEX jobs_sweep ON jobs (sweep_id, seq);
 CREATE INDEX jobs_input ON jobs (input_id);
 CREATE INDEX jobs_finished ON jobs (finished_at);
+)sql"},
+        // v4: where a job runs (docs/cluster.md): the executor of its last start and, on Slurm,
+        // its batch job's id, to re-attach to it after a restart.
+        {4, R"sql(
+ALTER TABLE jobs ADD COLUMN executor TEXT;
+ALTER TABLE jobs ADD COLUMN slurm_job_id TEXT;
 )sql"},
     };
     return m;
@@ -309,6 +317,12 @@ void JobStore::mark_running(const std::string& id, std::int64_t now) {
 void JobStore::set_worker_pid(const std::string& id, std::optional<std::int64_t> pid) {
     Statement s(db_, "UPDATE jobs SET worker_pid = ?2 WHERE id = ?1");
     s.bind(1, id).bind(2, pid).run();
+}
+
+void JobStore::set_executor(const std::string& id, const std::string& executor,
+                            const std::optional<std::string>& slurm_job_id) {
+    Statement s(db_, "UPDATE jobs SET executor = ?2, slurm_job_id = ?3 WHERE id = ?1");
+    s.bind(1, id).bind(2, executor).bind(3, slurm_job_id).run();
 }
 
 void JobStore::set_progress(const std::string& id, const std::string& progress_json) {

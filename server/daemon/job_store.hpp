@@ -50,10 +50,12 @@ struct JobRecord {
     std::int64_t attempts = 0; // worker starts (restarts after a daemon stop included)
     bool cancel_requested = false;
     std::optional<std::int64_t> worker_pid;
-    std::optional<std::string> sweep_id;   // the sweep it belongs to
-    std::optional<std::string> parameters; // JSON text: {"model.kn": 1e5, ...} of its sweep
-    std::optional<std::string> input_id;   // the uploaded input it reads
-    std::optional<std::string> input_name; // that input's file name, as uploaded
+    std::optional<std::string> sweep_id;     // the sweep it belongs to
+    std::optional<std::string> parameters;   // JSON text: {"model.kn": 1e5, ...} of its sweep
+    std::optional<std::string> input_id;     // the uploaded input it reads
+    std::optional<std::string> input_name;   // that input's file name, as uploaded
+    std::optional<std::string> executor;     // "local" or "slurm": where it last started
+    std::optional<std::string> slurm_job_id; // its Slurm batch job, on the slurm executor
 };
 
 // A sweep: N jobs made from one spec by a table of parameters (docs/service.md, "Sweeps").
@@ -135,6 +137,8 @@ public:
     // queued -> running: started_at (kept from an earlier start), attempts + 1.
     void mark_running(const std::string& id, std::int64_t now);
     void set_worker_pid(const std::string& id, std::optional<std::int64_t> pid);
+    void set_executor(const std::string& id, const std::string& executor,
+                      const std::optional<std::string>& slurm_job_id);
     void set_progress(const std::string& id, const std::string& progress_json);
     // Marks a running job for cancellation (survives a daemon restart).
     void request_cancel(const std::string& id);

@@ -43,10 +43,12 @@ void Service::start_job(const JobRecord& r) {
     // The stored spec was validated at submit; reading its run section again cannot fail
     // unless the record was damaged, and then the job fails saying so.
     int threads = config_.threads_per_worker;
+    double max_wall_seconds = 0;
     try {
-        const int wanted = proto::parse_run_spec(json::parse(r.spec)).threads;
-        if (wanted > 0)
-            threads = std::min(threads, wanted);
+        const proto::RunSpec run = proto::parse_run_spec(json::parse(r.spec));
+        if (run.threads > 0)
+            threads = std::min(threads, run.threads);
+        max_wall_seconds = run.max_wall_seconds;
     } catch (const std::exception& e) {
         fail_to_start(std::string("the stored spec cannot be read: ") + e.what());
         return;
@@ -79,6 +81,15 @@ void Service::start_job(const JobRecord& r) {
     const bool resuming = worker_can_resume_ && fs::exists(fs::path(dir) / wp::checkpoint_file);
     if (resuming)
         argv.emplace_back(wp::flag::resume);
+    if (config_.executor == "slurm") {
+        try {
+            start_slurm_job(r, argv, threads, max_wall_seconds);
+        } catch (const std::exception& e) {
+            running_.erase(r.id);
+            fail_to_start(std::string("cannot hand the job to Slurm: ") + e.what());
+        }
+        return;
+    }
     SpawnedWorker w;
     try {
         w = spawn_worker(argv, dir + "/worker.stderr", wp::suspend_signal);
@@ -88,6 +99,7 @@ void Service::start_job(const JobRecord& r) {
     }
     try {
         store_->set_worker_pid(r.id, w.pid); // for a restarted demd to recognise the worker
+        store_->set_executor(r.id, "local", std::nullopt);
     } catch (const std::exception& e) {
         log_warning("job " + r.id + ": cannot record its worker's pid: " + e.what());
     }

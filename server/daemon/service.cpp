@@ -37,7 +37,7 @@ namespace wp = proto::worker;
 Service::Service(asio::io_context& io, const Config& config, Metrics& metrics)
     : io_(io), config_(config), metrics_(metrics), strand_(asio::make_strand(io)),
       sigchld_(strand_, SIGCHLD), tick_timer_(strand_), shutdown_timer_(strand_),
-      started_(Clock::now()) {}
+      started_(Clock::now()), slurm_timer_(strand_) {}
 
 Service::~Service() = default;
 
@@ -75,15 +75,23 @@ void Service::start() {
     if (!worker_can_resume_)
         log_warning("dem-worker has no --resume: jobs interrupted by a stop or crash of demd "
                     "restart from the beginning");
+    if (config_.executor == "slurm")
+        check_slurm();
     recover();
     wait_sigchld();
     housekeeping();
+    poll_slurm();
     asio::post(strand_, [this] { guarded("schedule", [&] { schedule(); }); });
 }
 
 void Service::recover() {
     for (const JobRecord& r : store_->with_state(state::running)) {
         const std::string dir = job_dir(r.id);
+        // A batch job of an earlier demd runs on: follow it again.
+        if (r.executor == std::optional<std::string>("slurm")) {
+            reattach_slurm(r);
+            continue;
+        }
         if (r.worker_pid) {
             const auto pid = static_cast<pid_t>(*r.worker_pid);
             const std::vector<std::string> needles{"dem-worker", dir};
@@ -272,7 +280,10 @@ void Service::cancel(const std::string& id, Reply done) {
     if (!r->cancel_requested)
         store_->request_cancel(id);
     j->cancel_requested = true;
-    log_info("job " + id + ": cancelling (SIGTERM to worker " + std::to_string(j->pid) + ")");
+    log_info("job " + id + ": cancelling (" +
+             (j->on_slurm ? "scancel of Slurm job " + j->slurm_id
+                          : "SIGTERM to worker " + std::to_string(j->pid)) +
+             ")");
     signal_worker(*j, SIGTERM);
     j->kill_timer.expires_after(to_ms(config_.cancel_grace));
     j->kill_timer.async_wait([this, j](const boost::system::error_code& ec) {
@@ -341,11 +352,21 @@ void Service::shutdown(std::function<void()> done) {
         return;
     shutting_down_ = true;
     shutdown_done_ = std::move(done);
-    for (const auto& [id, j] : running_) {
+    for (auto it = running_.begin(); it != running_.end();) {
+        const auto& [id, j] = *it;
+        if (j->on_slurm) {
+            // It runs on the cluster without demd; the next start re-attaches to it.
+            log_info("job " + id + ": left running as Slurm job " +
+                     (j->slurm_id.empty() ? std::string("(being submitted)") : j->slurm_id));
+            j->finalized = true;
+            it = running_.erase(it);
+            continue;
+        }
         j->suspend_requested = true;
         log_info("job " + id + ": asking worker " + std::to_string(j->pid) +
                  " to checkpoint and stop");
         signal_worker(*j, wp::suspend_signal);
+        ++it;
     }
     shutdown_timer_.expires_after(to_ms(config_.shutdown_grace));
     shutdown_timer_.async_wait([this](const boost::system::error_code& ec) {
@@ -377,6 +398,7 @@ void Service::check_shutdown_done() {
     stopped_ = true;
     shutdown_timer_.cancel();
     tick_timer_.cancel();
+    slurm_timer_.cancel();
     boost::system::error_code ignored;
     sigchld_.cancel(ignored);
     auto done = std::move(shutdown_done_);

@@ -9,6 +9,7 @@
 #include "server/daemon/errors.hpp"
 #include "server/daemon/job_store.hpp"
 #include "server/daemon/metrics.hpp"
+#include "server/daemon/slurm.hpp"
 
 #include "proto/worker_protocol.hpp"
 
@@ -18,6 +19,7 @@
 #include <boost/asio/steady_timer.hpp>
 #include <boost/asio/strand.hpp>
 #include <boost/asio/streambuf.hpp>
+#include <boost/asio/thread_pool.hpp>
 #include <nlohmann/json.hpp>
 
 #include <chrono>
@@ -169,6 +171,20 @@ private:
     nlohmann::json job_json(const JobRecord& r);
     void recover();
     void check_shutdown_done();
+
+    // The Slurm executor (slurm_executor.cpp).
+    void check_slurm(); // at start: the tools answer, the data folder is writable
+    void start_slurm_job(const JobRecord& r, std::vector<std::string> argv, int threads,
+                         double max_wall_seconds);
+    void on_sbatch(const std::shared_ptr<RunningJob>& j, const slurm::CommandResult& res,
+                   std::int64_t attempt);
+    void reattach_slurm(const JobRecord& r); // a running job of an earlier demd
+    void read_slurm_events(RunningJob& j);
+    void poll_slurm(); // every slurm.poll_seconds: events, squeue, sacct
+    void on_slurm_poll(const std::map<std::string, std::string>& listed,
+                       const std::map<std::string, std::optional<slurm::SacctRecord>>& gone);
+    void finish_slurm_job(const std::shared_ptr<RunningJob>& j);
+    void signal_slurm(const RunningJob& j, int sig); // scancel
     // The checks and the worker's spec of one job to be stored; its folder with spec.json.
     std::optional<ApiError> prepare_job(const PreparedSubmit& p, JobRecord& r,
                                         nlohmann::json& worker_spec);
@@ -216,6 +232,10 @@ private:
     std::map<std::uint64_t, std::string> watch_jobs_;
     std::uint64_t next_token_ = 1;
     std::chrono::steady_clock::time_point started_;
+
+    asio::steady_timer slurm_timer_;
+    bool slurm_polling_ = false;      // a squeue/sacct round is under way
+    asio::thread_pool slurm_pool_{1}; // runs the Slurm commands; last: joined first
 };
 
 } // namespace dem::server::daemon

@@ -36,10 +36,14 @@ inline std::chrono::milliseconds to_ms(double seconds) {
     return std::chrono::milliseconds(static_cast<std::int64_t>(seconds * 1000.0));
 }
 
-// A worker process and what the daemon knows of it, from its start to its reaping.
+// A worker process and what the daemon knows of it, from its start to its reaping; on the
+// Slurm executor a batch job, which has no pid and no pipe (slurm_executor.cpp).
 struct Service::RunningJob {
     RunningJob(Strand& s, int fd)
-        : pipe(s, fd), buf(1 << 20), notify_timer(s), kill_timer(s), eof_timer(s) {}
+        : pipe(s), buf(1 << 20), notify_timer(s), kill_timer(s), eof_timer(s) {
+        if (fd >= 0)
+            pipe.assign(fd);
+    }
 
     std::string id;
     std::string dir;
@@ -64,6 +68,14 @@ struct Service::RunningJob {
     asio::steady_timer kill_timer;
     asio::steady_timer eof_timer;
     std::vector<Reply> cancel_waiters;
+
+    // The Slurm executor: the batch job, and how far its events file has been read.
+    bool on_slurm = false;
+    std::string slurm_id;           // "" while sbatch is under way
+    std::uintmax_t events_read = 0; // bytes of events.jsonl read
+    std::string events_partial;     // a last line without its newline yet
+    std::string slurm_state;        // squeue's, at the last poll
+    int slurm_misses = 0;           // polls in a row that found it in neither squeue nor sacct
 };
 
 } // namespace dem::server::daemon

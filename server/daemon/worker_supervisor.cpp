@@ -39,7 +39,9 @@ std::optional<json> read_json_file(const std::string& path) {
 
 // Only a child not yet reaped is signalled: once waitpid has returned, its pid may be reused.
 void Service::signal_worker(const RunningJob& j, int sig) {
-    if (!j.exited)
+    if (j.on_slurm)
+        signal_slurm(j, sig);
+    else if (!j.exited)
         ::kill(j.pid, sig);
 }
 
@@ -119,7 +121,9 @@ void Service::housekeeping() {
 void Service::kill_stalled() {
     const auto now = Clock::now();
     for (const auto& [id, j] : running_) {
-        if (j->exited || j->stalled || now - j->last_output < to_ms(config_.worker_stall_seconds))
+        // A batch job may wait in Slurm's queue for hours; its time limit is Slurm's.
+        if (j->on_slurm || j->exited || j->stalled ||
+            now - j->last_output < to_ms(config_.worker_stall_seconds))
             continue;
         j->stalled = true;
         log_error("job " + id + ": its worker " + std::to_string(j->pid) + " wrote nothing for " +
@@ -156,7 +160,7 @@ void Service::retry_pending_ends() {
 void Service::reap() {
     std::vector<std::shared_ptr<RunningJob>> jobs;
     for (const auto& [id, j] : running_)
-        if (!j->exited)
+        if (!j->exited && !j->on_slurm) // a batch job has no pid here
             jobs.push_back(j);
     for (const auto& j : jobs) {
         int status = 0;

@@ -48,3 +48,21 @@ target_compile_definitions(test_lab_api PRIVATE
   DEM_CLIENT_BIN="$<TARGET_FILE:dem-client>"
   DEM_WORKER_BIN="$<TARGET_FILE:dem-worker>")
 add_dependencies(test_lab_api demd dem-client dem-worker)
+
+# The Slurm executor on the single-host Slurm of deploy/slurm-dev.sh (label slurm): the fixture
+# starts it before these tests and stops it after them; they run one at a time (one node).
+add_executable(test_slurm test_slurm.cpp)
+target_link_libraries(test_slurm PRIVATE dem::h5 Boost::headers OpenSSL::Crypto Threads::Threads
+  GTest::gtest GTest::gtest_main)
+target_compile_definitions(test_slurm PRIVATE ${DEM_SOURCE_DIR_DEFINE}
+  DEMD_BIN="$<TARGET_FILE:demd>"
+  DEM_CLIENT_BIN="$<TARGET_FILE:dem-client>"
+  DEM_WORKER_BIN="$<TARGET_FILE:dem-worker>")
+add_dependencies(test_slurm demd dem-client dem-worker)
+gtest_discover_tests(test_slurm DISCOVERY_TIMEOUT 60 PROPERTIES LABELS slurm
+  FIXTURES_REQUIRED SlurmDev RESOURCE_LOCK slurm_node TIMEOUT 600)
+add_test(NAME SlurmDevStart
+  COMMAND bash -c "bash '${PROJECT_SOURCE_DIR}/deploy/slurm-dev.sh' start || echo 'deploy/slurm-dev.sh start failed: the slurm tests skip'")
+set_tests_properties(SlurmDevStart PROPERTIES LABELS slurm FIXTURES_SETUP SlurmDev TIMEOUT 600)
+add_test(NAME SlurmDevStop COMMAND bash "${PROJECT_SOURCE_DIR}/deploy/slurm-dev.sh" stop)
+set_tests_properties(SlurmDevStop PROPERTIES LABELS slurm FIXTURES_CLEANUP SlurmDev TIMEOUT 120)

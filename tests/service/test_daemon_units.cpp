@@ -11,6 +11,7 @@
 #include "server/daemon/job_store.hpp"
 #include "server/daemon/jsonrpc.hpp"
 #include "server/daemon/service.hpp"
+#include "server/daemon/slurm.hpp"
 #include "server/daemon/sweep_points.hpp"
 #include "server/daemon/sweep_table.hpp"
 #include "server/daemon/util.hpp"
@@ -19,6 +20,7 @@
 
 #include <gtest/gtest.h>
 
+#include <sys/wait.h>
 #include <unistd.h>
 
 #include <cctype>
@@ -29,6 +31,7 @@
 #include <fstream>
 #include <random>
 #include <set>
+#include <thread>
 
 namespace dem::server::daemon {
 namespace {
@@ -514,6 +517,125 @@ TEST(SeriesText, AFolderWithoutFilesHasNoSamples) {
     EXPECT_THROW(read_job_analysis("/nonexistent-demd-folder", "ab", "queued"), ApiError);
 }
 
+// ---- the Slurm executor's pure parts ----
+
+TEST(Slurm, SbatchArgumentsAndTimeLimit) {
+    SlurmSettings s;
+    s.partition = "debug";
+    s.account = "granular";
+    s.extra_args = {"--qos=long", "--time=720"};
+    s.signal_seconds = 90;
+    const auto a = slurm::sbatch_args(s, "ab12", "/data/jobs/ab12", 4, 67);
+    const std::vector<std::string> want = {"--parsable",
+                                           "--job-name=demd-ab12",
+                                           "--chdir=/data/jobs/ab12",
+                                           "--output=/data/jobs/ab12/slurm.out",
+                                           "--open-mode=append",
+                                           "--ntasks=1",
+                                           "--cpus-per-task=4",
+                                           "--time=67",
+                                           "--signal=B:USR1@90",
+                                           "--requeue",
+                                           "--partition=debug",
+                                           "--account=granular",
+                                           "--qos=long",
+                                           "--time=720",
+                                           "/data/jobs/ab12/slurm-job.sh"};
+    EXPECT_EQ(a, want);
+    // max_wall_seconds + 5 minutes to start and write + the warning, in whole minutes.
+    EXPECT_EQ(slurm::time_limit_minutes(3600, 120), 67);
+    EXPECT_EQ(slurm::time_limit_minutes(1, 120), 8);
+    EXPECT_EQ(slurm::time_limit_minutes(1e12, 120), 525600);
+}
+
+TEST(Slurm, ReadsWhatTheToolsPrint) {
+    EXPECT_EQ(slurm::parse_sbatch_id("4711\n"), std::optional<std::string>("4711"));
+    EXPECT_EQ(slurm::parse_sbatch_id("4712;cluster2\n"), std::optional<std::string>("4712"));
+    EXPECT_EQ(slurm::parse_sbatch_id("sbatch: error: invalid partition\n"), std::nullopt);
+    const auto q = slurm::parse_squeue("  4711 RUNNING\n4712 PENDING\n\nbad line\n");
+    EXPECT_EQ(q.size(), 2u);
+    EXPECT_EQ(q.at("4711"), "RUNNING");
+    EXPECT_EQ(q.at("4712"), "PENDING");
+    const std::string sacct = "4711|FAILED|6:0\n4711.batch|FAILED|6:0\n"
+                              "4713|CANCELLED by 0|0:15\n";
+    const auto r = slurm::parse_sacct(sacct, "4711");
+    ASSERT_TRUE(r);
+    EXPECT_EQ(r->state, "FAILED");
+    EXPECT_EQ(r->exit_code, 6);
+    const auto c = slurm::parse_sacct(sacct, "4713");
+    ASSERT_TRUE(c);
+    EXPECT_EQ(c->state, "CANCELLED");
+    EXPECT_EQ(c->signal, 15);
+    EXPECT_FALSE(slurm::parse_sacct(sacct, "471"));
+    // A requeued job's latest run is its last line.
+    const auto again = slurm::parse_sacct("9|REQUEUED|0:15\n9|COMPLETED|0:0\n", "9");
+    ASSERT_TRUE(again);
+    EXPECT_EQ(again->state, "COMPLETED");
+}
+
+TEST(Slurm, RunCommandCapturesAndTimesOut) {
+    const auto r = slurm::run_command({"sh", "-c", "echo out; echo err >&2; exit 3"}, 10);
+    EXPECT_EQ(r.status, 3);
+    EXPECT_EQ(r.out, "out\n");
+    EXPECT_EQ(r.err, "err\n");
+    const auto t = slurm::run_command({"sleep", "5"}, 0.2);
+    EXPECT_EQ(t.status, -1);
+    EXPECT_NE(t.err.find("timed out"), std::string::npos);
+    EXPECT_EQ(slurm::run_command({"/nonexistent/sbatch"}, 5).status, 127);
+}
+
+// The batch script needs no Slurm to be tried: bash runs it as a batch job's shell would.
+TEST(Slurm, TheBatchScriptRunsTheWorkerAndKeepsItsStatus) {
+    const std::string dir =
+        testing::TempDir() + "/slurm-script-" + std::to_string(::getpid()) + " it's";
+    std::filesystem::create_directories(dir);
+    std::ofstream(dir + "/worker.exit") << "99\n"; // a last attempt's
+    const std::vector<std::string> argv = {"/bin/sh", "-c",
+                                           "echo '{\"event\":\"start\"}'; echo oops >&2; exit 6"};
+    std::ofstream(dir + "/slurm-job.sh") << slurm::batch_script(argv, dir);
+    const auto r = slurm::run_command({"bash", dir + "/slurm-job.sh"}, 30);
+    EXPECT_EQ(r.status, 6) << r.err;
+    std::ifstream exit_file(dir + "/worker.exit");
+    int status = -1;
+    exit_file >> status;
+    EXPECT_EQ(status, 6);
+    std::ifstream events(dir + "/events.jsonl");
+    std::string line;
+    std::getline(events, line);
+    EXPECT_EQ(line, "{\"event\":\"start\"}");
+    std::ifstream err(dir + "/worker.stderr");
+    std::getline(err, line);
+    EXPECT_EQ(line, "oops");
+    // A signal to the batch shell (the time limit's warning) reaches the worker, whose status
+    // is kept. (Not SIGINT here: a shell started in the background ignores it for good, while
+    // dem-worker sets its own handler.)
+    const std::vector<std::string> trap = {
+        "/bin/sh", "-c", "trap 'exit 6' USR1; echo ready >&2; while :; do sleep 0.05; done"};
+    std::ofstream(dir + "/slurm-job.sh", std::ios::trunc) << slurm::batch_script(trap, dir);
+    const pid_t pid = ::fork();
+    if (pid == 0) {
+        ::execlp("bash", "bash", (dir + "/slurm-job.sh").c_str(), static_cast<char*>(nullptr));
+        ::_exit(127);
+    }
+    for (int k = 0; k < 500; ++k) {
+        std::ifstream e(dir + "/worker.stderr");
+        const std::string text((std::istreambuf_iterator<char>(e)),
+                               std::istreambuf_iterator<char>());
+        if (text.find("ready") != std::string::npos)
+            break;
+        std::this_thread::sleep_for(std::chrono::milliseconds(10));
+    }
+    ::kill(pid, SIGUSR1);
+    int st = 0;
+    ::waitpid(pid, &st, 0);
+    ASSERT_TRUE(WIFEXITED(st));
+    EXPECT_EQ(WEXITSTATUS(st), 6);
+    std::ifstream again(dir + "/worker.exit");
+    again >> status;
+    EXPECT_EQ(status, 6);
+    std::filesystem::remove_all(dir);
+}
+
 // ---- outcomes ----
 
 TEST(WorkerExit, MapsExitCodesToStates) {
@@ -676,7 +798,7 @@ JobFilter filter(std::string state = {}, std::string name = {}, std::string swee
 
 TEST(JobStore, MigratesToTheLatestVersion) {
     JobStore s(":memory:");
-    EXPECT_EQ(s.schema_version(), 3);
+    EXPECT_EQ(s.schema_version(), 4);
     Statement st(s.database(), "SELECT count(*) FROM schema_version");
     ASSERT_TRUE(st.step());
     EXPECT_EQ(st.int64(0), 1);
@@ -690,8 +812,8 @@ TEST(JobStore, ReopeningAppliesNothingAndANewerDatabaseIsRefused) {
         s.insert(job("a"));
     }
     {
-        JobStore s(path); // migrations 1 to 3 must not run again (they would fail)
-        EXPECT_EQ(s.schema_version(), 3);
+        JobStore s(path); // migrations 1 to 4 must not run again (they would fail)
+        EXPECT_EQ(s.schema_version(), 4);
         EXPECT_TRUE(s.get("a").has_value());
         s.database().exec("UPDATE schema_version SET version = 99");
     }
@@ -705,17 +827,17 @@ TEST(JobStore, AFailedMigrationRollsBackWithItsVersion) {
         testing::TempDir() + "/store_fail_" + std::to_string(::getpid()) + ".db";
     std::filesystem::remove(path);
     auto migrations = JobStore::default_migrations();
-    migrations.push_back({4, "CREATE TABLE extra (x INTEGER); INSERT INTO nowhere VALUES (1);"});
+    migrations.push_back({5, "CREATE TABLE extra (x INTEGER); INSERT INTO nowhere VALUES (1);"});
     EXPECT_THROW(JobStore(path, migrations), SqliteError);
     {
-        JobStore s(path); // the first three applied, the fourth rolled back
-        EXPECT_EQ(s.schema_version(), 3);
+        JobStore s(path); // the first four applied, the fifth rolled back
+        EXPECT_EQ(s.schema_version(), 4);
         EXPECT_THROW(Statement(s.database(), "SELECT * FROM extra"), SqliteError);
     }
     migrations.back().sql = "CREATE TABLE extra (x INTEGER);";
     {
         JobStore s(path, migrations);
-        EXPECT_EQ(s.schema_version(), 4);
+        EXPECT_EQ(s.schema_version(), 5);
         Statement(s.database(), "SELECT * FROM extra").step();
     }
     for (const char* suffix : {"", "-wal", "-shm"})

@@ -1,0 +1,314 @@
+// The Slurm executor (docs/cluster.md): each job one batch job (sbatch) running dem-worker in
+// the job's folder on a shared filesystem. demd reads the worker's events from events.jsonl,
+// polls squeue and sacct for the batch job's state, scancels it, and re-attaches to it after a
+// restart. The commands run on a thread of their own; their answers come back to the strand.
+#include "server/daemon/service.hpp"
+
+#include "server/daemon/service_internal.hpp"
+#include "server/daemon/slurm.hpp"
+#include "server/daemon/util.hpp"
+#include "server/daemon/worker_process.hpp"
+
+#include <boost/asio/post.hpp>
+
+#include <sys/wait.h>
+
+#include <csignal>
+#include <filesystem>
+#include <fstream>
+#include <set>
+
+namespace dem::server::daemon {
+
+namespace fs = std::filesystem;
+using nlohmann::json;
+using Clock = std::chrono::steady_clock;
+namespace wp = proto::worker;
+
+namespace {
+
+constexpr double command_timeout = 60; // seconds for one sbatch, squeue, sacct or scancel
+
+// Slurm states after which the batch job runs no more (sacct's).
+bool is_final_state(const std::string& s) {
+    static const std::set<std::string> final_states = {
+        "COMPLETED", "FAILED",    "CANCELLED",     "TIMEOUT",  "NODE_FAIL",
+        "PREEMPTED", "BOOT_FAIL", "OUT_OF_MEMORY", "DEADLINE", "REVOKED"};
+    return final_states.count(s) > 0;
+}
+
+std::string first_line(const std::string& text) {
+    const std::string line = text.substr(0, text.find('\n'));
+    return line.empty() ? "(no output)" : line;
+}
+
+} // namespace
+
+void Service::check_slurm() {
+    // The tools must be there, and the data folder writable: the compute nodes write into it.
+    const slurm::CommandResult v = slurm::run_command({"sbatch", "--version"}, command_timeout);
+    if (v.status != 0)
+        throw std::runtime_error("--executor slurm: 'sbatch --version' failed (" +
+                                 first_line(v.err) +
+                                 "): install Slurm's client tools, or use --executor local");
+    const std::string probe = config_.data_dir + "/jobs/.slurm-probe";
+    {
+        std::ofstream f(probe);
+        f << "demd\n";
+        if (!f.flush())
+            throw std::runtime_error("--executor slurm: cannot write in " + config_.data_dir +
+                                     "/jobs, where the batch jobs write their results");
+    }
+    std::error_code ignored;
+    fs::remove(probe, ignored);
+    log_info("executor slurm (" + first_line(v.out) + "): the data folder " + config_.data_dir +
+             " is writable here; the compute nodes must see it at the same path, and " +
+             config_.slurm.worker + " as their dem-worker");
+}
+
+void Service::start_slurm_job(const JobRecord& r, std::vector<std::string> argv, int threads,
+                              double max_wall_seconds) {
+    const std::string dir = job_dir(r.id);
+    argv[0] = config_.slurm.worker;
+    // Always --resume: a batch job Slurm starts again (requeued, its node died) continues from
+    // its last checkpoint; SIGTERM then checkpoints instead of cancelling.
+    if (std::find(argv.begin(), argv.end(), wp::flag::resume) == argv.end())
+        argv.emplace_back(wp::flag::resume);
+    argv.emplace_back(wp::flag::term_suspends);
+    {
+        const std::string script = dir + "/" + std::string(slurm::script_file);
+        std::ofstream f(script, std::ios::trunc);
+        f << slurm::batch_script(argv, dir);
+        if (!f.flush())
+            throw std::runtime_error("cannot write " + script);
+        fs::permissions(script, fs::perms::owner_all, fs::perm_options::add);
+    }
+    std::error_code ignored;
+    fs::remove(dir + "/" + std::string(slurm::exit_file), ignored);
+
+    auto j = std::make_shared<RunningJob>(strand_, -1);
+    j->id = r.id;
+    j->dir = dir;
+    j->on_slurm = true;
+    j->cancel_requested = r.cancel_requested;
+    j->last_store = j->last_output = Clock::now();
+    j->events_read = fs::exists(dir + "/" + std::string(slurm::events_file))
+                         ? fs::file_size(dir + "/" + std::string(slurm::events_file))
+                         : 0;
+    if (r.progress)
+        j->progress = parse_json_or_null(*r.progress);
+    running_[r.id] = j;
+    store_->set_executor(r.id, "slurm", std::nullopt);
+    std::vector<std::string> cmd = {"sbatch"};
+    const auto args = slurm::sbatch_args(
+        config_.slurm, r.id, dir, threads,
+        slurm::time_limit_minutes(max_wall_seconds, config_.slurm.signal_seconds));
+    cmd.insert(cmd.end(), args.begin(), args.end());
+    const std::int64_t attempt = r.attempts + 1;
+    asio::post(slurm_pool_, [this, j, cmd, attempt] {
+        const slurm::CommandResult res = slurm::run_command(cmd, command_timeout);
+        asio::post(strand_, [this, j, res, attempt] {
+            guarded("sbatch", [&] { on_sbatch(j, res, attempt); });
+        });
+    });
+}
+
+void Service::on_sbatch(const std::shared_ptr<RunningJob>& j, const slurm::CommandResult& res,
+                        std::int64_t attempt) {
+    if (j->finalized)
+        return;
+    const auto id = res.status == 0 ? slurm::parse_sbatch_id(res.out) : std::nullopt;
+    if (!id) {
+        const std::string message = "sbatch failed (status " + std::to_string(res.status) +
+                                    "): " + first_line(res.err.empty() ? res.out : res.err);
+        log_error("job " + j->id + ": " + message);
+        j->error_event = wp::ErrorEvent{"internal", message, json::object()};
+        j->exited = j->eof = true;
+        j->wait_status = W_EXITCODE(1, 0);
+        j->finalized = true;
+        finalize(j);
+        return;
+    }
+    j->slurm_id = *id;
+    store_->set_executor(j->id, "slurm", *id);
+    log_info("job " + j->id + ": Slurm job " + *id + " (attempt " + std::to_string(attempt) + ")");
+    if (j->cancel_requested) // cancelled while sbatch ran
+        signal_slurm(*j, SIGTERM);
+    notify(j->id, "state");
+}
+
+void Service::reattach_slurm(const JobRecord& r) {
+    std::string sid = r.slurm_job_id.value_or("");
+    if (sid.empty()) {
+        // demd stopped between sbatch and recording its answer: find the batch job by name.
+        const slurm::CommandResult q = slurm::run_command(
+            {"squeue", "-h", "-o", "%i %T", "--name=demd-" + r.id}, command_timeout);
+        const auto found = slurm::parse_squeue(q.out);
+        if (!found.empty())
+            sid = found.begin()->first;
+    }
+    if (sid.empty()) {
+        store_->requeue(r.id);
+        log_info("job " + r.id + ": no Slurm job found for it; queued to start again");
+        return;
+    }
+    auto j = std::make_shared<RunningJob>(strand_, -1);
+    j->id = r.id;
+    j->dir = job_dir(r.id);
+    j->on_slurm = true;
+    j->slurm_id = sid;
+    j->cancel_requested = r.cancel_requested;
+    j->last_store = j->last_output = Clock::now();
+    if (r.progress)
+        j->progress = parse_json_or_null(*r.progress);
+    running_[r.id] = j;
+    store_->set_executor(r.id, "slurm", sid);
+    log_info("job " + r.id + ": re-attached to Slurm job " + sid);
+}
+
+void Service::read_slurm_events(RunningJob& j) {
+    const std::string path = j.dir + "/" + std::string(slurm::events_file);
+    std::ifstream f(path, std::ios::binary);
+    if (!f)
+        return;
+    f.seekg(static_cast<std::streamoff>(j.events_read));
+    std::string chunk((std::istreambuf_iterator<char>(f)), std::istreambuf_iterator<char>());
+    if (chunk.empty())
+        return;
+    j.events_read += chunk.size();
+    std::string text = std::move(j.events_partial) + chunk;
+    j.events_partial.clear();
+    std::size_t at = 0;
+    for (std::size_t nl; (nl = text.find('\n', at)) != std::string::npos; at = nl + 1)
+        on_worker_line(j, text.substr(at, nl + 1 - at));
+    j.events_partial = text.substr(at);
+}
+
+void Service::poll_slurm() {
+    slurm_timer_.expires_after(to_ms(config_.slurm.poll_seconds));
+    slurm_timer_.async_wait([this](const boost::system::error_code& ec) {
+        if (ec || stopped_)
+            return;
+        std::vector<std::string> ids;
+        for (const auto& entry : running_) {
+            RunningJob& j = *entry.second;
+            if (!j.on_slurm || j.finalized)
+                continue;
+            guarded("slurm events", [&] { read_slurm_events(j); });
+            if (!j.slurm_id.empty())
+                ids.push_back(j.slurm_id);
+        }
+        if (ids.empty() || slurm_polling_) {
+            poll_slurm();
+            return;
+        }
+        slurm_polling_ = true;
+        asio::post(slurm_pool_, [this, ids] {
+            const slurm::CommandResult q =
+                slurm::run_command({"squeue", "-h", "-o", "%i %T", "--me"}, command_timeout);
+            std::map<std::string, std::optional<slurm::SacctRecord>> gone;
+            if (q.status == 0) {
+                const auto listed = slurm::parse_squeue(q.out);
+                for (const std::string& sid : ids)
+                    if (!listed.count(sid))
+                        gone[sid] = slurm::parse_sacct(
+                            slurm::run_command({"sacct", "-n", "-P", "-X", "-o",
+                                                "JobID,State,ExitCode", "-j", sid},
+                                               command_timeout)
+                                .out,
+                            sid);
+                asio::post(strand_, [this, listed, gone] {
+                    slurm_polling_ = false;
+                    guarded("slurm poll", [&] { on_slurm_poll(listed, gone); });
+                });
+            } else {
+                asio::post(strand_, [this, q] {
+                    slurm_polling_ = false;
+                    log_warning("squeue failed (status " + std::to_string(q.status) +
+                                "): " + first_line(q.err) + "; asking again");
+                });
+            }
+        });
+        poll_slurm();
+    });
+}
+
+void Service::on_slurm_poll(const std::map<std::string, std::string>& listed,
+                            const std::map<std::string, std::optional<slurm::SacctRecord>>& gone) {
+    std::vector<std::shared_ptr<RunningJob>> ended;
+    for (const auto& [id, j] : running_) {
+        if (!j->on_slurm || j->finalized || j->slurm_id.empty())
+            continue;
+        if (const auto it = listed.find(j->slurm_id); it != listed.end()) {
+            j->slurm_state = it->second;
+            j->slurm_misses = 0;
+            continue;
+        }
+        const auto g = gone.find(j->slurm_id);
+        if (g == gone.end())
+            continue; // submitted after this poll began
+        const bool final_in_sacct = g->second && is_final_state(g->second->state);
+        // Neither queued nor known to accounting twice in a row: it ended (a cluster without
+        // accounting, or one that forgot it).
+        if (!final_in_sacct && ++j->slurm_misses < 2)
+            continue;
+        j->slurm_state = g->second ? g->second->state : "gone";
+        ended.push_back(j);
+    }
+    for (const auto& j : ended)
+        finish_slurm_job(j);
+}
+
+void Service::finish_slurm_job(const std::shared_ptr<RunningJob>& j) {
+    read_slurm_events(*j);
+    if (!j->events_partial.empty())
+        on_worker_line(*j, j->events_partial + "\n");
+    j->events_partial.clear();
+    std::ifstream f(j->dir + "/" + std::string(slurm::exit_file));
+    int status = -1;
+    if (f >> status && status >= 0 && status < 256) {
+        j->wait_status = W_EXITCODE(status, 0);
+    } else if (j->cancel_requested) {
+        j->wait_status = W_EXITCODE(wp::code(wp::Exit::cancelled), 0);
+    } else if (j->slurm_state == "NODE_FAIL" || j->slurm_state == "PREEMPTED" ||
+               j->slurm_state == "BOOT_FAIL" || j->slurm_state == "TIMEOUT" ||
+               j->slurm_state == "gone") {
+        // The worker never ended by itself: run it again, from its last checkpoint.
+        log_warning("job " + j->id + ": Slurm job " + j->slurm_id + " ended " + j->slurm_state +
+                    " without its worker's exit: queued to resume");
+        j->wait_status = W_EXITCODE(wp::code(wp::Exit::suspended), 0);
+    } else {
+        const std::string message = "Slurm job " + j->slurm_id + " ended " + j->slurm_state +
+                                    " without running dem-worker to its end: " +
+                                    file_tail(j->dir + "/" + std::string(slurm::log_file), 300);
+        j->error_event = wp::ErrorEvent{"internal", message, json::object()};
+        j->wait_status = W_EXITCODE(1, 0);
+    }
+    j->exited = j->eof = true;
+    j->finalized = true;
+    log_info("job " + j->id + ": Slurm job " + j->slurm_id + " ended (" + j->slurm_state + ")");
+    finalize(j);
+}
+
+void Service::signal_slurm(const RunningJob& j, int sig) {
+    if (j.slurm_id.empty())
+        return; // sbatch is under way: on_sbatch cancels it once it has an id
+    // A cancel interrupts the worker (SIGINT: results written; SIGTERM would checkpoint, as
+    // for a requeue); SIGKILL ends the batch job; the rest goes to the batch shell as is.
+    std::vector<std::string> cmd = {"scancel"};
+    if (sig == SIGTERM)
+        cmd.insert(cmd.end(), {"--batch", "--signal=INT"});
+    else if (sig != SIGKILL)
+        cmd.insert(cmd.end(), {"--batch", "--signal=" + signal_name(sig).substr(3)});
+    cmd.push_back(j.slurm_id);
+    const std::string id = j.id;
+    asio::post(slurm_pool_, [this, cmd, id] {
+        const slurm::CommandResult r = slurm::run_command(cmd, command_timeout);
+        if (r.status != 0)
+            asio::post(strand_, [r, id] {
+                log_warning("job " + id + ": scancel failed: " + first_line(r.err));
+            });
+    });
+}
+
+} // namespace dem::server::daemon
