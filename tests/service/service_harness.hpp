@@ -392,6 +392,26 @@ private:
     pid_t pid_ = -1;
 };
 
+// The whole Server-Sent Events stream of a job (headers included), until the server closes it.
+inline std::string read_events(std::uint16_t port, const std::string& id) {
+    asio::io_context io;
+    tcp::socket s(io);
+    s.connect(tcp::endpoint(asio::ip::make_address("127.0.0.1"), port));
+    const std::string req =
+        "GET /v1/jobs/" + id + "/events HTTP/1.1\r\nHost: x\r\nAccept: text/event-stream\r\n\r\n";
+    asio::write(s, asio::buffer(req));
+    std::string text;
+    boost::system::error_code ec;
+    std::array<char, 4096> buf{};
+    for (;;) {
+        const std::size_t n = s.read_some(asio::buffer(buf), ec);
+        text.append(buf.data(), n);
+        if (ec)
+            break;
+    }
+    return text;
+}
+
 // pids of dem-worker processes whose command line names this job folder.
 inline std::vector<pid_t> worker_pids(const std::string& job_dir) {
     return worker_pids_in(job_dir + " ");

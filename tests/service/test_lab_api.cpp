@@ -15,26 +15,6 @@ json series(Daemon& d, const std::string& id, const std::string& query = "") {
     return r.json_body();
 }
 
-// The whole SSE stream of a job, until the server closes it.
-std::string read_events(std::uint16_t port, const std::string& id) {
-    asio::io_context io;
-    tcp::socket s(io);
-    s.connect(tcp::endpoint(asio::ip::make_address("127.0.0.1"), port));
-    const std::string req =
-        "GET /v1/jobs/" + id + "/events HTTP/1.1\r\nHost: x\r\nAccept: text/event-stream\r\n\r\n";
-    asio::write(s, asio::buffer(req));
-    std::string text;
-    boost::system::error_code ec;
-    std::array<char, 4096> buf{};
-    for (;;) {
-        const std::size_t n = s.read_some(asio::buffer(buf), ec);
-        text.append(buf.data(), n);
-        if (ec)
-            break;
-    }
-    return text;
-}
-
 // The (kind, data) of each event of a stream, in order.
 std::vector<std::pair<std::string, json>> events_of(const std::string& text) {
     std::vector<std::pair<std::string, json>> out;

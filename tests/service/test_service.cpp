@@ -137,21 +137,7 @@ TEST(Service, HttpSubmitEventsFilesRange) {
 
     // Server-Sent Events until the end.
     {
-        asio::io_context io;
-        tcp::socket s(io);
-        s.connect(tcp::endpoint(asio::ip::make_address("127.0.0.1"), d.http_port));
-        const std::string req = "GET /v1/jobs/" + id +
-                                "/events HTTP/1.1\r\nHost: x\r\nAccept: text/event-stream\r\n\r\n";
-        asio::write(s, asio::buffer(req));
-        std::string text;
-        boost::system::error_code ec;
-        std::array<char, 4096> buf{};
-        for (;;) {
-            const std::size_t n = s.read_some(asio::buffer(buf), ec);
-            text.append(buf.data(), n);
-            if (ec)
-                break;
-        }
+        const std::string text = read_events(d.http_port, id);
         EXPECT_NE(text.find("HTTP/1.1 200"), std::string::npos) << text;
         EXPECT_NE(text.find("Content-Type: text/event-stream"), std::string::npos);
         EXPECT_NE(text.find("event: state\ndata: {"), std::string::npos);

@@ -92,6 +92,19 @@ protected:
     }
     bool exists(const std::string& name) const { return fs::exists(dir_ / "out" / name); }
 
+    // Until the worker started in the background has written an event of this kind to
+    // dir_/stdout (30 s at most): signalled after it, it has its handlers set.
+    void wait_for_event(const std::string& kind) const {
+        for (int k = 0; k < 3000; ++k) {
+            std::ifstream out(dir_ / "stdout");
+            const std::string text((std::istreambuf_iterator<char>(out)),
+                                   std::istreambuf_iterator<char>());
+            if (text.find("\"event\":\"" + kind + "\"") != std::string::npos)
+                return;
+            std::this_thread::sleep_for(std::chrono::milliseconds(10));
+        }
+    }
+
     fs::path dir_;
 };
 
@@ -631,14 +644,7 @@ TEST_F(WorkerCli, TermSuspendsWhenAsked) {
                   static_cast<char*>(nullptr));
             _exit(127);
         }
-        for (int k = 0; k < 3000; ++k) {
-            std::ifstream out(dir_ / "stdout");
-            const std::string text((std::istreambuf_iterator<char>(out)),
-                                   std::istreambuf_iterator<char>());
-            if (text.find("\"event\":\"progress\"") != std::string::npos)
-                break;
-            std::this_thread::sleep_for(std::chrono::milliseconds(10));
-        }
+        wait_for_event("progress");
         kill(pid, sig);
         int status = 0;
         waitpid(pid, &status, 0);
@@ -674,14 +680,7 @@ TEST_F(WorkerCli, ResumeKeepsTheProvenance) {
     }
     // Signalled once it runs (its handlers are set before the start event), not after a fixed
     // wait that a loaded machine or a sanitizer build can outlast.
-    for (int k = 0; k < 3000; ++k) {
-        std::ifstream out(dir_ / "stdout");
-        const std::string text((std::istreambuf_iterator<char>(out)),
-                               std::istreambuf_iterator<char>());
-        if (text.find("\"event\":\"start\"") != std::string::npos)
-            break;
-        std::this_thread::sleep_for(std::chrono::milliseconds(10));
-    }
+    wait_for_event("start");
     kill(pid, dem::proto::worker::suspend_signal);
     int status = 0;
     waitpid(pid, &status, 0);
