@@ -39,8 +39,11 @@ find_package(Threads REQUIRED)
 
 if(DEM_FUZZ)
   # The fuzz targets read what clients send: the spec and packing readers (proto) and the
-  # daemon's request handling. The engine and the worker are not built.
+  # daemon's request handling (which reads result files: h5). The engine and the worker are not
+  # built.
+  find_package(HDF5 REQUIRED COMPONENTS C)
   add_subdirectory(proto)
+  add_subdirectory(server/h5)
   add_subdirectory(server/daemon)
   add_subdirectory(tests/fuzz)
   return()
