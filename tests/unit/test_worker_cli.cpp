@@ -660,6 +660,30 @@ TEST_F(WorkerCli, TermSuspendsWhenAsked) {
     std::ifstream log(dir_ / "out" / "log.txt");
     const std::string text((std::istreambuf_iterator<char>(log)), std::istreambuf_iterator<char>());
     EXPECT_NE(text.find("resumed from checkpoint"), std::string::npos) << text;
+    // series.csv, written again from the checkpoint at the resume, holds every sample of
+    // /series once, to the bit.
+    auto h5 = dem::server::H5File::open_read((dir_ / "out" / "result.h5").string());
+    const std::vector<std::int64_t> steps = h5.read_int64("/series/step");
+    const std::vector<double> energy = h5.read_doubles("/series/kinetic_energy");
+    std::ifstream csv(dir_ / "out" / "series.csv");
+    std::string line;
+    std::getline(csv, line);
+    EXPECT_EQ(line.substr(0, 10), "step,time,");
+    std::size_t rows = 0;
+    while (std::getline(csv, line)) {
+        ASSERT_LT(rows, steps.size());
+        std::stringstream fields(line);
+        std::string step, time, height, height_normalised, kinetic;
+        std::getline(fields, step, ',');
+        std::getline(fields, time, ',');
+        std::getline(fields, height, ',');
+        std::getline(fields, height_normalised, ',');
+        std::getline(fields, kinetic, ',');
+        EXPECT_EQ(std::stoll(step), steps[rows]);
+        EXPECT_EQ(std::strtod(kinetic.c_str(), nullptr), energy[rows]) << rows;
+        ++rows;
+    }
+    EXPECT_EQ(rows, steps.size());
 }
 
 TEST_F(WorkerCli, ResumeKeepsTheProvenance) {
