@@ -214,7 +214,11 @@ void print_job(const json& job) {
     if (job.contains("executor") && job["executor"].is_string())
         std::cout << "executor      " << str(job, "executor")
                   << (job.value("slurm_job_id", json()).is_string()
-                          ? " (Slurm job " + str(job, "slurm_job_id") + ")"
+                          ? " (Slurm job " + str(job, "slurm_job_id") +
+                                (job.value("slurm_state", json()).is_string()
+                                     ? ", " + str(job, "slurm_state")
+                                     : std::string()) +
+                                ")"
                           : std::string())
                   << "\n";
     if (job.contains("progress") && job["progress"].is_object())

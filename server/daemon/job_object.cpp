@@ -30,7 +30,8 @@ json job_to_json(const JobRecord& r, const json* live_progress) {
               {"sweep", r.sweep_id ? json(*r.sweep_id) : json(nullptr)},
               {"parameters", parse_json_or_null(r.parameters)},
               {"executor", r.executor ? json(*r.executor) : json(nullptr)},
-              {"slurm_job_id", r.slurm_job_id ? json(*r.slurm_job_id) : json(nullptr)}};
+              {"slurm_job_id", r.slurm_job_id ? json(*r.slurm_job_id) : json(nullptr)},
+              {"slurm_state", nullptr}};
     if (r.error_code)
         j["error"] = {{"code", *r.error_code}, {"message", r.error_message.value_or("")}};
     return j;

@@ -240,8 +240,11 @@ void Service::on_slurm_poll(const std::map<std::string, std::string>& listed,
         if (!j->on_slurm || j->finalized || j->slurm_id.empty())
             continue;
         if (const auto it = listed.find(j->slurm_id); it != listed.end()) {
+            const bool changed = j->slurm_state != it->second;
             j->slurm_state = it->second;
             j->slurm_misses = 0;
+            if (changed) // PENDING -> RUNNING: a waiting job has no progress to tell it by
+                notify(id, "state");
             continue;
         }
         const auto g = gone.find(j->slurm_id);

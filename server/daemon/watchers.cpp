@@ -35,9 +35,13 @@ void Service::notify_progress(const std::shared_ptr<RunningJob>& j) {
 
 json Service::job_json(const JobRecord& r) {
     const auto it = running_.find(r.id);
-    if (it != running_.end() && !it->second->progress.is_null())
-        return job_to_json(r, &it->second->progress);
-    return job_to_json(r);
+    json j = it != running_.end() && !it->second->progress.is_null()
+                 ? job_to_json(r, &it->second->progress)
+                 : job_to_json(r);
+    // A batch job's state in Slurm (PENDING, RUNNING, ...) while demd follows it.
+    if (it != running_.end() && it->second->on_slurm && !it->second->slurm_state.empty())
+        j["slurm_state"] = it->second->slurm_state;
+    return j;
 }
 
 void Service::notify(const std::string& id, const std::string& kind) {

@@ -109,6 +109,7 @@ TEST(SlurmExecutor, JobsAndASweepRunAsBatchJobsWithTheLocalBits) {
     ASSERT_TRUE(done.at("slurm_job_id").is_string());
     EXPECT_EQ(sacct_state(done.at("slurm_job_id")), "COMPLETED|0:0");
     EXPECT_EQ(done.at("attempts"), 1);
+    EXPECT_TRUE(done.at("slurm_state").is_null()); // followed no more
     EXPECT_EQ(done.at("progress").at("step"), 20000);
     expect_same_bits(d.job_dir(id) + "/result.h5", local_result(d.job_dir(id), "job"));
     // The live series came from the worker's files on the shared folder.
@@ -141,6 +142,11 @@ TEST(SlurmExecutor, ACancelReachesSlurm) {
         c.call("job.submit", {{"spec", slurm_spec(900'000'000, "cancel")}}).at("result").at("id");
     const std::string sid = wait_slurm_id(d, id);
     ASSERT_TRUE(wait_progress(d, id));
+    // The job object follows the batch job's state in Slurm.
+    EXPECT_TRUE(wait_for([&] { return d.status(id).at("slurm_state") == "RUNNING"; }, 30))
+        << d.status(id).dump();
+    const ClientResult status = run_client({"--server", d.server(), "status", id});
+    EXPECT_NE(status.out.find("(Slurm job " + sid + ", RUNNING)"), std::string::npos) << status.out;
     const json r = c.call("job.cancel", {{"id", id}});
     EXPECT_EQ(r.at("result").at("state"), "cancelled") << r.dump();
     // The batch job ended: its worker was interrupted (results written, exit 4).
