@@ -1,5 +1,6 @@
 #include "proto/series_text.hpp"
 
+#include <algorithm>
 #include <charconv>
 #include <cstdio>
 
@@ -14,6 +15,14 @@ std::optional<std::size_t> column_index(std::string_view name) {
         if (columns[k] == name)
             return k;
     return std::nullopt;
+}
+
+std::int64_t stage_of_step(const std::vector<std::int64_t>& ended_at, std::size_t stages,
+                           std::int64_t step) {
+    std::size_t k = 0;
+    while (k < ended_at.size() && step > ended_at[k])
+        ++k;
+    return static_cast<std::int64_t>(stages == 0 ? 0 : std::min(k, stages - 1));
 }
 
 std::string header_line() {

@@ -8,6 +8,7 @@
 #include <optional>
 #include <string>
 #include <string_view>
+#include <vector>
 
 namespace dem::proto::series {
 
@@ -40,6 +41,12 @@ constexpr std::string_view file_name = "series.csv";
 
 // One sample: every column as a double (the integers are exact below 2^53).
 using Row = std::array<double, column_count>;
+
+// The `stage` of a sample at `step`, of a protocol of `stages` stages whose first
+// ended_at.size() have ended, at those steps: the first stage not ended before the step (the
+// sample where one stage ends and the next begins is the ending stage's last), at most the last.
+std::int64_t stage_of_step(const std::vector<std::int64_t>& ended_at, std::size_t stages,
+                           std::int64_t step);
 
 // The first line: the column names, comma-separated, then '\n'.
 std::string header_line();

@@ -674,6 +674,7 @@ void Api::series(const Params& p, Reply reply) {
             throw ApiError(ErrorCode::invalid_params,
                            "fields: expected an array of column names (" + names + ")",
                            {{"field", "fields"}});
+        std::vector<std::size_t> columns;
         for (const json& f : *fields) {
             const auto k =
                 f.is_string() ? proto::series::column_index(f.get<std::string>()) : std::nullopt;
@@ -684,12 +685,11 @@ void Api::series(const Params& p, Reply reply) {
                                                   : std::string(f.type_name())) +
                                    " is not a column of the series (" + names + ")",
                                {{"field", "fields"}});
-            if (*k != 0 && std::find(q.columns.begin(), q.columns.end(), *k) == q.columns.end())
-                q.columns.push_back(*k);
+            if (*k != 0 && std::find(columns.begin(), columns.end(), *k) == columns.end())
+                columns.push_back(*k);
         }
-        std::sort(q.columns.begin(), q.columns.end());
-        if (q.columns.empty())
-            q.columns.push_back(0); // only step
+        std::sort(columns.begin(), columns.end());
+        q.columns = std::move(columns);
     }
     boost::asio::post(service_.strand(), [this, id, q, reply] {
         guarded(reply, [&] {

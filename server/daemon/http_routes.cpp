@@ -5,7 +5,6 @@
 #include <algorithm>
 #include <string>
 #include <utility>
-#include <variant>
 #include <vector>
 
 namespace dem::server::daemon {
@@ -121,7 +120,7 @@ const std::vector<RouteSpec>& http_route_table() {
         asset_route("/", "dashboard/index.html"),
         asset_route("/jobs/{id}", "dashboard/index.html"),
         asset_route("/sweeps/{id}", "dashboard/index.html"),
-        asset_route("/dashboard/{name}", ""),
+        asset_route("/dashboard/{name}", "dashboard/{name}"),
     };
     return table;
 }
@@ -287,8 +286,11 @@ HttpRoute route_request(std::string_view verb, std::string_view target) {
         }
         if (spec.kind == HttpRoute::Kind::file)
             r.file = name;
-        if (spec.kind == HttpRoute::Kind::asset)
-            r.file = spec.asset.empty() ? "dashboard/" + name : std::string(spec.asset);
+        if (spec.kind == HttpRoute::Kind::asset) {
+            r.file = spec.asset;
+            if (const auto at = r.file.find("{name}"); at != std::string::npos)
+                r.file.replace(at, 6, name);
+        }
         if (!spec.query.empty())
             if (auto e = read_query(spec, query, r.params))
                 return std::move(*e);

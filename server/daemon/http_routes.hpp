@@ -47,7 +47,7 @@ struct RouteSpec {
     HttpRoute::Body body = HttpRoute::Body::none;
     HttpRoute::Answer answer = HttpRoute::Answer::json;
     std::vector<QueryParam> query;
-    std::string_view asset; // Kind::asset: the embedded file, "" for the one the path names
+    std::string_view asset; // Kind::asset: the embedded file; "{name}" in it is the path's
 };
 const std::vector<RouteSpec>& http_route_table();
 

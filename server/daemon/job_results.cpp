@@ -23,12 +23,13 @@ std::mutex& hdf5_mutex() {
     return m;
 }
 
+// The columns to answer besides step.
 std::vector<std::size_t> columns_of(const SeriesQuery& q) {
-    if (!q.columns.empty())
-        return q.columns;
-    std::vector<std::size_t> all(series::column_count);
-    for (std::size_t k = 0; k < all.size(); ++k)
-        all[k] = k;
+    if (q.columns)
+        return *q.columns;
+    std::vector<std::size_t> all;
+    for (std::size_t k = 1; k < series::column_count; ++k)
+        all.push_back(k);
     return all;
 }
 
@@ -41,8 +42,8 @@ json empty_columns(const std::vector<std::size_t>& columns) {
     return out;
 }
 
-// The stage of each step of an older result.h5 without /series/stage, from its summary's
-// stages by the worker's rule: the first stage not ended before the step.
+// The stage of each step of an older result.h5 without /series/stage, from the end steps of
+// its summary's stages, by the worker's rule.
 std::vector<std::int64_t> stages_from_summary(const std::string& summary_text,
                                               const std::vector<std::int64_t>& steps) {
     const json summary = json::parse(summary_text, nullptr, false);
@@ -52,12 +53,8 @@ std::vector<std::int64_t> stages_from_summary(const std::string& summary_text,
             ends.push_back(st.value("end_step", std::int64_t{0}));
     std::vector<std::int64_t> out;
     out.reserve(steps.size());
-    for (const std::int64_t step : steps) {
-        std::size_t k = 0;
-        while (k + 1 < ends.size() && step > ends[k])
-            ++k;
-        out.push_back(static_cast<std::int64_t>(k));
-    }
+    for (const std::int64_t step : steps)
+        out.push_back(series::stage_of_step(ends, ends.size(), step));
     return out;
 }
 
@@ -74,9 +71,7 @@ json series_from_h5(const std::string& path, const SeriesQuery& q) {
         out["step"].push_back(steps[i]);
     for (const std::size_t k : columns) {
         const std::string name(series::columns[k]);
-        if (name == "step") {
-            continue;
-        } else if (name == "stage") {
+        if (name == "stage") {
             const std::vector<std::int64_t> v =
                 f.exists("/series/stage")
                     ? f.read_int64("/series/stage")
@@ -134,8 +129,6 @@ json series_from_text(const std::string& text, const SeriesQuery& q) {
                            "series.csv: a line is not a sample (byte " + std::to_string(at) + ")");
         out["step"].push_back(static_cast<std::int64_t>((*row)[0]));
         for (const std::size_t k : columns) {
-            if (k == 0)
-                continue;
             json& col = out[std::string(series::columns[k])];
             if (series::is_integer_column(k))
                 col.push_back(static_cast<std::int64_t>((*row)[k]));

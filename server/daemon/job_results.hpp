@@ -8,15 +8,18 @@
 
 #include <cstddef>
 #include <cstdint>
+#include <optional>
 #include <string>
 #include <vector>
 
 namespace dem::server::daemon {
 
 struct SeriesQuery {
-    std::int64_t since = -1;          // samples with step > since
-    std::vector<std::size_t> columns; // indices into proto::series::columns; empty: all
-    std::size_t limit = 100'000;      // at most this many samples, the first ones
+    std::int64_t since = -1; // samples with step > since
+    // The columns besides step (always answered): indices into proto::series::columns, in
+    // order; nullopt: all of them.
+    std::optional<std::vector<std::size_t>> columns;
+    std::size_t limit = 100'000; // at most this many samples, the first ones
 };
 
 // {"step": [...], "<column>": [...], ...}: step always, then the columns asked for, in

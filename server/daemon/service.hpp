@@ -179,6 +179,9 @@ private:
     void on_sbatch(const std::shared_ptr<RunningJob>& j, const slurm::CommandResult& res,
                    std::int64_t attempt);
     void reattach_slurm(const JobRecord& r); // a running job of an earlier demd
+    // The running-table entry of a job on Slurm (its batch job's id, "" while sbatch runs).
+    std::shared_ptr<RunningJob> follow_batch_job(const JobRecord& r, const std::string& slurm_id);
+    void end_batch_job(const std::shared_ptr<RunningJob>& j, int wait_status); // -> finalize
     void read_slurm_events(RunningJob& j);
     void poll_slurm(); // every slurm.poll_seconds: events, squeue, sacct
     void on_slurm_poll(const std::map<std::string, std::string>& listed,

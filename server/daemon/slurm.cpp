@@ -91,7 +91,7 @@ std::vector<std::string> sbatch_args(const SlurmSettings& s, const std::string& 
     std::vector<std::string> a = {"--parsable",
                                   "--job-name=demd-" + job_id,
                                   "--chdir=" + dir,
-                                  "--output=" + dir + "/" + std::string(log_file),
+                                  "--output=" + file_in(dir, log_file),
                                   "--open-mode=append", // a requeued run adds to the log
                                   "--ntasks=1",
                                   "--cpus-per-task=" + std::to_string(threads),
@@ -103,7 +103,7 @@ std::vector<std::string> sbatch_args(const SlurmSettings& s, const std::string& 
     if (!s.account.empty())
         a.push_back("--account=" + s.account);
     a.insert(a.end(), s.extra_args.begin(), s.extra_args.end());
-    a.push_back(dir + "/" + std::string(script_file));
+    a.push_back(file_in(dir, script_file));
     return a;
 }
 

@@ -19,6 +19,11 @@ inline constexpr std::string_view events_file = "events.jsonl"; // the worker's 
 inline constexpr std::string_view exit_file = "worker.exit";    // its exit status, at its end
 inline constexpr std::string_view log_file = "slurm.out";       // the batch job's own output
 
+// The path of one of those files in a job's folder.
+inline std::string file_in(const std::string& dir, std::string_view name) {
+    return dir + "/" + std::string(name);
+}
+
 // The batch script: in `dir`, removes the last attempt's exit file, runs worker_argv with its
 // stdout appended to events.jsonl and its stderr to worker.stderr, passes on USR1 (the time
 // limit's warning) and INT (demd's cancel), and writes the worker's exit status into

@@ -37,6 +37,15 @@ bool is_final_state(const std::string& s) {
     return final_states.count(s) > 0;
 }
 
+// Ends of a batch job that say nothing of its worker (its node died, Slurm took the node back, the
+// time limit passed): it is run again from its last checkpoint. "gone": known to neither squeue
+// nor sacct.
+bool ended_under_the_worker(const std::string& s) {
+    static const std::set<std::string> states = {"NODE_FAIL", "PREEMPTED", "BOOT_FAIL", "TIMEOUT",
+                                                 "gone"};
+    return states.count(s) > 0;
+}
+
 std::string first_line(const std::string& text) {
     const std::string line = text.substr(0, text.find('\n'));
     return line.empty() ? "(no output)" : line;
@@ -76,7 +85,7 @@ void Service::start_slurm_job(const JobRecord& r, std::vector<std::string> argv,
         argv.emplace_back(wp::flag::resume);
     argv.emplace_back(wp::flag::term_suspends);
     {
-        const std::string script = dir + "/" + std::string(slurm::script_file);
+        const std::string script = slurm::file_in(dir, slurm::script_file);
         std::ofstream f(script, std::ios::trunc);
         f << slurm::batch_script(argv, dir);
         if (!f.flush())
@@ -84,21 +93,12 @@ void Service::start_slurm_job(const JobRecord& r, std::vector<std::string> argv,
         fs::permissions(script, fs::perms::owner_all, fs::perm_options::add);
     }
     std::error_code ignored;
-    fs::remove(dir + "/" + std::string(slurm::exit_file), ignored);
+    fs::remove(slurm::file_in(dir, slurm::exit_file), ignored);
 
-    auto j = std::make_shared<RunningJob>(strand_, -1);
-    j->id = r.id;
-    j->dir = dir;
-    j->on_slurm = true;
-    j->cancel_requested = r.cancel_requested;
-    j->last_store = j->last_output = Clock::now();
-    j->events_read = fs::exists(dir + "/" + std::string(slurm::events_file))
-                         ? fs::file_size(dir + "/" + std::string(slurm::events_file))
-                         : 0;
-    if (r.progress)
-        j->progress = parse_json_or_null(*r.progress);
-    running_[r.id] = j;
-    store_->set_executor(r.id, "slurm", std::nullopt);
+    const auto j = follow_batch_job(r, "");
+    // The events of earlier attempts were read then.
+    const std::string events = slurm::file_in(dir, slurm::events_file);
+    j->events_read = fs::exists(events) ? fs::file_size(events) : 0;
     std::vector<std::string> cmd = {"sbatch"};
     const auto args = slurm::sbatch_args(
         config_.slurm, r.id, dir, threads,
@@ -123,10 +123,7 @@ void Service::on_sbatch(const std::shared_ptr<RunningJob>& j, const slurm::Comma
                                     "): " + first_line(res.err.empty() ? res.out : res.err);
         log_error("job " + j->id + ": " + message);
         j->error_event = wp::ErrorEvent{"internal", message, json::object()};
-        j->exited = j->eof = true;
-        j->wait_status = W_EXITCODE(1, 0);
-        j->finalized = true;
-        finalize(j);
+        end_batch_job(j, W_EXITCODE(1, 0));
         return;
     }
     j->slurm_id = *id;
@@ -152,22 +149,36 @@ void Service::reattach_slurm(const JobRecord& r) {
         log_info("job " + r.id + ": no Slurm job found for it; queued to start again");
         return;
     }
+    follow_batch_job(r, sid); // its events file read from the start: the latest progress
+    log_info("job " + r.id + ": re-attached to Slurm job " + sid);
+}
+
+std::shared_ptr<Service::RunningJob> Service::follow_batch_job(const JobRecord& r,
+                                                               const std::string& slurm_id) {
     auto j = std::make_shared<RunningJob>(strand_, -1);
     j->id = r.id;
     j->dir = job_dir(r.id);
     j->on_slurm = true;
-    j->slurm_id = sid;
+    j->slurm_id = slurm_id;
     j->cancel_requested = r.cancel_requested;
     j->last_store = j->last_output = Clock::now();
     if (r.progress)
         j->progress = parse_json_or_null(*r.progress);
     running_[r.id] = j;
-    store_->set_executor(r.id, "slurm", sid);
-    log_info("job " + r.id + ": re-attached to Slurm job " + sid);
+    store_->set_executor(r.id, "slurm",
+                         slurm_id.empty() ? std::nullopt : std::optional<std::string>(slurm_id));
+    return j;
+}
+
+void Service::end_batch_job(const std::shared_ptr<RunningJob>& j, int wait_status) {
+    j->wait_status = wait_status;
+    j->exited = j->eof = true;
+    j->finalized = true;
+    finalize(j);
 }
 
 void Service::read_slurm_events(RunningJob& j) {
-    const std::string path = j.dir + "/" + std::string(slurm::events_file);
+    const std::string path = slurm::file_in(j.dir, slurm::events_file);
     std::ifstream f(path, std::ios::binary);
     if (!f)
         return;
@@ -267,30 +278,26 @@ void Service::finish_slurm_job(const std::shared_ptr<RunningJob>& j) {
     if (!j->events_partial.empty())
         on_worker_line(*j, j->events_partial + "\n");
     j->events_partial.clear();
-    std::ifstream f(j->dir + "/" + std::string(slurm::exit_file));
+    std::ifstream f(slurm::file_in(j->dir, slurm::exit_file));
     int status = -1;
+    int wait_status = 0;
     if (f >> status && status >= 0 && status < 256) {
-        j->wait_status = W_EXITCODE(status, 0);
+        wait_status = W_EXITCODE(status, 0);
     } else if (j->cancel_requested) {
-        j->wait_status = W_EXITCODE(wp::code(wp::Exit::cancelled), 0);
-    } else if (j->slurm_state == "NODE_FAIL" || j->slurm_state == "PREEMPTED" ||
-               j->slurm_state == "BOOT_FAIL" || j->slurm_state == "TIMEOUT" ||
-               j->slurm_state == "gone") {
-        // The worker never ended by itself: run it again, from its last checkpoint.
+        wait_status = W_EXITCODE(wp::code(wp::Exit::cancelled), 0);
+    } else if (ended_under_the_worker(j->slurm_state)) {
         log_warning("job " + j->id + ": Slurm job " + j->slurm_id + " ended " + j->slurm_state +
                     " without its worker's exit: queued to resume");
-        j->wait_status = W_EXITCODE(wp::code(wp::Exit::suspended), 0);
+        wait_status = W_EXITCODE(wp::code(wp::Exit::suspended), 0);
     } else {
         const std::string message = "Slurm job " + j->slurm_id + " ended " + j->slurm_state +
                                     " without running dem-worker to its end: " +
-                                    file_tail(j->dir + "/" + std::string(slurm::log_file), 300);
+                                    file_tail(slurm::file_in(j->dir, slurm::log_file), 300);
         j->error_event = wp::ErrorEvent{"internal", message, json::object()};
-        j->wait_status = W_EXITCODE(1, 0);
+        wait_status = W_EXITCODE(1, 0);
     }
-    j->exited = j->eof = true;
-    j->finalized = true;
     log_info("job " + j->id + ": Slurm job " + j->slurm_id + " ended (" + j->slurm_state + ")");
-    finalize(j);
+    end_batch_job(j, wait_status);
 }
 
 void Service::signal_slurm(const RunningJob& j, int sig) {

@@ -150,13 +150,16 @@ struct Series {
     }
 };
 
-// The stage a sample at `step` was taken in: the first stage not ended before it (a sample at
-// the step where one stage ends and the next begins is the ending stage's last).
+// The stage a sample at `step` was taken in (proto::series::stage_of_step: the stages end in
+// order, so the ended ones come first).
 std::int64_t stage_of_step(const std::vector<StageRecord>& stages, std::int64_t step) {
-    for (std::size_t k = 0; k < stages.size(); ++k)
-        if (!stages[k].ended || step <= stages[k].end_step)
-            return static_cast<std::int64_t>(k);
-    return stages.empty() ? 0 : static_cast<std::int64_t>(stages.size() - 1);
+    std::vector<std::int64_t> ended_at;
+    for (const StageRecord& s : stages) {
+        if (!s.ended)
+            break;
+        ended_at.push_back(s.end_step);
+    }
+    return proto::series::stage_of_step(ended_at, stages.size(), step);
 }
 
 // series.csv (proto/series_text.hpp): the samples so far, which demd reads for the live series

@@ -59,7 +59,7 @@ SERIES_COLUMNS = ["time", "mean_height", "mean_height_normalised", "kinetic_ener
                   "kinetic_energy_total", "kinetic_energy_translational",
                   "kinetic_energy_rotational", "max_velocity", "max_force", "mean_force",
                   "mean_displacement", "max_overlap", "wall_seconds", "stage"]
-WAIT = 240  # seconds: a job of the 2k packing rests in ~3 s on a quiet machine
+WAIT = 240  # seconds: a bound for any job here, far above what the 2k packing needs to rest
 
 DAEMON = None
 _RELAXED = None

@@ -406,7 +406,8 @@ TEST(HttpRoutes, SeriesAnalysisAndTheDashboard) {
     EXPECT_EQ(route_request("OPTIONS", "/v1/jobs").error->details["allow"], "GET, POST");
     // Every page and asset a route names is in the binary.
     for (const RouteSpec& spec : http_route_table()) {
-        if (spec.kind == HttpRoute::Kind::asset && !spec.asset.empty()) {
+        if (spec.kind == HttpRoute::Kind::asset &&
+            spec.asset.find("{name}") == std::string_view::npos) {
             EXPECT_NE(find_asset(spec.asset), nullptr) << spec.asset;
         }
     }
@@ -479,6 +480,19 @@ TEST(SeriesText, RowsReadBackToTheSameBits) {
     EXPECT_FALSE(series::column_index("energy"));
 }
 
+TEST(SeriesText, TheStageOfASample) {
+    using proto::series::stage_of_step;
+    const std::vector<std::int64_t> ended = {100, 200}; // of three stages
+    EXPECT_EQ(stage_of_step(ended, 3, 0), 0);
+    EXPECT_EQ(stage_of_step(ended, 3, 100), 0); // where stage 0 ends: its last sample
+    EXPECT_EQ(stage_of_step(ended, 3, 101), 1);
+    EXPECT_EQ(stage_of_step(ended, 3, 200), 1);
+    EXPECT_EQ(stage_of_step(ended, 3, 201), 2); // the stage running
+    EXPECT_EQ(stage_of_step(ended, 2, 201), 1); // never past the last
+    EXPECT_EQ(stage_of_step({}, 1, 50), 0);
+    EXPECT_EQ(stage_of_step({}, 0, 50), 0);
+}
+
 TEST(SeriesText, SinceLimitFieldsAndAHalfWrittenLine) {
     const std::string text = series_text(50);
     for (const std::int64_t since : {-1, 0, 1, 99, 100, 2450, 4899, 4900, 100000}) {
@@ -496,7 +510,7 @@ TEST(SeriesText, SinceLimitFieldsAndAHalfWrittenLine) {
     SeriesQuery q;
     q.since = 1000;
     q.limit = 3;
-    q.columns = {4, 14};
+    q.columns = std::vector<std::size_t>{4, 14};
     const json out = series_from_text(text, q);
     EXPECT_EQ(out.at("step"), json({1100, 1200, 1300}));
     EXPECT_EQ(out.at("stage"), json({0, 0, 0}));

@@ -42,7 +42,7 @@ std::string local_result(const std::string& job_dir, const std::string& tag) {
     const int code = std::system((std::string(DEM_WORKER_BIN) + " --spec " + job_dir +
                                   "/spec.json --out " + out + " --threads 1 --quiet >/dev/null")
                                      .c_str());
-    EXPECT_TRUE(code == 0 || WEXITSTATUS(code) == 0 || WEXITSTATUS(code) == 3) << code;
+    EXPECT_EQ(code, 0); // run.stop null: exactly max_steps, exit 0
     return out + "/result.h5";
 }
 

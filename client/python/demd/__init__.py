@@ -10,7 +10,8 @@ Standard library only (h5py only for Job.result()).
 """
 from ._client import Client, read_token_file
 from ._errors import ConnectionError, Error, Timeout  # noqa: A004 (ConnectionError)
-from ._job import ENDED, Event, Job
+from ._job import Event, Job
+from ._record import ENDED
 from ._local import LocalDaemon
 from ._sweep import Sweep
 

@@ -157,23 +157,8 @@ class Client:
         Follows demd's pages (``page_size`` jobs each, default 1000)."""
         if isinstance(sweep, Sweep):
             sweep = sweep.id
-        out = []
-        cursor = None
-        while True:
-            n = page_size or _PAGE
-            if limit is not None:
-                n = min(n, limit - len(out))
-                if n <= 0:
-                    break
-            answer = self._transport.json("GET", "/v1/jobs", query={
-                "state": state, "name": name, "sweep": sweep, "since": since, "limit": n,
-                "cursor": cursor})
-            page = answer.get("jobs", [])
-            out.extend(Job(self, j) for j in page)
-            cursor = answer.get("next_cursor")
-            if not cursor or not page:
-                break
-        return out if limit is None else out[:limit]
+        query = {"state": state, "name": name, "sweep": sweep, "since": since}
+        return [Job(self, j) for j in self._pages("/v1/jobs", "jobs", query, limit, page_size)]
 
     # ---- sweeps ----
 
@@ -200,6 +185,12 @@ class Client:
 
     def sweeps(self, limit=None, page_size=None):
         """Sweeps, newest first (without their jobs: ``refresh()`` one for them)."""
+        return [Sweep(self, s)
+                for s in self._pages("/v1/sweeps", "sweeps", {}, limit, page_size)]
+
+    def _pages(self, path, key, query, limit, page_size):
+        """The objects under ``key`` of a list route, newest first, following ``next_cursor``
+        pages (``page_size`` each, default 1000) until ``limit`` or the last page."""
         out = []
         cursor = None
         while True:
@@ -208,10 +199,10 @@ class Client:
                 n = min(n, limit - len(out))
                 if n <= 0:
                     break
-            answer = self._transport.json("GET", "/v1/sweeps",
-                                          query={"limit": n, "cursor": cursor})
-            page = answer.get("sweeps", [])
-            out.extend(Sweep(self, s) for s in page)
+            answer = self._transport.json("GET", path,
+                                          query=dict(query, limit=n, cursor=cursor))
+            page = answer.get(key, [])
+            out.extend(page)
             cursor = answer.get("next_cursor")
             if not cursor or not page:
                 break

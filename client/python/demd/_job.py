@@ -11,8 +11,7 @@ import urllib.parse
 from ._errors import ConnectionError, Error, Timeout
 from ._http import read_events
 from ._progress import Bar
-
-ENDED = ("succeeded", "failed", "cancelled")
+from ._record import _Record
 _JOB_EVENTS = ("state", "progress", "end")
 _CHUNK = 1 << 20
 # Longer than the 15 s between demd's keep-alive comments: a stream silent this long is dead.
@@ -53,32 +52,12 @@ def sha256_file(path):
     return h.hexdigest()
 
 
-class Job:
+class Job(_Record):
     """A job of demd. Its attributes read the job object last received (``refresh()`` asks
     demd again; ``wait()``, ``events()`` and ``cancel()`` update it too); ``data`` is that
     object as a dict."""
 
-    def __init__(self, client, data):
-        self._client = client
-        self._data = dict(data)
-
     # ---- the job object ----
-
-    @property
-    def data(self):
-        return self._data
-
-    @property
-    def id(self):
-        return self._data["id"]
-
-    @property
-    def name(self):
-        return self._data.get("name")
-
-    @property
-    def state(self):
-        return self._data.get("state")
 
     @property
     def progress(self):
@@ -105,34 +84,15 @@ class Job:
         return self._data.get("sweep")
 
     @property
-    def parameters(self):
-        return self._data.get("parameters")
-
-    @property
     def deleted(self):
         return bool(self._data.get("deleted", False))
-
-    @property
-    def done(self):
-        """True once the job has ended (succeeded, failed or cancelled)."""
-        return self.state in ENDED
 
     def __repr__(self):
         return "<demd.Job %s %s %r>" % (self.id, self.state, self.name)
 
-    def __eq__(self, other):
-        return isinstance(other, Job) and other.id == self.id
-
-    def __hash__(self):
-        return hash(self.id)
-
     @property
     def _path(self):
         return "/v1/jobs/" + _q(self.id)
-
-    @property
-    def _t(self):
-        return self._client._transport
 
     def refresh(self):
         """Reads the job object again; returns self."""

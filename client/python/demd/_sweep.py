@@ -5,7 +5,8 @@ import json
 import time
 
 from ._errors import Timeout
-from ._job import ENDED, Job, _q
+from ._job import Job, _q
+from ._record import _Record
 
 # table.csv columns that are always text.
 _TEXT_COLUMNS = ("id", "state", "stop_reason")
@@ -21,37 +22,13 @@ def _value(text):
         return text
 
 
-class Sweep:
+class Sweep(_Record):
     """A sweep of demd. Its attributes read the sweep object last received (``refresh()`` asks
     again); ``data`` is that object as a dict."""
-
-    def __init__(self, client, data):
-        self._client = client
-        self._data = dict(data)
-
-    @property
-    def data(self):
-        return self._data
-
-    @property
-    def id(self):
-        return self._data["id"]
-
-    @property
-    def name(self):
-        return self._data.get("name")
-
-    @property
-    def state(self):
-        return self._data.get("state")
 
     @property
     def mode(self):
         return self._data.get("mode")
-
-    @property
-    def parameters(self):
-        return self._data.get("parameters")
 
     @property
     def counts(self):
@@ -61,26 +38,12 @@ class Sweep:
     def size(self):
         return self._data.get("size")
 
-    @property
-    def done(self):
-        return self.state in ENDED
-
     def __repr__(self):
         return "<demd.Sweep %s %s %r, %s jobs>" % (self.id, self.state, self.name, self.size)
-
-    def __eq__(self, other):
-        return isinstance(other, Sweep) and other.id == self.id
-
-    def __hash__(self):
-        return hash(self.id)
 
     @property
     def _path(self):
         return "/v1/sweeps/" + _q(self.id)
-
-    @property
-    def _t(self):
-        return self._client._transport
 
     def refresh(self):
         """Reads the sweep object again (with its jobs); returns self."""
