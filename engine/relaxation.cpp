@@ -51,6 +51,9 @@ std::optional<Interruption> interruption(const Simulation& sim, const RunControl
         return Interruption{StopReason::cancelled, "cancelled"};
     if (controls.suspend && controls.suspend->load(std::memory_order_relaxed))
         return Interruption{StopReason::suspended, "suspended for a checkpoint"};
+    if (sim.step_count() >= controls.suspend_at_step)
+        return Interruption{StopReason::suspended, "suspended for a checkpoint at step " +
+                                                       std::to_string(sim.step_count())};
     return std::nullopt;
 }
 

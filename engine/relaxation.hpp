@@ -10,6 +10,7 @@
 #include <cstdint>
 #include <functional>
 #include <initializer_list>
+#include <limits>
 #include <optional>
 #include <string>
 #include <vector>
@@ -32,6 +33,9 @@ struct RunControls {
     std::int64_t sample_every = 100;
     const std::atomic<bool>* cancel = nullptr;  // set by another thread to stop early
     const std::atomic<bool>* suspend = nullptr; // stop for a checkpoint (no final sample)
+    // Also stop for a checkpoint once the step count reaches this, at the first look at the
+    // flags (every pass of a driver's loop: each 16 steps of a relax stage and each sample).
+    std::int64_t suspend_at_step = std::numeric_limits<std::int64_t>::max();
 
     // Continuing from a checkpoint: the state of the stop rule and the wall time already spent;
     // the sample of the current step was taken before the checkpoint.

@@ -37,7 +37,7 @@ std::optional<Exit> exit_from_code(int status);
 constexpr int suspend_signal = SIGUSR1;
 constexpr std::string_view checkpoint_file = "checkpoint.bin";
 
-// The command-line flags of dem-worker that the daemon uses.
+// The command-line flags of dem-worker (the daemon uses all but --suspend-at-step).
 namespace flag {
 constexpr std::string_view spec = "--spec";
 constexpr std::string_view out = "--out";
@@ -49,6 +49,9 @@ constexpr std::string_view quiet = "--quiet";
 // SIGTERM suspends (checkpoint, Exit::suspended) instead of cancelling, for a batch system that
 // sends it to requeue, preempt or end a job at its time limit; SIGINT still cancels.
 constexpr std::string_view term_suspends = "--term-suspends";
+// Suspends (checkpoint, Exit::suspended) once the run reaches this step: a state to resume from
+// at a chosen step (a benchmark's start in the quiet phase, a reproduction).
+constexpr std::string_view suspend_at_step = "--suspend-at-step";
 // Provenance written into summary.json and result.h5 (docs/results.md, "Provenance"), each
 // with one value: the job's id, its sweep's id (absent: none), when the job was made (an RFC
 // 3339 UTC time, e.g. 2026-12-21T10:00:00.123Z; absent: when the worker started the run) and the

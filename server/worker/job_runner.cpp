@@ -396,6 +396,8 @@ JobOutcome run_job(const proto::JobSpec& spec, PreparedJob job, const std::strin
         engine::measure(job.particles, job.config.gravity, {}).mean_height;
     engine::RunControls rc = controls_from(spec.run, options.cancel);
     rc.suspend = options.suspend;
+    if (options.suspend_at_step)
+        rc.suspend_at_step = *options.suspend_at_step;
     const std::string spec_text = proto::to_json(spec).dump();
     const std::vector<Vec3>& reference = job.initial_position; // by id, as the particles
     // Provenance (docs/results.md): created_at defaults to when this run began, and a resume

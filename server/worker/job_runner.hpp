@@ -36,8 +36,9 @@ struct Provenance {
 };
 
 struct RunOptions {
-    const std::atomic<bool>* cancel = nullptr;  // stop, write results, Exit::cancelled
-    const std::atomic<bool>* suspend = nullptr; // write a checkpoint and stop, Exit::suspended
+    const std::atomic<bool>* cancel = nullptr;   // stop, write results, Exit::cancelled
+    const std::atomic<bool>* suspend = nullptr;  // write a checkpoint and stop, Exit::suspended
+    std::optional<std::int64_t> suspend_at_step; // suspend there too (engine::RunControls)
     bool resume = false; // continue from out_dir/checkpoint.bin when it exists
     Provenance provenance;
 };

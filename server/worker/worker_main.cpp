@@ -15,10 +15,12 @@
 #include <algorithm>
 #include <atomic>
 #include <csignal>
+#include <cstdint>
 #include <cstdlib>
 #include <filesystem>
 #include <fstream>
 #include <iostream>
+#include <optional>
 #include <sstream>
 #include <string>
 
@@ -43,13 +45,15 @@ void emit(const wp::Event& e) {
 
 const char* usage =
     "usage: dem-worker --spec FILE|- --out DIR [--threads N] [--max-spheres N] [--max-steps N]\n"
-    "                  [--resume] [--quiet] [--term-suspends] [--job-id ID] [--sweep-id ID]\n"
-    "                  [--created-at TIME] [--input-name NAME]\n"
+    "                  [--resume] [--quiet] [--term-suspends] [--suspend-at-step N]\n"
+    "                  [--job-id ID] [--sweep-id ID] [--created-at TIME] [--input-name NAME]\n"
     "Runs one DEM relaxation job. Progress: JSON lines on stdout. Writes DIR/checkpoint.bin\n"
     "every run.checkpoint_every_seconds; --resume continues from it when present.\n"
     "Signals: SIGTERM/SIGINT cancel (results written), SIGUSR1 checkpoint and exit.\n"
-    "  --term-suspends    SIGTERM checkpoints and exits too (a batch system's requeue,\n"
-    "                     preemption or time limit); SIGINT still cancels\n"
+    "  --term-suspends      SIGTERM checkpoints and exits too (a batch system's requeue,\n"
+    "                       preemption or time limit); SIGINT still cancels\n"
+    "  --suspend-at-step N  checkpoint and exit 6 once the run reaches step N (at the first\n"
+    "                       look at its flags: every 16 steps of a relax stage, every sample)\n"
     "Exit: 0 done, 2 bad input, 3 step or wall-clock cap reached, 4 cancelled,\n"
     "5 numerical blow-up, 6 suspended (checkpoint written), 1 internal or I/O error.\n"
     "Provenance, written into summary.json and result.h5 (a resume is given the same):\n"
@@ -121,6 +125,7 @@ int main(int argc, char** argv) {
     bool quiet = false;
     bool resume = false;
     bool term_suspends = false;
+    std::optional<std::int64_t> suspend_at_step;
     dem::proto::SpecLimits limits;
     try {
         for (int k = 1; k < argc; ++k) {
@@ -146,6 +151,8 @@ int main(int argc, char** argv) {
                 resume = true;
             else if (a == wp::flag::term_suspends)
                 term_suspends = true;
+            else if (a == wp::flag::suspend_at_step)
+                suspend_at_step = parse_count(a, value());
             else if (a == wp::flag::job_id)
                 provenance.job_id = parse_label(a, value(), true);
             else if (a == wp::flag::sweep_id)
@@ -212,6 +219,7 @@ int main(int argc, char** argv) {
         dem::server::RunOptions options;
         options.cancel = &g_cancel;
         options.suspend = &g_suspend;
+        options.suspend_at_step = suspend_at_step;
         options.resume = resume;
         options.provenance = provenance;
         const auto outcome = dem::server::run_job(spec, std::move(job), out_dir, options, sink);

@@ -686,6 +686,47 @@ TEST_F(WorkerCli, TermSuspendsWhenAsked) {
     EXPECT_EQ(rows, steps.size());
 }
 
+// --suspend-at-step N checkpoints at step N and exits 6; resumed, the run ends with the bits
+// of the same run without a stop. A value that is not a count is a usage error.
+TEST_F(WorkerCli, SuspendAtStepResumesToTheSameBits) {
+    json spec = base_spec();
+    spec["run"]["max_steps"] = 2000;
+    spec["run"]["stop"] = nullptr;
+    spec["run"]["sample_every"] = 100;
+    const auto final_state = [&] {
+        auto h5 = dem::server::H5File::open_read((dir_ / "out" / "result.h5").string());
+        std::vector<double> x = h5.read_doubles("/particles/final/position");
+        const std::vector<double> v = h5.read_doubles("/particles/final/velocity");
+        x.insert(x.end(), v.begin(), v.end());
+        return std::make_pair(x, h5.read_int64("/series/step"));
+    };
+    const Result whole = run(spec);
+    ASSERT_EQ(whole.code, 0) << whole.err;
+    const auto expected = final_state();
+    fs::remove_all(dir_ / "out");
+
+    const Result first = run(spec, {"--suspend-at-step", "1200"});
+    ASSERT_EQ(first.code, dem::proto::worker::code(dem::proto::worker::Exit::suspended))
+        << first.err;
+    EXPECT_TRUE(exists("checkpoint.bin"));
+    EXPECT_FALSE(exists("result.h5"));
+    ASSERT_FALSE(first.events.empty());
+    EXPECT_EQ(first.events.back()["summary"]["steps"], 1200) << first.events.back();
+    const Result rest = run(spec, {"--resume"});
+    ASSERT_EQ(rest.code, 0) << rest.err;
+    const auto resumed = final_state();
+    EXPECT_EQ(resumed.second, expected.second);
+    ASSERT_EQ(resumed.first.size(), expected.first.size());
+    for (std::size_t k = 0; k < expected.first.size(); ++k)
+        ASSERT_EQ(resumed.first[k], expected.first[k]) << k;
+
+    for (const char* bad : {"-5", "12x", "--resume"}) {
+        const Result r = run(spec, {"--suspend-at-step", bad});
+        EXPECT_EQ(r.code, 2) << bad;
+        EXPECT_NE(r.err.find("--suspend-at-step"), std::string::npos) << r.err;
+    }
+}
+
 TEST_F(WorkerCli, ResumeKeepsTheProvenance) {
     std::ofstream(dir_ / "column.txt") << column_text();
     json spec = base_spec();
