@@ -9,6 +9,9 @@ Sections (all by default; pick with --only):
   scaling     demd on 2k, 36k and copies of one settled periodic cell (~4.5k, ~289k, ~1.16M
               spheres): time per particle-step, memory per sphere, 2-thread efficiency and
               its ceiling on this machine (two 1-thread runs at once)
+  quiet       throughput in the quiet phase of the relaxation to rest: both codes from their own
+              state at step --quiet-start (demd's checkpoint, LAMMPS's restart file), as
+              throughput times it
   rest        the whole 36k relaxation to the kinetic-energy stop with tangential damping, both
               codes, same stop rule: wall s, steps, contact number, mean height
 """
@@ -29,12 +32,13 @@ DATA36 = os.path.join(ROOT, "examples", "paper-36k", "cylinder-36k.txt")
 DATA2 = os.path.join(ROOT, "examples", "cylinder-2k", "cylinder-2k.txt")
 
 
-def timed(cmd, cwd=None, env=None):
-    """Runs cmd under GNU time; returns (stdout, stderr, peak RSS in KiB)."""
+def timed(cmd, cwd=None, env=None, ok=(0, 3)):
+    """Runs cmd under GNU time; returns (stdout, stderr, peak RSS in KiB). ok: the exit codes
+    that are not a failure (dem-worker: done, cap reached; 6 when it is told to suspend)."""
     r = subprocess.run(["/usr/bin/time", "-v"] + cmd, cwd=cwd, env=env, capture_output=True,
                        text=True)
     m = re.search(r"Maximum resident set size \(kbytes\): (\d+)", r.stderr)
-    if r.returncode not in (0, 3):
+    if r.returncode not in ok:
         sys.exit("failed (%d): %s\n%s" % (r.returncode, " ".join(cmd), r.stderr[-3000:]))
     return r.stdout, r.stderr, int(m.group(1)) if m else 0
 
@@ -92,13 +96,20 @@ def run_demd(work, spec, warmup, worker=WORKER, isa=None):
     return seconds, summary, rss, os.path.join(out, "result.h5")
 
 
-def run_lammps(work, ranks, steps, warmup, skin, gamma_t=0.0, halt=0.0, dump=""):
+def run_lammps(work, ranks, steps, warmup, skin, gamma_t=0.0, halt=0.0, dump="",
+               write_restart="", read_restart=""):
+    """LAMMPS on the 36k packing (bench/lammps_case.py), from rest or from read_restart; returns
+    (seconds of the last run's loop, its steps, peak KiB of all ranks, time shares, the log)."""
     os.makedirs(work, exist_ok=True)
     cmd = [sys.executable, os.path.join(ROOT, "bench", "lammps_case.py"), DATA36, "--out", work,
            "--steps", str(steps), "--warmup", str(warmup), "--skin", str(skin),
            "--gamma-t", str(gamma_t), "--halt", str(halt)]
     if dump:
         cmd += ["--dump", dump]
+    if write_restart:
+        cmd += ["--write-restart", write_restart]
+    if read_restart:
+        cmd += ["--read-restart", read_restart]
     subprocess.run(cmd, check=True)
     env = dict(os.environ, OMP_NUM_THREADS="1")
     mpi = ["mpirun", "--allow-run-as-root", "--oversubscribe", "-np", str(ranks)] if ranks > 1 \
@@ -389,6 +400,122 @@ def section_scaling(tmp, steps, warmup, cells=(1, 8, 16), rounds=1, pair_max=400
                                     " | ".join(effs)), flush=True)
 
 
+REST_STOP = {"kinetic_energy_per_sphere": 1e-8, "check_every": 100, "consecutive": 1}
+# demd keeps the cylinder's wall so that a sphere thrown over the rim cannot fall forever (LAMMPS
+# drops such a sphere instead); the wall touches no sphere of the packing itself.
+WALLED = {"type": "cylinder", "axis": "z", "center": [0, 0], "radius": 15.2, "bottom": 0.0,
+          "walls": True}
+
+
+def rest_spec(threads, skin, sample_every=None):
+    """The 36k relaxation to rest with tangential damping (demd 'hertzian' gamma_t 50 = LAMMPS
+    gt 100), as the rest and quiet sections run it."""
+    return demd_spec(DATA36, 400000, threads, skin, gamma_t=50, damping="hertzian",
+                     stop=REST_STOP, container=WALLED, sample_every=sample_every)
+
+
+def series_csv(out):
+    """A run's series.csv as {column: [values]}."""
+    import csv
+    with open(os.path.join(out, "series.csv")) as f:
+        rows = list(csv.DictReader(f))
+    return {k: [float(r[k]) for r in rows] for k in rows[0]} if rows else {}
+
+
+def section_quiet(tmp, start, steps, warmup, reps, skin, isas=None):
+    """Throughput in the quiet phase of the relaxation to rest: each code runs the 36k relaxation
+    (as in the rest section) to step `start` once, 2 ranks / 2 threads, and saves its state
+    (demd: --suspend-at-step, a checkpoint; LAMMPS: write_restart); each repetition then runs
+    `warmup` + `steps` steps from that state, 1 and 2 ranks / threads, A B A B, and times the
+    `steps`. Returns the rows as section_throughput's."""
+    isas = isas or [None]
+    end = start + warmup + steps
+    every = math.gcd(start, warmup, steps)  # a sample at both ends of the timed steps
+    print("\n== quiet phase: 36k relaxation to rest (tangential damping, as in the rest section) "
+          "from its state at step %d, %d steps after %d warm-up, %d reps, A B A B"
+          % (start, steps, warmup, reps))
+    spec_path, prefix_out = write_run(os.path.join(tmp, "quiet-demd"), rest_spec(2, skin, every))
+    timed([WORKER, "--spec", spec_path, "--out", prefix_out, "--quiet", "--suspend-at-step",
+           str(start)], ok=(6,))
+    energy = series_csv(prefix_out)
+    print("  demd at step %d: (KE + Erot) per mobile sphere %.3g m g d"
+          % (energy["step"][-1], energy["kinetic_energy"][-1]), flush=True)
+    if energy["step"][-1] != start:
+        sys.exit("demd did not stop at step %d" % start)
+    lammps = shutil.which("lmp") is not None
+    restart = os.path.join(tmp, "quiet-lmp", "restart.%d" % start)
+    if lammps:
+        _, _, _, _, log = run_lammps(os.path.join(tmp, "quiet-lmp"), 2, start, 0, skin,
+                                     gamma_t=50, halt=1e-8, write_restart=restart)
+        last = re.findall(r"^\s*(\d+)\s+([\d.eE+-]+)\s*$", log, re.M)[-1]
+        print("  LAMMPS at step %s: (KE + Erot) per mobile sphere %.3g" % (last[0],
+                                                                           float(last[1])))
+        if int(last[0]) != start:
+            sys.exit("LAMMPS did not run to step %d (came to rest?)" % start)
+    name = lambda isa: "demd" if isa is None else "demd " + isa
+    rows = {}
+    for rep in range(reps):
+        for threads in (1, 2):
+            line = "  rep %d:" % (rep + 1)
+            if lammps:
+                t, _, rss, shares, _ = run_lammps(
+                    os.path.join(tmp, "quiet-lmp-%d" % threads), threads, steps, warmup, skin,
+                    gamma_t=50, halt=1e-8, read_restart=restart)
+                rows.setdefault(("lammps", threads, skin), []).append((t, rss, shares))
+                line += " LAMMPS %d rank(s) %.2f s," % (threads, t)
+            for isa in isas:
+                out = os.path.join(tmp, "quiet-demd-%d" % threads, "out")
+                shutil.rmtree(out, ignore_errors=True)
+                shutil.copytree(prefix_out, out)
+                env = dict(os.environ)
+                env.pop("DEM_ISA", None)
+                if isa:
+                    env["DEM_ISA"] = isa
+                _, _, rss = timed([WORKER, "--spec", spec_path, "--out", out, "--quiet",
+                                   "--resume", "--threads", str(threads), "--suspend-at-step",
+                                   str(end)], env=env, ok=(6,))
+                series = series_csv(out)
+                if series["step"][-1] != end:
+                    sys.exit("demd came to rest before step %d: choose an earlier start" % end)
+                wall = dict(zip(series["step"], series["wall_seconds"]))
+                s = wall[end] - wall[start + warmup]
+                rows.setdefault((name(isa), threads, skin), []).append((s, rss, {}))
+                line += " %s %d thread(s) %.2f s" % (name(isa), threads, s)
+            print(line, flush=True)
+    mobile = rest_mobile_count()
+    print("\n| code | ranks/threads | wall s (median) | steps/s | mobile particle-steps/s | peak "
+          "memory MiB |")
+    print("|---|---|---|---|---|---|")
+    for (code, th, _), v in sorted(rows.items()):
+        w = [x[0] for x in v]
+        med = statistics.median(w)
+        print("| %s | %d | %s | %.0f | %.2f M | %.0f |" % (
+            code, th, spread(w), steps / med, steps * mobile / med / 1e6,
+            max(x[1] for x in v) / 1024))
+    if lammps:
+        print("\n| pairing | demd / LAMMPS speed in the quiet phase (median [min..max] over reps) |")
+        print("|---|---|")
+        for isa in isas:
+            for th in (1, 2):
+                lam = [x[0] for x in rows[("lammps", th, skin)]]
+                dem = [x[0] for x in rows[(name(isa), th, skin)]]
+                print("| %s %d thread(s) vs %d rank(s) | %s |" % (
+                    name(isa), th, th, spread([a / b for a, b in zip(lam, dem)])))
+        print("LAMMPS 1 rank, quiet phase, time shares %%: %s" % rows[("lammps", 1, skin)][0][2])
+    return rows
+
+
+def mobile_mask(pts):
+    """The mobile spheres of the 36k packing: those outside its 4 d fixed shell."""
+    import numpy as np
+    return ~((np.hypot(pts[:, 0], pts[:, 1]) > 11.2) | (pts[:, 2] < 4.0))
+
+
+def rest_mobile_count():
+    import numpy as np
+    return int(np.sum(mobile_mask(np.loadtxt(DATA36)[:, :3])))
+
+
 def section_rest(tmp, skin, threads, isas=None):
     """LAMMPS once, then demd once per vector path in isas (None: the best the CPU has)."""
     print("\n== time to rest: 36k, tangential damping 25 xi^1/2 v_t (demd 'hertzian' gamma_t 50 "
@@ -396,23 +523,16 @@ def section_rest(tmp, skin, threads, isas=None):
     t, nsteps, _, _, log = run_lammps(os.path.join(tmp, "lmp-rest"), threads, 400000, 0, skin,
                                       gamma_t=50, halt=1e-8,
                                       dump=os.path.join(tmp, "lmp-rest", "final.txt"))
-    stop = {"kinetic_energy_per_sphere": 1e-8, "check_every": 100, "consecutive": 1}
-    # demd keeps the cylinder's wall so that a sphere thrown over the rim cannot fall forever
-    # (LAMMPS drops such a sphere instead); the wall touches no sphere of the packing itself.
-    walled = {"type": "cylinder", "axis": "z", "center": [0, 0], "radius": 15.2, "bottom": 0.0,
-              "walls": True}
     runs = []
     for isa in isas or [None]:
-        s, summary, _, h5 = run_demd(os.path.join(tmp, "demd-rest"),
-                                     demd_spec(DATA36, 400000, threads, skin, gamma_t=50,
-                                               damping="hertzian", stop=stop, container=walled),
-                                     0, isa=isa)
+        s, summary, _, h5 = run_demd(os.path.join(tmp, "demd-rest"), rest_spec(threads, skin), 0,
+                                     isa=isa)
         runs.append((summary.get("isa", isa or "?"), s, summary))
     import numpy as np
     lam = np.loadtxt(os.path.join(tmp, "lmp-rest", "final.txt"), skiprows=9)
     lam = lam[np.argsort(lam[:, 0])]
     pts = np.loadtxt(DATA36)[:, :3]
-    mobile_all = ~((np.hypot(pts[:, 0], pts[:, 1]) > 11.2) | (pts[:, 2] < 4.0))
+    mobile_all = mobile_mask(pts)
     kept = (lam[:, 0] - 1).astype(int)  # ids of the spheres LAMMPS still has
     mobile = mobile_all[kept]
     h_l = lam[mobile, 3].mean() / pts[kept][mobile, 2].mean()
@@ -452,7 +572,8 @@ def contact_number(x, mobile):
 
 def main():
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
-    ap.add_argument("--only", nargs="*", default=["check", "throughput", "scaling", "rest"])
+    ap.add_argument("--only", nargs="*",
+                    default=["check", "throughput", "quiet", "scaling", "rest"])
     ap.add_argument("--steps", type=int, default=5000)
     ap.add_argument("--warmup", type=int, default=500)
     ap.add_argument("--reps", type=int, default=3)
@@ -467,6 +588,8 @@ def main():
                     help="largest scaling case (spheres) that also runs as two 1-thread runs at "
                          "once, for the machine's ceiling of the 2-thread efficiency")
     ap.add_argument("--rest-threads", type=int, default=2)
+    ap.add_argument("--quiet-start", type=int, default=30000,
+                    help="the step of the relaxation to rest that the quiet section starts from")
     ap.add_argument("--keep", action="store_true", help="keep the work folder")
     ap.add_argument("--isa", nargs="*", metavar="PATH",
                     help="run demd's throughput rows once per vector path (portable avx2 avx512, "
@@ -493,6 +616,8 @@ def main():
             section_throughput(tmp, a.steps, a.warmup, a.reps, a.skins,
                                os.path.abspath(a.baseline_worker) if a.baseline_worker else None,
                                a.isa)
+        if "quiet" in a.only:
+            section_quiet(tmp, a.quiet_start, a.steps, a.warmup, a.reps, 0.1, a.isa)
         if "scaling" in a.only:
             section_scaling(tmp, a.scaling_steps, 100, a.scaling_cells, a.scaling_rounds,
                             a.scaling_pair_max)
