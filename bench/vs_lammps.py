@@ -32,6 +32,17 @@ DATA36 = os.path.join(ROOT, "examples", "paper-36k", "cylinder-36k.txt")
 DATA2 = os.path.join(ROOT, "examples", "cylinder-2k", "cylinder-2k.txt")
 
 
+# The CPU that every run with one thread or one rank is pinned to (None: not pinned), so that a
+# 1 thread vs 1 rank pairing compares the two codes on the same core: the 2-vCPU VMs here often
+# run one vCPU 1.5-2x slower than the other (the core probe in the header).
+SINGLE_CPU = None
+
+
+def pinned(workers):
+    """The command prefix that pins a run of this many threads or ranks (none for several)."""
+    return ["taskset", "-c", str(SINGLE_CPU)] if workers == 1 and SINGLE_CPU is not None else []
+
+
 def timed(cmd, cwd=None, env=None, ok=(0, 3)):
     """Runs cmd under GNU time; returns (stdout, stderr, peak RSS in KiB). ok: the exit codes
     that are not a failure (dem-worker: done, cap reached; 6 when it is told to suspend)."""
@@ -82,15 +93,22 @@ def seconds_after(out, warmup):
     return wall[-1] - wall[steps.index(warmup)]
 
 
-def run_demd(work, spec, warmup, worker=WORKER, isa=None):
-    """Returns (seconds for the steps after warm-up, summary, peak KiB, h5 path). isa: the vector
-    path (DEM_ISA) to run; None: the worker's own choice (the best the CPU has)."""
-    path, out = write_run(work, spec)
+def run_worker(worker, args, threads, isa=None, ok=(0, 3)):
+    """dem-worker with args and --quiet, on `threads` threads (pinned when 1), on vector path isa
+    (DEM_ISA; None: the worker's own choice); returns (stdout, peak KiB)."""
     env = dict(os.environ)
     env.pop("DEM_ISA", None)
     if isa:
         env["DEM_ISA"] = isa
-    stdout, _, rss = timed([worker, "--spec", path, "--out", out, "--quiet"], env=env)
+    stdout, _, rss = timed(pinned(threads) + [worker] + args + ["--quiet"], env=env, ok=ok)
+    return stdout, rss
+
+
+def run_demd(work, spec, warmup, worker=WORKER, isa=None):
+    """Returns (seconds for the steps after warm-up, summary, peak KiB, h5 path). isa: the vector
+    path (DEM_ISA) to run; None: the worker's own choice (the best the CPU has)."""
+    path, out = write_run(work, spec)
+    stdout, rss = run_worker(worker, ["--spec", path, "--out", out], spec["run"]["threads"], isa)
     summary = json.loads(stdout.strip().splitlines()[-1])["summary"]
     seconds = seconds_after(out, warmup) if warmup else summary["wall_seconds"]
     return seconds, summary, rss, os.path.join(out, "result.h5")
@@ -114,7 +132,8 @@ def run_lammps(work, ranks, steps, warmup, skin, gamma_t=0.0, halt=0.0, dump="",
     env = dict(os.environ, OMP_NUM_THREADS="1")
     mpi = ["mpirun", "--allow-run-as-root", "--oversubscribe", "-np", str(ranks)] if ranks > 1 \
         else []
-    _, _, rss = timed(mpi + ["lmp", "-in", "in.relax", "-log", "log.lammps", "-screen", "none"],
+    _, _, rss = timed(mpi + pinned(ranks) +
+                      ["lmp", "-in", "in.relax", "-log", "log.lammps", "-screen", "none"],
                       cwd=work, env=env)
     log = open(os.path.join(work, "log.lammps")).read()
     loops = re.findall(r"Loop time of ([\d.eE+-]+) on \d+ procs for (\d+) steps", log)
@@ -435,8 +454,8 @@ def section_quiet(tmp, start, steps, warmup, reps, skin, isas=None):
           "from its state at step %d, %d steps after %d warm-up, %d reps, A B A B"
           % (start, steps, warmup, reps))
     spec_path, prefix_out = write_run(os.path.join(tmp, "quiet-demd"), rest_spec(2, skin, every))
-    timed([WORKER, "--spec", spec_path, "--out", prefix_out, "--quiet", "--suspend-at-step",
-           str(start)], ok=(6,))
+    run_worker(WORKER, ["--spec", spec_path, "--out", prefix_out, "--suspend-at-step", str(start)],
+               2, ok=(6,))
     energy = series_csv(prefix_out)
     print("  demd at step %d: (KE + Erot) per mobile sphere %.3g m g d"
           % (energy["step"][-1], energy["kinetic_energy"][-1]), flush=True)
@@ -467,13 +486,9 @@ def section_quiet(tmp, start, steps, warmup, reps, skin, isas=None):
                 out = os.path.join(tmp, "quiet-demd-%d" % threads, "out")
                 shutil.rmtree(out, ignore_errors=True)
                 shutil.copytree(prefix_out, out)
-                env = dict(os.environ)
-                env.pop("DEM_ISA", None)
-                if isa:
-                    env["DEM_ISA"] = isa
-                _, _, rss = timed([WORKER, "--spec", spec_path, "--out", out, "--quiet",
-                                   "--resume", "--threads", str(threads), "--suspend-at-step",
-                                   str(end)], env=env, ok=(6,))
+                _, rss = run_worker(WORKER, ["--spec", spec_path, "--out", out, "--resume",
+                                             "--threads", str(threads), "--suspend-at-step",
+                                             str(end)], threads, isa, ok=(6,))
                 series = series_csv(out)
                 if series["step"][-1] != end:
                     sys.exit("demd came to rest before step %d: choose an earlier start" % end)
@@ -516,8 +531,9 @@ def rest_mobile_count():
     return int(np.sum(mobile_mask(np.loadtxt(DATA36)[:, :3])))
 
 
-def section_rest(tmp, skin, threads, isas=None):
-    """LAMMPS once, then demd once per vector path in isas (None: the best the CPU has)."""
+def section_rest(tmp, skin, threads, isas=None, baseline=None):
+    """LAMMPS once, then demd once per vector path in isas (None: the best the CPU has), and
+    with `baseline` (another build's dem-worker) that build once, on its own choice of path."""
     print("\n== time to rest: 36k, tangential damping 25 xi^1/2 v_t (demd 'hertzian' gamma_t 50 "
           "= LAMMPS gt 100), stop at (KE + Erot) per mobile sphere < 1e-8, checked every 100 steps")
     t, nsteps, _, _, log = run_lammps(os.path.join(tmp, "lmp-rest"), threads, 400000, 0, skin,
@@ -528,6 +544,10 @@ def section_rest(tmp, skin, threads, isas=None):
         s, summary, _, h5 = run_demd(os.path.join(tmp, "demd-rest"), rest_spec(threads, skin), 0,
                                      isa=isa)
         runs.append((summary.get("isa", isa or "?"), s, summary))
+    if baseline:
+        s, summary, _, _ = run_demd(os.path.join(tmp, "base-rest"), rest_spec(threads, skin), 0,
+                                    worker=baseline)
+        runs.append(("baseline", s, summary))
     import numpy as np
     lam = np.loadtxt(os.path.join(tmp, "lmp-rest", "final.txt"), skiprows=9)
     lam = lam[np.argsort(lam[:, 0])]
@@ -548,6 +568,9 @@ def section_rest(tmp, skin, threads, isas=None):
             100 * (summary["final_mean_height_normalised"] - 1)))
     for isa, s, _ in runs:
         print("demd %s / LAMMPS wall time: %.3f" % (isa, s / t))
+    if baseline:
+        for isa, s, _ in runs[:-1]:
+            print("demd %s / baseline wall time: %.3f" % (isa, s / runs[-1][1]))
 
 
 def contact_number(x, mobile):
@@ -591,6 +614,9 @@ def main():
     ap.add_argument("--quiet-start", type=int, default=30000,
                     help="the step of the relaxation to rest that the quiet section starts from")
     ap.add_argument("--keep", action="store_true", help="keep the work folder")
+    ap.add_argument("--pin-cpu", type=int, default=0, metavar="CPU",
+                    help="pin every 1-thread and 1-rank run to this CPU (taskset), so that both "
+                         "codes' single runs use the same core; -1: no pinning (default 0)")
     ap.add_argument("--isa", nargs="*", metavar="PATH",
                     help="run demd's throughput rows once per vector path (portable avx2 avx512, "
                          "set as DEM_ISA); default: the best one the CPU has")
@@ -598,14 +624,18 @@ def main():
                     help="another build's dem-worker: throughput also runs it, interleaved, and "
                          "gives this build's speed over it (e.g. a worktree of the last release)")
     a = ap.parse_args()
+    global SINGLE_CPU
+    if a.pin_cpu >= 0 and shutil.which("taskset"):
+        SINGLE_CPU = a.pin_cpu
     print("machine: %s, %d cores; %s" % (os.uname().machine, os.cpu_count(),
           subprocess.run(["lmp", "-h"], capture_output=True, text=True).stdout.splitlines()[1]
           if shutil.which("lmp") else "no LAMMPS"))
     print(cpu_header())
     commit = subprocess.run(["git", "-C", ROOT, "describe", "--always", "--dirty"],
                             capture_output=True, text=True).stdout.strip()
-    print("commit %s; dem-worker %s; vector path %s" % (commit or "?", WORKER, (
-        " ".join(a.isa) if a.isa else "the best the CPU has (DEM_ISA unset)")))
+    print("commit %s; dem-worker %s; vector path %s; 1-thread and 1-rank runs %s" % (
+        commit or "?", WORKER, " ".join(a.isa) if a.isa else "the best the CPU has (DEM_ISA unset)",
+        "on CPU %d" % SINGLE_CPU if SINGLE_CPU is not None else "not pinned"))
     if os.path.exists(PROBE):
         print(subprocess.run([PROBE], capture_output=True, text=True).stdout.strip())
     tmp = tempfile.mkdtemp(prefix="dem-bench-")
@@ -622,7 +652,8 @@ def main():
             section_scaling(tmp, a.scaling_steps, 100, a.scaling_cells, a.scaling_rounds,
                             a.scaling_pair_max)
         if "rest" in a.only:
-            section_rest(tmp, 0.1, a.rest_threads, a.isa)
+            section_rest(tmp, 0.1, a.rest_threads, a.isa,
+                         os.path.abspath(a.baseline_worker) if a.baseline_worker else None)
     finally:
         if a.keep:
             print("work folder:", tmp)
