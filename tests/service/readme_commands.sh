@@ -1,8 +1,9 @@
 #!/usr/bin/env bash
 # Runs the commands of README.md's "The service" block as written, in a scratch folder that
-# holds build/ and examples/ as links: the data folder and the ports are swapped for a temporary
-# folder and free ones, JOB_ID and SWEEP_ID for the ids the commands before them printed, and
-# demd runs in the background. Checks what each command should have left behind.
+# holds build/ and examples/ as links: the data folder is swapped for a temporary one, demd's
+# ports for 0 (it picks free ones) and the later commands' for those it wrote to demd.json,
+# JOB_ID and SWEEP_ID for the ids the commands before them printed, and demd runs in the
+# background. Checks what each command should have left behind.
 #   readme_commands.sh SOURCE_DIR BUILD_DIR
 set -euo pipefail
 src=$(cd "$1" && pwd)
@@ -46,9 +47,8 @@ print("\n".join(joined))
 PY
 )
 [ "${#commands[@]}" -ge 5 ] || { echo "README.md: the service block has ${#commands[@]} commands"; exit 1; }
-free_port() { python3 -c 'import socket; s=socket.socket(); s.bind(("127.0.0.1", 0)); print(s.getsockname()[1])'; }
-rpc=$(free_port)
-http=$(free_port)
+rpc=0 # until demd has written the ports it bound to demd.json
+http=0
 job_id= sweep_id=
 for cmd in "${commands[@]}"; do
   cmd=${cmd//\/var\/lib\/demd/$work/data}
@@ -68,6 +68,8 @@ for cmd in "${commands[@]}"; do
       sleep 0.05
     done
     [ -s "$work/data/demd.json" ] || { echo "demd did not start"; cat demd.log; exit 1; }
+    read -r rpc http < <(python3 -c 'import json, sys; d = json.load(open(sys.argv[1]))
+print(d["rpc"]["port"], d["http"]["port"])' "$work/data/demd.json")
     ;;
   export*)
     eval "$cmd"
