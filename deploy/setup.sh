@@ -11,6 +11,7 @@ packages=(
   libboost-dev libsqlite3-dev sqlite3 libssl-dev
   python3 python3-numpy python3-h5py python3-matplotlib python3-venv python3-jsonschema
   python3-nbclient python3-nbformat python3-ipykernel chromium fonts-dejavu-core
+  qemu-user
   curl procps
 )
 
