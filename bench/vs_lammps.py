@@ -195,7 +195,6 @@ def section_throughput(tmp, steps, warmup, reps, skins, baseline=None, isas=None
     mobile = None
     rows = {}
     lammps = shutil.which("lmp") is not None
-    name = lambda isa: "demd" if isa is None else "demd " + isa
     for skin in skins:
         for rep in range(reps):
             for threads in (1, 2):
@@ -211,35 +210,18 @@ def section_throughput(tmp, steps, warmup, reps, skins, baseline=None, isas=None
                     s, summary, rss2, _ = run_demd(
                         os.path.join(tmp, "demd-%g-%d" % (skin, threads)), spec, warmup, isa=isa)
                     mobile = summary["mobile"]
-                    rows.setdefault((name(isa), threads, skin), []).append((s, rss2, {}))
-                    line += " %s (%s) %d thread(s) %.2f s" % (name(isa), summary.get("isa", "?"),
-                                                             threads, s)
+                    rows.setdefault((demd_row(isa), threads, skin), []).append((s, rss2, {}))
+                    line += " %s (%s) %d thread(s) %.2f s" % (
+                        demd_row(isa), summary.get("isa", "?"), threads, s)
                 if baseline:
                     b, _, rss3, _ = run_demd(os.path.join(tmp, "base-%g-%d" % (skin, threads)),
                                              spec, warmup, worker=baseline)
                     rows.setdefault(("demd-baseline", threads, skin), []).append((b, rss3, {}))
                     line += ", baseline %.2f s" % b
                 print(line, flush=True)
-    print("\n| code | ranks/threads | skin | wall s (median) | steps/s | mobile particle-steps/s"
-          " | peak memory MiB |")
-    print("|---|---|---|---|---|---|---|")
-    for (code, th, skin), v in sorted(rows.items()):
-        w = [x[0] for x in v]
-        med = statistics.median(w)
-        print("| %s | %d | %g | %s | %.0f | %.2f M | %.0f |" % (
-            code, th, skin, spread(w), steps / med, steps * mobile / med / 1e6,
-            max(x[1] for x in v) / 1024))
+    print_runs(rows, steps, mobile)
     if lammps:
-        print("\n| pairing | skin | demd / LAMMPS speed (median [min..max] over reps) |")
-        print("|---|---|---|")
-        for isa in isas:
-            for skin in skins:
-                for th in (1, 2):
-                    lam = [x[0] for x in rows[("lammps", th, skin)]]
-                    dem = [x[0] for x in rows[(name(isa), th, skin)]]
-                    ratios = [a / b for a, b in zip(lam, dem)]
-                    print("| %s %d thread(s) vs %d rank(s) | %g | %s |" % (
-                        name(isa), th, th, skin, spread(ratios)))
+        print_pairings(rows, isas, skins, "")
         for skin in skins:
             sh = rows[("lammps", 1, skin)][0][2]
             print("LAMMPS 1 rank, skin %g, time shares %%: %s" % (skin, sh))
@@ -253,10 +235,41 @@ def section_throughput(tmp, steps, warmup, reps, skins, baseline=None, isas=None
             for skin in skins:
                 for th in (1, 2):
                     base = [x[0] for x in rows[("demd-baseline", th, skin)]]
-                    dem = [x[0] for x in rows[(name(isa), th, skin)]]
-                    print("| %s | %d | %g | %s |" % (name(isa), th, skin,
+                    dem = [x[0] for x in rows[(demd_row(isa), th, skin)]]
+                    print("| %s | %d | %g | %s |" % (demd_row(isa), th, skin,
                                                     spread([a / b for a, b in zip(base, dem)])))
     return rows
+
+
+def demd_row(isa):
+    """The name of demd's rows for a vector path (None: the worker's own choice)."""
+    return "demd" if isa is None else "demd " + isa
+
+
+def print_runs(rows, steps, mobile):
+    """The table of runs: rows[(code, threads, skin)] = [(seconds, peak KiB, shares), ...]."""
+    print("\n| code | ranks/threads | skin | wall s (median) | steps/s | mobile particle-steps/s"
+          " | peak memory MiB |")
+    print("|---|---|---|---|---|---|---|")
+    for (code, th, skin), v in sorted(rows.items()):
+        w = [x[0] for x in v]
+        med = statistics.median(w)
+        print("| %s | %d | %g | %s | %.0f | %.2f M | %.0f |" % (
+            code, th, skin, spread(w), steps / med, steps * mobile / med / 1e6,
+            max(x[1] for x in v) / 1024))
+
+
+def print_pairings(rows, isas, skins, phase):
+    """demd's speed over LAMMPS's, 1 thread vs 1 rank and 2 vs 2, per repetition."""
+    print("\n| pairing | skin | demd / LAMMPS speed%s (median [min..max] over reps) |" % phase)
+    print("|---|---|---|")
+    for isa in isas:
+        for skin in skins:
+            for th in (1, 2):
+                lam = [x[0] for x in rows[("lammps", th, skin)]]
+                dem = [x[0] for x in rows[(demd_row(isa), th, skin)]]
+                print("| %s %d thread(s) vs %d rank(s) | %g | %s |" % (
+                    demd_row(isa), th, th, skin, spread([a / b for a, b in zip(lam, dem)])))
 
 
 def cpu_header():
@@ -471,7 +484,6 @@ def section_quiet(tmp, start, steps, warmup, reps, skin, isas=None):
                                                                            float(last[1])))
         if int(last[0]) != start:
             sys.exit("LAMMPS did not run to step %d (came to rest?)" % start)
-    name = lambda isa: "demd" if isa is None else "demd " + isa
     rows = {}
     for rep in range(reps):
         for threads in (1, 2):
@@ -494,28 +506,12 @@ def section_quiet(tmp, start, steps, warmup, reps, skin, isas=None):
                     sys.exit("demd came to rest before step %d: choose an earlier start" % end)
                 wall = dict(zip(series["step"], series["wall_seconds"]))
                 s = wall[end] - wall[start + warmup]
-                rows.setdefault((name(isa), threads, skin), []).append((s, rss, {}))
-                line += " %s %d thread(s) %.2f s" % (name(isa), threads, s)
+                rows.setdefault((demd_row(isa), threads, skin), []).append((s, rss, {}))
+                line += " %s %d thread(s) %.2f s" % (demd_row(isa), threads, s)
             print(line, flush=True)
-    mobile = rest_mobile_count()
-    print("\n| code | ranks/threads | wall s (median) | steps/s | mobile particle-steps/s | peak "
-          "memory MiB |")
-    print("|---|---|---|---|---|---|")
-    for (code, th, _), v in sorted(rows.items()):
-        w = [x[0] for x in v]
-        med = statistics.median(w)
-        print("| %s | %d | %s | %.0f | %.2f M | %.0f |" % (
-            code, th, spread(w), steps / med, steps * mobile / med / 1e6,
-            max(x[1] for x in v) / 1024))
+    print_runs(rows, steps, rest_mobile_count())
     if lammps:
-        print("\n| pairing | demd / LAMMPS speed in the quiet phase (median [min..max] over reps) |")
-        print("|---|---|")
-        for isa in isas:
-            for th in (1, 2):
-                lam = [x[0] for x in rows[("lammps", th, skin)]]
-                dem = [x[0] for x in rows[(name(isa), th, skin)]]
-                print("| %s %d thread(s) vs %d rank(s) | %s |" % (
-                    name(isa), th, th, spread([a / b for a, b in zip(lam, dem)])))
+        print_pairings(rows, isas, [skin], " in the quiet phase")
         print("LAMMPS 1 rank, quiet phase, time shares %%: %s" % rows[("lammps", 1, skin)][0][2])
     return rows
 
