@@ -2,8 +2,9 @@
 """The portable build on x86-64 CPUs older than this one, emulated by qemu-x86_64 (user mode):
 Nehalem (SSE4.2, no AVX: the portable path) and Haswell (AVX2 and FMA, no AVX-512: the AVX2
 path). On each, dem-worker runs 1,000 steps of the 2k example (its fixed shell 1 d thick, so
-that most spheres move), with viscous and with hertzian tangential damping, on 2 threads, without an illegal instruction; takes the path that CPU has
-(log.txt, summary.json "isa"); and ends with the bits of the run on this machine's own best path.
+that most spheres move), with viscous and with hertzian tangential damping, on 2 threads:
+without an illegal instruction, on the path that CPU has (log.txt, summary.json "isa"), to the
+bits of the run on this machine's own best path.
 The pair-kernel and candidate-scan unit tests run under Haswell too (every path the emulated CPU
 has against the portable one), demd and dem-client start under Nehalem, and a DEM_ISA the CPU
 lacks is a clear error.
