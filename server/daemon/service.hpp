@@ -9,6 +9,7 @@
 #include "server/daemon/errors.hpp"
 #include "server/daemon/job_store.hpp"
 #include "server/daemon/metrics.hpp"
+#include "server/daemon/run_command.hpp"
 #include "server/daemon/slurm.hpp"
 
 #include "proto/worker_protocol.hpp"
@@ -176,7 +177,7 @@ private:
     void check_slurm(); // at start: the tools answer, the data folder is writable
     void start_slurm_job(const JobRecord& r, std::vector<std::string> argv, int threads,
                          double max_wall_seconds);
-    void on_sbatch(const std::shared_ptr<RunningJob>& j, const slurm::CommandResult& res,
+    void on_sbatch(const std::shared_ptr<RunningJob>& j, const CommandResult& res,
                    std::int64_t attempt);
     void reattach_slurm(const JobRecord& r); // a running job of an earlier demd
     // The running-table entry of a job on Slurm (its batch job's id, "" while sbatch runs).

@@ -1,6 +1,6 @@
 // The Slurm executor's pure parts (docs/cluster.md): the batch script that runs dem-worker in
-// a job's folder, the sbatch command line, and reading what sbatch, squeue and sacct print;
-// and running those commands. The service (slurm_executor.cpp) drives them.
+// a job's folder, the sbatch command line, and reading what sbatch, squeue and sacct print. The
+// service (slurm_executor.cpp) runs the commands (run_command.hpp) and drives them.
 #pragma once
 
 #include "server/daemon/config.hpp"
@@ -52,12 +52,5 @@ struct SacctRecord {
 // sacct -n -P -o JobID,State,ExitCode: the line of the job itself (not its steps), or
 // nullopt. A state such as "CANCELLED by 0" is cut to its first word.
 std::optional<SacctRecord> parse_sacct(std::string_view out, const std::string& job_id);
-
-struct CommandResult {
-    int status = -1; // the exit status; -1: could not run, or killed at the timeout
-    std::string out, err;
-};
-// Runs argv (no shell) with stdin from /dev/null, waits at most timeout_seconds.
-CommandResult run_command(const std::vector<std::string>& argv, double timeout_seconds);
 
 } // namespace dem::server::daemon::slurm

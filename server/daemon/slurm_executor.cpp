@@ -4,6 +4,7 @@
 // restart. The commands run on a thread of their own; their answers come back to the strand.
 #include "server/daemon/service.hpp"
 
+#include "server/daemon/run_command.hpp"
 #include "server/daemon/service_internal.hpp"
 #include "server/daemon/slurm.hpp"
 #include "server/daemon/util.hpp"
@@ -55,7 +56,7 @@ std::string first_line(const std::string& text) {
 
 void Service::check_slurm() {
     // The tools must be there, and the data folder writable: the compute nodes write into it.
-    const slurm::CommandResult v = slurm::run_command({"sbatch", "--version"}, command_timeout);
+    const CommandResult v = run_command({"sbatch", "--version"}, command_timeout);
     if (v.status != 0)
         throw std::runtime_error("--executor slurm: 'sbatch --version' failed (" +
                                  first_line(v.err) +
@@ -106,14 +107,14 @@ void Service::start_slurm_job(const JobRecord& r, std::vector<std::string> argv,
     cmd.insert(cmd.end(), args.begin(), args.end());
     const std::int64_t attempt = r.attempts + 1;
     asio::post(slurm_pool_, [this, j, cmd, attempt] {
-        const slurm::CommandResult res = slurm::run_command(cmd, command_timeout);
+        const CommandResult res = run_command(cmd, command_timeout);
         asio::post(strand_, [this, j, res, attempt] {
             guarded("sbatch", [&] { on_sbatch(j, res, attempt); });
         });
     });
 }
 
-void Service::on_sbatch(const std::shared_ptr<RunningJob>& j, const slurm::CommandResult& res,
+void Service::on_sbatch(const std::shared_ptr<RunningJob>& j, const CommandResult& res,
                         std::int64_t attempt) {
     if (j->finalized)
         return;
@@ -138,8 +139,8 @@ void Service::reattach_slurm(const JobRecord& r) {
     std::string sid = r.slurm_job_id.value_or("");
     if (sid.empty()) {
         // demd stopped between sbatch and recording its answer: find the batch job by name.
-        const slurm::CommandResult q = slurm::run_command(
-            {"squeue", "-h", "-o", "%i %T", "--name=demd-" + r.id}, command_timeout);
+        const CommandResult q =
+            run_command({"squeue", "-h", "-o", "%i %T", "--name=demd-" + r.id}, command_timeout);
         const auto found = slurm::parse_squeue(q.out);
         if (!found.empty())
             sid = found.begin()->first;
@@ -215,19 +216,19 @@ void Service::poll_slurm() {
         }
         slurm_polling_ = true;
         asio::post(slurm_pool_, [this, ids] {
-            const slurm::CommandResult q =
-                slurm::run_command({"squeue", "-h", "-o", "%i %T", "--me"}, command_timeout);
+            const CommandResult q =
+                run_command({"squeue", "-h", "-o", "%i %T", "--me"}, command_timeout);
             std::map<std::string, std::optional<slurm::SacctRecord>> gone;
             if (q.status == 0) {
                 const auto listed = slurm::parse_squeue(q.out);
                 for (const std::string& sid : ids)
                     if (!listed.count(sid))
-                        gone[sid] = slurm::parse_sacct(
-                            slurm::run_command({"sacct", "-n", "-P", "-X", "-o",
-                                                "JobID,State,ExitCode", "-j", sid},
-                                               command_timeout)
-                                .out,
-                            sid);
+                        gone[sid] =
+                            slurm::parse_sacct(run_command({"sacct", "-n", "-P", "-X", "-o",
+                                                            "JobID,State,ExitCode", "-j", sid},
+                                                           command_timeout)
+                                                   .out,
+                                               sid);
                 asio::post(strand_, [this, listed, gone] {
                     slurm_polling_ = false;
                     guarded("slurm poll", [&] { on_slurm_poll(listed, gone); });
@@ -313,7 +314,7 @@ void Service::signal_slurm(const RunningJob& j, int sig) {
     cmd.push_back(j.slurm_id);
     const std::string id = j.id;
     asio::post(slurm_pool_, [this, cmd, id] {
-        const slurm::CommandResult r = slurm::run_command(cmd, command_timeout);
+        const CommandResult r = run_command(cmd, command_timeout);
         if (r.status != 0)
             asio::post(strand_, [r, id] {
                 log_warning("job " + id + ": scancel failed: " + first_line(r.err));

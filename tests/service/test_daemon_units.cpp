@@ -10,6 +10,7 @@
 #include "server/daemon/job_results.hpp"
 #include "server/daemon/job_store.hpp"
 #include "server/daemon/jsonrpc.hpp"
+#include "server/daemon/run_command.hpp"
 #include "server/daemon/service.hpp"
 #include "server/daemon/slurm.hpp"
 #include "server/daemon/sweep_points.hpp"
@@ -588,14 +589,14 @@ TEST(Slurm, ReadsWhatTheToolsPrint) {
 }
 
 TEST(Slurm, RunCommandCapturesAndTimesOut) {
-    const auto r = slurm::run_command({"sh", "-c", "echo out; echo err >&2; exit 3"}, 10);
+    const auto r = run_command({"sh", "-c", "echo out; echo err >&2; exit 3"}, 10);
     EXPECT_EQ(r.status, 3);
     EXPECT_EQ(r.out, "out\n");
     EXPECT_EQ(r.err, "err\n");
-    const auto t = slurm::run_command({"sleep", "5"}, 0.2);
+    const auto t = run_command({"sleep", "5"}, 0.2);
     EXPECT_EQ(t.status, -1);
     EXPECT_NE(t.err.find("timed out"), std::string::npos);
-    EXPECT_EQ(slurm::run_command({"/nonexistent/sbatch"}, 5).status, 127);
+    EXPECT_EQ(run_command({"/nonexistent/sbatch"}, 5).status, 127);
 }
 
 // The batch script needs no Slurm to be tried: bash runs it as a batch job's shell would.
@@ -607,7 +608,7 @@ TEST(Slurm, TheBatchScriptRunsTheWorkerAndKeepsItsStatus) {
     const std::vector<std::string> argv = {"/bin/sh", "-c",
                                            "echo '{\"event\":\"start\"}'; echo oops >&2; exit 6"};
     std::ofstream(dir + "/slurm-job.sh") << slurm::batch_script(argv, dir);
-    const auto r = slurm::run_command({"bash", dir + "/slurm-job.sh"}, 30);
+    const auto r = run_command({"bash", dir + "/slurm-job.sh"}, 30);
     EXPECT_EQ(r.status, 6) << r.err;
     std::ifstream exit_file(dir + "/worker.exit");
     int status = -1;
