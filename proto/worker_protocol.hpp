@@ -49,6 +49,10 @@ constexpr std::string_view quiet = "--quiet";
 // SIGTERM suspends (checkpoint, Exit::suspended) instead of cancelling, for a batch system that
 // sends it to requeue, preempt or end a job at its time limit; SIGINT still cancels.
 constexpr std::string_view term_suspends = "--term-suspends";
+// Prints the vector path this worker takes here (engine/isa.hpp) as one JSON line, {"isa":
+// "avx512", "available": ["portable", "avx2", "avx512"]}, and exits 0; a DEM_ISA that names no
+// path or one this CPU lacks is bad input (exit 2, naming DEM_ISA). demd asks at its start.
+constexpr std::string_view vector_path = "--vector-path";
 // Suspends (checkpoint, Exit::suspended) once the run reaches this step: a state to resume from
 // at a chosen step (a benchmark's start in the quiet phase, a reproduction).
 constexpr std::string_view suspend_at_step = "--suspend-at-step";

@@ -1,4 +1,5 @@
 // demd: the DEM job daemon (docs/service.md).
+#include "proto/worker_protocol.hpp"
 #include "server/daemon/api.hpp"
 #include "server/daemon/config.hpp"
 #include "server/daemon/connections.hpp"
@@ -7,6 +8,7 @@
 #include "server/daemon/log.hpp"
 #include "server/daemon/metrics.hpp"
 #include "server/daemon/rpc_server.hpp"
+#include "server/daemon/run_command.hpp"
 #include "server/daemon/service.hpp"
 #include "server/daemon/util.hpp"
 
@@ -63,18 +65,45 @@ json endpoint_json(const Endpoint& e, std::uint16_t port) {
     return {{"host", e.host}, {"port", port}};
 }
 
+// The vector path the local workers take (dem-worker --vector-path), asked once at the start: a
+// DEM_ISA this CPU lacks, or a worker binary that does not run here, is a configuration error
+// now rather than the failure of every job. Throws ConfigError.
+std::string local_vector_path(const Config& config) {
+    const std::string flag(dem::proto::worker::flag::vector_path);
+    const CommandResult r = run_command({config.worker_binary, flag}, 30);
+    std::string why = r.err;
+    while (!why.empty() && (why.back() == '\n' || why.back() == '\r'))
+        why.pop_back();
+    if (const auto nl = why.rfind('\n'); nl != std::string::npos)
+        why = why.substr(nl + 1);
+    if (r.status != 0)
+        throw ConfigError(
+            "worker binary '" + config.worker_binary + "' " + flag + " failed (" +
+            (r.status < 0 ? std::string("did not run") : "exit " + std::to_string(r.status)) +
+            (why.empty() ? "" : ": " + why) + ")");
+    try {
+        return json::parse(r.out).at("isa").get<std::string>();
+    } catch (const json::exception&) {
+        throw ConfigError("worker binary '" + config.worker_binary + "' " + flag +
+                          " printed no vector path: '" + r.out + "'");
+    }
+}
+
 } // namespace
 
 int main(int argc, char** argv) {
     ensure_std_fds();
     ::signal(SIGPIPE, SIG_IGN);
     Config config;
+    std::string vector_path = "chosen on each node"; // the Slurm executor's workers
     try {
         auto parsed = parse_command_line(argc, argv);
         if (!parsed)
             return exit_ok;
         config = std::move(*parsed);
         finish_config(config, argv[0]);
+        if (config.executor == "local")
+            vector_path = local_vector_path(config);
     } catch (const ConfigError& e) {
         std::cerr << "demd: " << e.what() << '\n';
         return exit_config;
@@ -134,8 +163,8 @@ int main(int argc, char** argv) {
                   << http_at.to_string() << " data " << config.data_dir << std::endl;
         log_info("listening: rpc " + rpc_at.to_string() + ", http " + http_at.to_string() + "; " +
                  std::to_string(config.workers) + " worker(s) x " +
-                 std::to_string(config.threads_per_worker) + " thread(s)" +
-                 (config.token.empty() ? "" : "; token required"));
+                 std::to_string(config.threads_per_worker) + " thread(s), vector path " +
+                 vector_path + (config.token.empty() ? "" : "; token required"));
 
         // Graceful stop: stop accepting, let running workers checkpoint (their jobs go back to
         // the queue), then close the connections and let run() drain.

@@ -47,6 +47,7 @@ const char* usage =
     "usage: dem-worker --spec FILE|- --out DIR [--threads N] [--max-spheres N] [--max-steps N]\n"
     "                  [--resume] [--quiet] [--term-suspends] [--suspend-at-step N]\n"
     "                  [--job-id ID] [--sweep-id ID] [--created-at TIME] [--input-name NAME]\n"
+    "       dem-worker --vector-path    (prints the vector path it takes here, as JSON)\n"
     "Runs one DEM relaxation job. Progress: JSON lines on stdout. Writes DIR/checkpoint.bin\n"
     "every run.checkpoint_every_seconds; --resume continues from it when present.\n"
     "Signals: SIGTERM/SIGINT cancel (results written), SIGUSR1 checkpoint and exit.\n"
@@ -125,6 +126,7 @@ int main(int argc, char** argv) {
     bool quiet = false;
     bool resume = false;
     bool term_suspends = false;
+    bool print_vector_path = false;
     std::optional<std::int64_t> suspend_at_step;
     dem::proto::SpecLimits limits;
     try {
@@ -151,6 +153,8 @@ int main(int argc, char** argv) {
                 resume = true;
             else if (a == wp::flag::term_suspends)
                 term_suspends = true;
+            else if (a == wp::flag::vector_path)
+                print_vector_path = true;
             else if (a == wp::flag::suspend_at_step)
                 suspend_at_step = parse_count(a, value());
             else if (a == wp::flag::job_id)
@@ -167,7 +171,7 @@ int main(int argc, char** argv) {
             } else
                 throw std::invalid_argument("unknown option '" + a + "'");
         }
-        if (spec_path.empty() || out_dir.empty())
+        if (!print_vector_path && (spec_path.empty() || out_dir.empty()))
             throw std::invalid_argument("--spec and --out are required");
     } catch (const std::invalid_argument& e) {
         std::cerr << "dem-worker: " << e.what() << '\n' << usage;
@@ -183,6 +187,16 @@ int main(int argc, char** argv) {
         dem::engine::active_isa();
     } catch (const dem::engine::IsaError& e) {
         return bad_input(e.what(), {{"field", "DEM_ISA"}});
+    }
+    if (print_vector_path) {
+        nlohmann::json available = nlohmann::json::array();
+        for (const dem::engine::Isa a : dem::engine::available_isas())
+            available.push_back(dem::engine::to_string(a));
+        std::cout << nlohmann::json{{"isa", dem::engine::to_string(dem::engine::active_isa())},
+                                    {"available", available}}
+                         .dump()
+                  << '\n';
+        return 0;
     }
 
     dem::proto::JobSpec spec;

@@ -274,6 +274,33 @@ TEST(Hardening, AnEmptyDatabaseBesideJobFoldersIsRefused) {
     EXPECT_TRUE(fs::exists(d.job_dir(id) + "/result.h5"));
 }
 
+// A DEM_ISA the CPU lacks made every job fail as bad input, one by one: demd asks its worker
+// for the vector path at the start (dem-worker --vector-path), refuses to start with exit 2
+// naming DEM_ISA, and leaves no data folder; started normally it logs the path.
+TEST(Hardening, ADemIsaTheWorkersCannotTakeIsAConfigurationError) {
+    const std::string dir = testing::TempDir() + "/demd-isa-" + std::to_string(::getpid());
+    fs::remove_all(dir);
+    const pid_t pid = spawn({DEMD_BIN, "--data-dir", dir + "/data", "--rpc-listen", "127.0.0.1:0",
+                             "--http-listen", "127.0.0.1:0", "--worker-binary", DEM_WORKER_BIN},
+                            dir + ".out", dir + ".err", {{"DEM_ISA", "avx9"}});
+    EXPECT_EQ(wait_exit(pid, 30), 2);
+    const std::string err = read_file(dir + ".err");
+    EXPECT_NE(err.find("--vector-path"), std::string::npos) << err;
+    EXPECT_NE(err.find("DEM_ISA=avx9"), std::string::npos) << err;
+    EXPECT_FALSE(fs::exists(dir + "/data"));
+    fs::remove(dir + ".out");
+    fs::remove(dir + ".err");
+
+    Daemon d;
+    d.start();
+    const std::string log = d.log();
+    EXPECT_TRUE(log.find("vector path portable") != std::string::npos ||
+                log.find("vector path avx2") != std::string::npos ||
+                log.find("vector path avx512") != std::string::npos)
+        << log;
+    expect_serving(d);
+}
+
 // A SIGSTOPped worker's job stayed running for ever: the watchdog kills a worker that writes
 // nothing for worker_stall_seconds, and the job fails as worker_stalled.
 TEST(Hardening, AStoppedWorkerIsKilledAndItsJobFailsAsStalled) {

@@ -727,6 +727,32 @@ TEST_F(WorkerCli, SuspendAtStepResumesToTheSameBits) {
     }
 }
 
+// --vector-path prints the path the worker takes and the paths this CPU has; DEM_ISA chooses
+// among them, and one that names no path is bad input naming DEM_ISA.
+TEST_F(WorkerCli, VectorPathNamesThePathTaken) {
+    const auto ask = [&](const std::string& isa) {
+        const std::string cmd = (isa.empty() ? "" : "DEM_ISA=" + isa + " ") + DEM_WORKER +
+                                " --vector-path > " + (dir_ / "stdout").string() + " 2> " +
+                                (dir_ / "stderr").string();
+        const int status = std::system(cmd.c_str());
+        return collect(WIFEXITED(status) ? WEXITSTATUS(status) : -1);
+    };
+    const Result best = ask("");
+    ASSERT_EQ(best.code, 0) << best.err;
+    ASSERT_EQ(best.events.size(), 1u);
+    const json available = best.events[0].at("available");
+    ASSERT_FALSE(available.empty());
+    EXPECT_EQ(available.front(), "portable");
+    EXPECT_EQ(best.events[0].at("isa"), available.back()) << "the best path the CPU has";
+    const Result portable = ask("portable");
+    ASSERT_EQ(portable.code, 0) << portable.err;
+    EXPECT_EQ(portable.events.at(0).at("isa"), "portable");
+    const Result bad = ask("avx9");
+    EXPECT_EQ(bad.code, 2);
+    ASSERT_EQ(bad.events.size(), 1u);
+    EXPECT_EQ(bad.events[0].at("field"), "DEM_ISA");
+}
+
 TEST_F(WorkerCli, ResumeKeepsTheProvenance) {
     std::ofstream(dir_ / "column.txt") << column_text();
     json spec = base_spec();
