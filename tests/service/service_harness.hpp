@@ -392,14 +392,12 @@ private:
     pid_t pid_ = -1;
 };
 
-// The whole Server-Sent Events stream of a job (headers included), until the server closes it.
-inline std::string read_events(std::uint16_t port, const std::string& id) {
+// Sends these bytes on a new connection and returns all the server answers until it closes it.
+inline std::string exchange_raw(std::uint16_t port, const std::string& bytes) {
     asio::io_context io;
     tcp::socket s(io);
     s.connect(tcp::endpoint(asio::ip::make_address("127.0.0.1"), port));
-    const std::string req =
-        "GET /v1/jobs/" + id + "/events HTTP/1.1\r\nHost: x\r\nAccept: text/event-stream\r\n\r\n";
-    asio::write(s, asio::buffer(req));
+    asio::write(s, asio::buffer(bytes));
     std::string text;
     boost::system::error_code ec;
     std::array<char, 4096> buf{};
@@ -410,6 +408,13 @@ inline std::string read_events(std::uint16_t port, const std::string& id) {
             break;
     }
     return text;
+}
+
+// The whole Server-Sent Events stream of a job (headers included), until the server closes it.
+inline std::string read_events(std::uint16_t port, const std::string& id) {
+    return exchange_raw(port,
+                        "GET /v1/jobs/" + id +
+                            "/events HTTP/1.1\r\nHost: x\r\nAccept: text/event-stream\r\n\r\n");
 }
 
 // pids of dem-worker processes whose command line names this job folder.

@@ -553,19 +553,7 @@ TEST(Service, BadInputOverHttp) {
     EXPECT_EQ(r.status, 400);
     // Garbage that is not HTTP.
     {
-        asio::io_context io;
-        tcp::socket s(io);
-        s.connect(tcp::endpoint(asio::ip::make_address("127.0.0.1"), d.http_port));
-        asio::write(s, asio::buffer(std::string("\x01\x02 nonsense\r\n\r\n")));
-        std::string text;
-        boost::system::error_code ec;
-        std::array<char, 1024> buf{};
-        for (;;) {
-            const std::size_t n = s.read_some(asio::buffer(buf), ec);
-            text.append(buf.data(), n);
-            if (ec)
-                break;
-        }
+        const std::string text = exchange_raw(d.http_port, "\x01\x02 nonsense\r\n\r\n");
         EXPECT_NE(text.find("400"), std::string::npos) << text;
     }
     r = http_request(d.http_port, http::verb::get, "/v1/health");

@@ -94,6 +94,20 @@ bool wait_progress(Daemon& d, const std::string& id) {
         120);
 }
 
+// A job of `steps` steps submitted as a batch job whose worker has begun stepping: its id and
+// its Slurm id.
+struct BatchJob {
+    std::string id, slurm_id;
+};
+BatchJob submit_running(Daemon& d, std::int64_t steps, const std::string& name) {
+    RpcConn c(d.rpc_port);
+    BatchJob b;
+    b.id = c.call("job.submit", {{"spec", slurm_spec(steps, name)}}).at("result").at("id");
+    b.slurm_id = wait_slurm_id(d, b.id);
+    EXPECT_TRUE(wait_progress(d, b.id)) << "the batch job's worker did not start";
+    return b;
+}
+
 } // namespace
 
 TEST(SlurmExecutor, JobsAndASweepRunAsBatchJobsWithTheLocalBits) {
@@ -137,11 +151,9 @@ TEST(SlurmExecutor, ACancelReachesSlurm) {
     REQUIRE_SLURM();
     Daemon d(slurm_flags());
     d.start();
+    const auto [id, sid] = submit_running(d, 900'000'000, "cancel");
+    ASSERT_FALSE(HasFailure());
     RpcConn c(d.rpc_port);
-    const std::string id =
-        c.call("job.submit", {{"spec", slurm_spec(900'000'000, "cancel")}}).at("result").at("id");
-    const std::string sid = wait_slurm_id(d, id);
-    ASSERT_TRUE(wait_progress(d, id));
     // The job object follows the batch job's state in Slurm.
     EXPECT_TRUE(wait_for([&] { return d.status(id).at("slurm_state") == "RUNNING"; }, 30))
         << d.status(id).dump();
@@ -159,15 +171,8 @@ TEST(SlurmExecutor, AKilledDemdReattachesToItsBatchJob) {
     REQUIRE_SLURM();
     Daemon d(slurm_flags());
     d.start();
-    std::string id, sid;
-    {
-        RpcConn c(d.rpc_port);
-        id = c.call("job.submit", {{"spec", slurm_spec(4'000'000, "reattach")}})
-                 .at("result")
-                 .at("id");
-    }
-    sid = wait_slurm_id(d, id);
-    ASSERT_TRUE(wait_progress(d, id));
+    const auto [id, sid] = submit_running(d, 4'000'000, "reattach");
+    ASSERT_FALSE(HasFailure());
     d.kill9();
     EXPECT_EQ(shell("squeue -h -j " + sid + " -o %T"), "RUNNING"); // it runs on without demd
     d.start();
@@ -183,11 +188,8 @@ TEST(SlurmExecutor, ARequeuedBatchJobResumesFromItsCheckpoint) {
     REQUIRE_SLURM();
     Daemon d(slurm_flags());
     d.start();
-    RpcConn c(d.rpc_port);
-    const std::string id =
-        c.call("job.submit", {{"spec", slurm_spec(4'000'000, "requeue")}}).at("result").at("id");
-    const std::string sid = wait_slurm_id(d, id);
-    ASSERT_TRUE(wait_progress(d, id));
+    const auto [id, sid] = submit_running(d, 4'000'000, "requeue");
+    ASSERT_FALSE(HasFailure());
     std::this_thread::sleep_for(std::chrono::seconds(2)); // a checkpoint or more
     ASSERT_EQ(std::system(("scontrol requeue " + sid).c_str()), 0);
     const json done = d.wait_final(id, 400);

@@ -94,11 +94,6 @@ class Job(_Record):
     def _path(self):
         return "/v1/jobs/" + _q(self.id)
 
-    def refresh(self):
-        """Reads the job object again; returns self."""
-        self._data = self._t.json("GET", self._path)
-        return self
-
     def cancel(self):
         """Cancels the job (queued: at once; running: its worker is stopped first); returns
         self with the answer's job object. A job that has ended already: demd.Error

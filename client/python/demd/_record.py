@@ -4,7 +4,8 @@ ENDED = ("succeeded", "failed", "cancelled")
 
 
 class _Record:
-    """An object of demd (a job, a sweep) as last received; ``data`` is it as a dict."""
+    """An object of demd (a job, a sweep) as last received; ``data`` is it as a dict. A subclass
+    gives ``_path``, the object's HTTP route."""
 
     def __init__(self, client, data):
         self._client = client
@@ -40,6 +41,11 @@ class _Record:
 
     def __hash__(self):
         return hash(self.id)
+
+    def refresh(self):
+        """Reads the object again from demd (a sweep's with its jobs); returns self."""
+        self._data = self._t.json("GET", self._path)
+        return self
 
     @property
     def _t(self):

@@ -45,11 +45,6 @@ class Sweep(_Record):
     def _path(self):
         return "/v1/sweeps/" + _q(self.id)
 
-    def refresh(self):
-        """Reads the sweep object again (with its jobs); returns self."""
-        self._data = self._t.json("GET", self._path)
-        return self
-
     def _order(self):
         if not isinstance(self._data.get("jobs"), list):
             self.refresh()
