@@ -33,8 +33,8 @@ DATA2 = os.path.join(ROOT, "examples", "cylinder-2k", "cylinder-2k.txt")
 
 
 # The CPU that every run with one thread or one rank is pinned to (None: not pinned), so that a
-# 1 thread vs 1 rank pairing compares the two codes on the same core: the 2-vCPU VMs here often
-# run one vCPU 1.5-2x slower than the other (the core probe in the header).
+# 1 thread vs 1 rank pairing compares the two codes on the same core: a VM may run one vCPU
+# slower than the other (the core probe in the header shows how much).
 SINGLE_CPU = None
 
 

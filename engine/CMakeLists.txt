@@ -24,8 +24,8 @@ target_compile_options(dem_engine PRIVATE -fno-math-errno -fno-trapping-math
   $<$<CONFIG:Release>:-O3>)
 add_subdirectory(analysis)
 add_subdirectory(protocol)
-# The kernels are tuned for Zen 3 (what GCC 12's -march=native picks on the Zen 4 and 5 EPYCs):
-# the generic tuning spills the AVX-512 geometry loop's indices to the stack. Tuning changes the
+# The kernels are tuned for Zen 3 (what GCC 12's -march=native picks on a Zen 5 EPYC, a CPU it
+# has no name for): the generic tuning spills the AVX-512 geometry loop's indices to the stack. Tuning changes the
 # instruction schedule and register use only, never the instruction set or a value.
 if(NOT DEM_NATIVE AND CMAKE_SYSTEM_PROCESSOR MATCHES "^(x86_64|AMD64)$")
   set_source_files_properties(kernels.cpp PROPERTIES COMPILE_OPTIONS -mtune=znver3)
