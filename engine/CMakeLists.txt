@@ -10,7 +10,6 @@ add_library(dem_engine
   simulation_measures.cpp
   loads.cpp
   observables.cpp
-  relaxation.cpp
   restitution.cpp
   timestep.cpp
   setup.cpp)

@@ -1,5 +1,6 @@
-# The stages after (and besides) the relaxation: tilt, compress, tap (docs/experiments.md).
+# The stages of a job's protocol: relax, tilt, compress, tap (docs/experiments.md).
 add_library(dem_protocol
+  relax.cpp
   tilt.cpp
   compress.cpp
   tap.cpp)

@@ -7,7 +7,7 @@
 // contact number.
 #pragma once
 
-#include "engine/relaxation.hpp"
+#include "engine/protocol/relax.hpp"
 #include "engine/setup.hpp"
 #include "engine/simulation.hpp"
 

@@ -7,7 +7,7 @@
 // which for a rigid translation is the same mechanics.
 #pragma once
 
-#include "engine/relaxation.hpp"
+#include "engine/protocol/relax.hpp"
 #include "engine/setup.hpp"
 #include "engine/simulation.hpp"
 

@@ -5,7 +5,7 @@
 // precursors) and the fraction of contacts at the Coulomb limit.
 #pragma once
 
-#include "engine/relaxation.hpp"
+#include "engine/protocol/relax.hpp"
 #include "engine/simulation.hpp"
 
 #include <cstdint>

@@ -4,7 +4,7 @@
 // with the error and log.txt, never result.h5.
 #pragma once
 
-#include "engine/relaxation.hpp"
+#include "engine/protocol/relax.hpp"
 #include "proto/job_spec.hpp"
 #include "proto/worker_protocol.hpp"
 #include "server/worker/job_setup.hpp"

@@ -8,7 +8,7 @@
 #include "engine/protocol/compress.hpp"
 #include "engine/protocol/tap.hpp"
 #include "engine/protocol/tilt.hpp"
-#include "engine/relaxation.hpp"
+#include "engine/protocol/relax.hpp"
 #include "engine/setup.hpp"
 #include "proto/job_spec.hpp"
 #include "proto/worker_protocol.hpp"

@@ -1,6 +1,6 @@
 dem_test(test_collision physics SOURCES test_collision.cpp LIBS dem::engine)
-dem_test(test_static_loads physics SOURCES test_static_loads.cpp LIBS dem::engine)
-dem_test(test_incline physics SOURCES test_incline.cpp LIBS dem::engine)
+dem_test(test_static_loads physics SOURCES test_static_loads.cpp LIBS dem::protocol)
+dem_test(test_incline physics SOURCES test_incline.cpp LIBS dem::protocol)
 dem_test(test_periodic_conservation physics SOURCES test_periodic_conservation.cpp LIBS dem::engine)
 dem_test(test_relax_2k physics SOURCES test_relax_2k.cpp LIBS dem::worker_lib)
 dem_test(test_checkpoint physics SOURCES test_checkpoint.cpp LIBS dem::worker_lib)

@@ -11,7 +11,7 @@
 // that holds stress sigma over area A, the contact below the k-th sphere from the top carries
 // sigma A + k m g (m = d^3 = 1 for d = 1).
 #include "engine/protocol/compress.hpp"
-#include "engine/relaxation.hpp"
+#include "engine/protocol/relax.hpp"
 
 #include <gtest/gtest.h>
 

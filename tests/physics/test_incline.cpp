@@ -3,7 +3,7 @@
 // I = 2/5 m R^2 gives a = (5/7) g sin(theta) and needs F = (2/7) m g sin(theta) <= mu m g
 // cos(theta), i.e. tan(theta) <= (7/2) mu. Above that the sphere slides with a = g (sin(theta) - mu
 // cos(theta)).
-#include "engine/relaxation.hpp"
+#include "engine/protocol/relax.hpp"
 #include "engine/simulation.hpp"
 
 #include <gtest/gtest.h>

@@ -2,7 +2,7 @@
 // A sphere of weight m g resting on a plane compresses it until k_n xi^{3/2} = m g, so
 // xi = (m g / k_n)^{2/3}. In a vertical column of N spheres on a plane, the k-th contact from the
 // top carries the weight of the k spheres above it: F_k = k m g.
-#include "engine/relaxation.hpp"
+#include "engine/protocol/relax.hpp"
 #include "engine/setup.hpp"
 #include "engine/simulation.hpp"
 

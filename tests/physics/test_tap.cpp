@@ -6,7 +6,7 @@
 // faster than gravity for part of the period and the packing rearranges. The vessel (walls and
 // fixed spheres) is where it started after every tap.
 #include "engine/protocol/tap.hpp"
-#include "engine/relaxation.hpp"
+#include "engine/protocol/relax.hpp"
 #include "server/worker/job_setup.hpp"
 #include "shipped_examples.hpp"
 

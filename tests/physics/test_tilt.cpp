@@ -8,7 +8,7 @@
 //   toward a vertex (an edge of the cone, the normal of one support):
 //     arctan(d/sqrt 3 / (d sqrt(2/3))) = arctan(1/sqrt 2) = 35.26 degrees.
 #include "engine/protocol/tilt.hpp"
-#include "engine/relaxation.hpp"
+#include "engine/protocol/relax.hpp"
 
 #include <gtest/gtest.h>
 

@@ -1,4 +1,4 @@
-#include "engine/relaxation.hpp"
+#include "engine/protocol/relax.hpp"
 
 #include <algorithm>
 
