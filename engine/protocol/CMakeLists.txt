@@ -1,5 +1,6 @@
 # The stages of a job's protocol: relax, tilt, compress, tap (docs/experiments.md).
 add_library(dem_protocol
+  driver.cpp
   relax.cpp
   tilt.cpp
   compress.cpp

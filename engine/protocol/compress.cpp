@@ -14,8 +14,6 @@ namespace dem::engine {
 namespace {
 
 constexpr double pi = 3.141592653589793;
-// Steps between two control updates (and reads of the wall clock and the flags).
-constexpr std::int64_t chunk_steps = 16;
 // The servo closes this fraction of the stress error each control interval, by the strain the
 // contacts' stiffness says it needs (capped at the strain rate).
 constexpr double servo_gain = 0.25;
@@ -287,174 +285,151 @@ std::optional<double> tangent_modulus(const CompressState& st) {
     return std::isfinite(slope) ? std::optional<double>(slope) : std::nullopt;
 }
 
+Compress::Compress(const Simulation& sim, const CompressSettings& settings,
+                   const RunControls& controls, CompressState& state)
+    : settings_(&settings), stop_(&controls.stop), state_(&state),
+      sphere_volume_(sphere_volume(sim.particles())), controls_set_(controls.resumed) {}
+
+CompressSample Compress::sample(const Simulation& sim, const Sample& s) const {
+    const CompressSettings& settings = *settings_;
+    const CompressState& state = *state_;
+    CompressSample c;
+    c.sample = s;
+    c.strain = strain(sim, settings, state);
+    const double volume = enclosed_volume(sim, settings, state);
+    c.stress_tensor = contact_stress(sim, volume);
+    c.stress = isotropic(settings)
+                   ? (c.stress_tensor[0] + c.stress_tensor[1] + c.stress_tensor[2]) / 3
+                   : stress(sim, settings, state);
+    c.packing_fraction = packing_fraction_now(sim, settings, state, sphere_volume_, volume);
+    const std::vector<int> counts = sim.contact_counts();
+    const Particles& p = sim.particles();
+    double sum = 0;
+    for (std::size_t i = 0; i < p.n_owned; ++i)
+        if (!p.fixed[i])
+            sum += counts[i];
+    c.contact_number = s.obs.n_mobile > 0 ? sum / static_cast<double>(s.obs.n_mobile) : 0;
+    return c;
+}
+
+bool Compress::loads(Simulation& sim, const RunControls& controls) {
+    // The control acts at the start of each interval of 16 steps, whatever the samples and
+    // checks in between: its gain is per interval.
+    const std::int64_t now = sim.step_count();
+    if (now % driver_chunk_steps == 0 || !controls_set_) {
+        control(sim, next_stop(now, controls.max_steps, {driver_chunk_steps}) - now);
+        controls_set_ = true;
+    }
+    return state_->phase != CompressState::Phase::done;
+}
+
+namespace {
+
+bool at_target_stress(const CompressSettings& s, double sigma) {
+    return std::abs(sigma - *s.target_stress) <= stress_tolerance * *s.target_stress;
+}
+
+} // namespace
+
+// The strain rate of the next `steps` steps (positive compresses), and the phase changes the
+// stress and strain of now call for.
+void Compress::control(Simulation& sim, std::int64_t steps) {
+    using Phase = CompressState::Phase;
+    const CompressSettings& settings = *settings_;
+    CompressState& state = *state_;
+    const double sigma = stress(sim, settings, state);
+    const double eps = strain(sim, settings, state);
+    state.last_stress = sigma;
+    const double rate = settings.strain_rate;
+    const double span = static_cast<double>(steps) * sim.config().dt;
+    double r = 0;
+    if (state.phase == Phase::unloading) {
+        if (!(sigma > 0)) {
+            state.residual_strain = eps;
+            state.phase = Phase::done;
+        } else {
+            r = -rate;
+        }
+    } else if (settings.target_strain) {
+        const double target = *settings.target_strain;
+        if (state.phase == Phase::loading && eps >= target * (1 - 1e-9)) {
+            state.phase = Phase::holding;
+            state.strain_at_target = eps;
+        }
+        // Lands on the target: the last chunk's rate takes exactly the strain left.
+        if (state.phase == Phase::loading)
+            r = std::min(rate, std::log((1 - eps) / (1 - target)) / span);
+    } else {
+        const double target = *settings.target_stress;
+        // The strain that would close the error if the packing were as stiff as its boundary
+        // contacts (it is softer: the approach is from below), a part of it per interval; full
+        // rate while nothing touches.
+        const double modulus = boundary_modulus(sim, settings, state);
+        r = modulus > 0 ? std::clamp(servo_gain * (target - sigma) / (modulus * span), -rate, rate)
+                        : rate;
+        if (state.phase == Phase::loading && at_target_stress(settings, sigma)) {
+            state.phase = Phase::holding;
+            state.strain_at_target = eps;
+        }
+    }
+    if (isotropic(settings)) {
+        sim.set_cell_strain_rate(Vec3{-r, -r, -r});
+    } else {
+        const double h = height(sim, settings, state);
+        sim.set_wall_velocity(state.piston_wall, (-r * h) * state.piston.up);
+    }
+}
+
+bool Compress::check_due(const Simulation& sim) const {
+    return stopping() && state_->phase == CompressState::Phase::holding &&
+           sim.step_count() % (*stop_)->check_every == 0;
+}
+
+// The hold's stop rule at a check: the criteria and the target both hold.
+void Compress::check(const Simulation& sim, const Observables& obs) {
+    const CompressSettings& settings = *settings_;
+    CompressState& state = *state_;
+    const double sigma = stress(sim, settings, state);
+    const bool on_target = settings.target_strain ? true : at_target_stress(settings, sigma);
+    state.held = stop_criteria_hold(**stop_, obs) && on_target ? state.held + 1 : 0;
+    if (state.held < (*stop_)->consecutive)
+        return;
+    state.loaded_strain = strain(sim, settings, state);
+    state.loaded_stress = sigma;
+    state.phase = settings.unload ? CompressState::Phase::unloading : CompressState::Phase::done;
+}
+
+void Compress::observe(const CompressSample& c) {
+    if (state_->phase == CompressState::Phase::loading) {
+        state_->loading_strain.push_back(c.strain);
+        state_->loading_stress.push_back(c.stress);
+    }
+}
+
+std::optional<StageEnd> Compress::done(const Simulation&) const {
+    if (state_->phase != CompressState::Phase::done)
+        return std::nullopt;
+    return settings_->unload ? StageEnd{"unloaded to zero stress", "unloaded"}
+                             : StageEnd{"target held at rest", "held"};
+}
+
+void Compress::end(Simulation& sim, StopReason reason) {
+    // At rest at the end (the piston stays where it is; the cell keeps its size).
+    if (reason == StopReason::suspended)
+        return;
+    if (isotropic(*settings_))
+        sim.set_cell_strain_rate(Vec3{});
+    else
+        sim.set_wall_velocity(state_->piston_wall, Vec3{});
+}
+
 CompressResult compress(Simulation& sim, const CompressSettings& settings,
                         const RunControls& controls, CompressState& state,
                         const std::vector<Vec3>& reference_by_id, double initial_mean_height,
                         const CompressCallbacks& callbacks) {
-    using Phase = CompressState::Phase;
-    const DriverClock clock(controls.wall_seconds_before);
-    const auto elapsed = [&] { return clock.seconds(); };
-    const bool stopping = any_stop_criterion(controls.stop);
-    const std::int64_t check_every = stopping ? controls.stop->check_every : 0;
-    const double spheres = sphere_volume(sim.particles());
-
-    auto sample = [&] {
-        CompressSample c;
-        Sample& s = c.sample;
-        s = take_sample(sim, sim.config().gravity, reference_by_id, initial_mean_height, elapsed());
-        c.strain = strain(sim, settings, state);
-        const double volume = enclosed_volume(sim, settings, state);
-        c.stress_tensor = contact_stress(sim, volume);
-        c.stress = isotropic(settings)
-                       ? (c.stress_tensor[0] + c.stress_tensor[1] + c.stress_tensor[2]) / 3
-                       : stress(sim, settings, state);
-        c.packing_fraction = packing_fraction_now(sim, settings, state, spheres, volume);
-        const std::vector<int> counts = sim.contact_counts();
-        const Particles& p = sim.particles();
-        double sum = 0;
-        for (std::size_t i = 0; i < p.n_owned; ++i)
-            if (!p.fixed[i])
-                sum += counts[i];
-        c.contact_number = s.obs.n_mobile > 0 ? sum / static_cast<double>(s.obs.n_mobile) : 0;
-        return c;
-    };
-
-    CompressResult result;
-    std::int64_t last_sampled = controls.resumed ? sim.step_count() : -1;
-    auto emit = [&](const CompressSample& c) {
-        last_sampled = c.sample.step;
-        if (state.phase == Phase::loading) {
-            state.loading_strain.push_back(c.strain);
-            state.loading_stress.push_back(c.stress);
-        }
-        if (callbacks.on_sample)
-            callbacks.on_sample(c);
-    };
-    // At rest at the end (the piston stays where it is; the cell keeps its size).
-    auto halt = [&] {
-        if (isotropic(settings))
-            sim.set_cell_strain_rate(Vec3{});
-        else
-            sim.set_wall_velocity(state.piston_wall, Vec3{});
-    };
-    auto finish = [&](StopReason reason, std::string message, std::string stop_reason) {
-        if (reason != StopReason::suspended)
-            halt();
-        result.reason = reason;
-        result.message = std::move(message);
-        result.stop_reason = std::move(stop_reason);
-        result.wall_seconds = elapsed();
-        result.last = sample();
-        if (last_sampled != result.last.sample.step && reason != StopReason::suspended)
-            emit(result.last);
-        return result;
-    };
-    const auto at_target_stress = [&](double sigma) {
-        return std::abs(sigma - *settings.target_stress) <=
-               stress_tolerance * *settings.target_stress;
-    };
-    // The strain rate of the next `steps` steps (positive compresses), and the phase changes the
-    // stress and strain of now call for.
-    auto control = [&](std::int64_t steps) {
-        const double sigma = stress(sim, settings, state);
-        const double eps = strain(sim, settings, state);
-        state.last_stress = sigma;
-        const double rate = settings.strain_rate;
-        const double span = static_cast<double>(steps) * sim.config().dt;
-        double r = 0;
-        if (state.phase == Phase::unloading) {
-            if (!(sigma > 0)) {
-                state.residual_strain = eps;
-                state.phase = Phase::done;
-            } else {
-                r = -rate;
-            }
-        } else if (settings.target_strain) {
-            const double target = *settings.target_strain;
-            if (state.phase == Phase::loading && eps >= target * (1 - 1e-9)) {
-                state.phase = Phase::holding;
-                state.strain_at_target = eps;
-            }
-            // Lands on the target: the last chunk's rate takes exactly the strain left.
-            if (state.phase == Phase::loading)
-                r = std::min(rate, std::log((1 - eps) / (1 - target)) / span);
-        } else {
-            const double target = *settings.target_stress;
-            // The strain that would close the error if the packing were as stiff as its
-            // boundary contacts (it is softer: the approach is from below), a part of it per
-            // interval; full rate while nothing touches.
-            const double modulus = boundary_modulus(sim, settings, state);
-            r = modulus > 0
-                    ? std::clamp(servo_gain * (target - sigma) / (modulus * span), -rate, rate)
-                    : rate;
-            if (state.phase == Phase::loading && at_target_stress(sigma)) {
-                state.phase = Phase::holding;
-                state.strain_at_target = eps;
-            }
-        }
-        if (isotropic(settings)) {
-            sim.set_cell_strain_rate(Vec3{-r, -r, -r});
-        } else {
-            const double h = height(sim, settings, state);
-            sim.set_wall_velocity(state.piston_wall, (-r * h) * state.piston.up);
-        }
-    };
-    // The hold's stop rule at a check: the criteria and the target both hold.
-    auto check_hold = [&](const Observables& obs) {
-        const double sigma = stress(sim, settings, state);
-        const bool on_target = settings.target_strain ? true : at_target_stress(sigma);
-        state.held = stop_criteria_hold(*controls.stop, obs) && on_target ? state.held + 1 : 0;
-        if (state.held < controls.stop->consecutive)
-            return;
-        state.loaded_strain = strain(sim, settings, state);
-        state.loaded_stress = sigma;
-        state.phase = settings.unload ? Phase::unloading : Phase::done;
-    };
-
-    // Resumed mid-interval, the boundary keeps the motion the checkpoint saved.
-    bool controls_set = controls.resumed;
-    if (!controls.resumed && sim.step_count() % controls.sample_every == 0)
-        emit(sample());
-    for (;;) {
-        if (auto stop = interruption(sim, controls))
-            return finish(stop->reason, std::move(stop->message), to_string(stop->reason));
-        if (state.phase == Phase::done)
-            return finish(StopReason::converged,
-                          settings.unload ? "unloaded to zero stress" : "target held at rest",
-                          settings.unload ? "unloaded" : "held");
-        if (auto cap = stage_cap(sim, controls, elapsed(), chunk_steps))
-            return finish(cap->reason, std::move(cap->message), to_string(cap->reason));
-
-        const std::int64_t now = sim.step_count();
-        const std::int64_t until =
-            next_stop(now, controls.max_steps, {chunk_steps, controls.sample_every, check_every});
-        // The control acts at the start of each interval of chunk_steps, whatever the samples
-        // and checks in between: its gain is per interval.
-        if (now % chunk_steps == 0 || !controls_set) {
-            control(next_stop(now, controls.max_steps, {chunk_steps}) - now);
-            controls_set = true;
-        }
-        if (state.phase == Phase::done)
-            continue;
-        sim.run_steps(until - now);
-        const std::int64_t step = sim.step_count();
-        const bool check = stopping && state.phase == Phase::holding && step % check_every == 0;
-        const bool sampled = step % controls.sample_every == 0;
-        if (check || sampled) {
-            sim.check_finite();
-            if (!sim.blow_up().empty())
-                continue;
-            // A sample's observables serve the check too (the criteria read no displacement).
-            const std::optional<CompressSample> c =
-                sampled ? std::optional<CompressSample>(sample()) : std::nullopt;
-            if (c)
-                emit(*c);
-            if (check)
-                check_hold(c ? c->sample.obs : measure(sim.particles(), sim.config().gravity, {}));
-        }
-        if (callbacks.on_step)
-            callbacks.on_step(sim, elapsed());
-    }
+    Compress stage(sim, settings, controls, state);
+    return drive(sim, stage, controls, SampleFrame{reference_by_id, initial_mean_height},
+                 callbacks);
 }
 
 } // namespace dem::engine

@@ -7,7 +7,7 @@
 // contact number.
 #pragma once
 
-#include "engine/protocol/relax.hpp"
+#include "engine/protocol/driver.hpp"
 #include "engine/setup.hpp"
 #include "engine/simulation.hpp"
 
@@ -80,17 +80,41 @@ struct CompressSample {
     double contact_number = 0;   // contacts (spheres and walls) per mobile sphere
 };
 
-struct CompressCallbacks {
-    std::function<void(const CompressSample&)> on_sample; // every sample_every steps, at the end
-    std::function<void(const Simulation&, double wall_seconds)> on_step; // checkpoint point
-};
+using CompressCallbacks = DriverCallbacks<CompressSample>;
+// stop_reason: "held", "unloaded", or the reason's name.
+using CompressResult = DriverResult<CompressSample>;
 
-struct CompressResult {
-    StopReason reason = StopReason::max_steps;
-    std::string message;
-    std::string stop_reason; // "held", "unloaded", or the reason's name
-    double wall_seconds = 0;
-    CompressSample last;
+// The compress stage for drive(): the boundary's motion set at the start of each 16 steps (the
+// strain rate towards the target, or the servo's), the phases (loading, holding, unloading), the
+// hold's stop rule, the loading branch; at its end the boundary stops.
+class Compress {
+public:
+    using sample_type = CompressSample;
+
+    // `controls.stop`: the hold's stop rule (none: hold to the cap). Resumed mid-interval, the
+    // boundary keeps the motion the checkpoint saved.
+    Compress(const Simulation& sim, const CompressSettings& settings, const RunControls& controls,
+             CompressState& state);
+
+    Vec3 vertical(const Simulation& sim) const { return sim.config().gravity; }
+    CompressSample sample(const Simulation& sim, const Sample& s) const;
+    bool loads(Simulation& sim, const RunControls& controls);
+    std::int64_t check_period() const { return stopping() ? (*stop_)->check_every : 0; }
+    bool check_due(const Simulation& sim) const;
+    void check(const Simulation& sim, const Observables& o);
+    void observe(const CompressSample& c);
+    std::optional<StageEnd> done(const Simulation& sim) const;
+    void end(Simulation& sim, StopReason reason);
+
+private:
+    bool stopping() const { return any_stop_criterion(*stop_); }
+    void control(Simulation& sim, std::int64_t steps);
+
+    const CompressSettings* settings_;
+    const std::optional<StopCriteria>* stop_;
+    CompressState* state_;
+    double sphere_volume_ = 0;
+    bool controls_set_ = false;
 };
 
 // The state of a compression that starts now: the piston wall added on the highest sphere

@@ -7,7 +7,7 @@
 // which for a rigid translation is the same mechanics.
 #pragma once
 
-#include "engine/protocol/relax.hpp"
+#include "engine/protocol/driver.hpp"
 #include "engine/setup.hpp"
 #include "engine/simulation.hpp"
 
@@ -54,17 +54,37 @@ struct TapSample {
     double vessel_acceleration = 0; // z''(t), in g
 };
 
-struct TapCallbacks {
-    std::function<void(const TapSample&)> on_sample; // every sample_every steps and at the end
-    std::function<void(const Simulation&, double wall_seconds)> on_step; // checkpoint point
-};
+using TapCallbacks = DriverCallbacks<TapSample>;
+// stop_reason: "tapped", or the reason's name.
+using TapResult = DriverResult<TapSample>;
 
-struct TapResult {
-    StopReason reason = StopReason::max_steps;
-    std::string message;
-    std::string stop_reason; // "tapped", or the reason's name
-    double wall_seconds = 0;
-    TapSample last;
+// The tap stage for drive(): step by step while the vessel shakes (each force computation with
+// the gravity of its own time), then the relaxation to the stop rule, each tap's measurements,
+// the next tap; at its end gravity is the stage's start's again.
+class Tap {
+public:
+    using sample_type = TapSample;
+
+    // `controls.stop`: the relaxation after each tap (required: throws std::invalid_argument
+    // when it has no criterion).
+    Tap(const TapSettings& settings, const RunControls& controls, TapState& state);
+
+    Vec3 vertical(const Simulation&) const { return state_->gravity0; }
+    TapSample sample(const Simulation& sim, const Sample& s) const;
+    void start(Simulation& sim);
+    void advance(Simulation& sim, std::int64_t steps);
+    std::int64_t check_period() const { return state_->shaking ? 0 : stop_->check_every; }
+    bool check_due(const Simulation& sim) const;
+    void check(const Simulation& sim, const Observables& o);
+    std::optional<StageEnd> done(const Simulation& sim) const;
+    void end(Simulation& sim, StopReason reason);
+
+private:
+    void begin_next_tap(const Simulation& sim);
+
+    const TapSettings* settings_;
+    const StopCriteria* stop_;
+    TapState* state_;
 };
 
 // The per-tap measurements of the current state.

@@ -5,7 +5,7 @@
 // precursors) and the fraction of contacts at the Coulomb limit.
 #pragma once
 
-#include "engine/protocol/relax.hpp"
+#include "engine/protocol/driver.hpp"
 #include "engine/simulation.hpp"
 
 #include <cstdint>
@@ -52,21 +52,28 @@ struct TiltSample {
     double sliding_fraction = 0; // of sphere-sphere contacts, |F_t| >= (1 - 1e-6) mu F_n
 };
 
-struct TiltCallbacks {
-    std::function<void(const TiltSample&)> on_sample; // every sample_every steps and at the end
-    // As RelaxationCallbacks::on_step: a consistent point for a checkpoint.
-    std::function<void(const Simulation&, double wall_seconds)> on_step;
-};
+using TiltCallbacks = DriverCallbacks<TiltSample>;
 
 // The stage's end: the reason (converged: the avalanche was recorded for after_avalanche, or
-// max_angle was reached without one; else a cap, a cancel, a suspend or a blow-up) and the last
-// sample.
-struct TiltResult {
-    StopReason reason = StopReason::max_steps;
-    std::string message;
-    std::string stop_reason; // "avalanche", "max_angle", or the reason's name
-    double wall_seconds = 0;
-    TiltSample last;
+// max_angle was reached without one; else a cap, a cancel, a suspend or a blow-up), its
+// stop_reason ("avalanche", "max_angle", or the reason's name) and the last sample.
+using TiltResult = DriverResult<TiltSample>;
+
+// The tilt stage for drive(): gravity for each pass from the angle at its start; the avalanche
+// and its precursors read off each sample in order; its end after_avalanche after the avalanche,
+// or at max_angle without one. Heights are measured along -state.gravity0, the vessel's
+// vertical.
+struct Tilt {
+    using sample_type = TiltSample;
+
+    const TiltSettings& settings;
+    TiltState& state;
+
+    Vec3 vertical(const Simulation&) const { return state.gravity0; }
+    TiltSample sample(const Simulation& sim, const Sample& s) const;
+    bool loads(Simulation& sim, const RunControls& controls);
+    void observe(const TiltSample& t);
+    std::optional<StageEnd> done(const Simulation& sim) const;
 };
 
 // The angle of gravity at time t of a stage that began at `start_time` (degrees).
@@ -79,7 +86,7 @@ double sliding_fraction(const Simulation& sim);
 
 // Runs the stage from `state` (a new stage: start_step, start_time and gravity0 set from the
 // simulation by begin_tilt). `controls`: caps, sample cadence, cancel and suspend, as for relax
-// (stop is not used). Heights are measured along -state.gravity0, the vessel's vertical.
+// (stop is not used).
 TiltResult tilt(Simulation& sim, const TiltSettings& settings, const RunControls& controls,
                 TiltState& state, const std::vector<Vec3>& reference_by_id,
                 double initial_mean_height, const TiltCallbacks& callbacks = {});
