@@ -944,6 +944,10 @@ std::string_view stage_kind(const StageSpec& s) {
     return names[s.kind.index()];
 }
 
+bool plain_relaxation(const JobSpec& s) {
+    return s.protocol.size() == 1 && std::holds_alternative<RelaxStage>(s.protocol[0].kind);
+}
+
 std::string_view to_string(CompressStage::Mode m) {
     return m == CompressStage::Mode::piston ? "piston" : "isotropic";
 }

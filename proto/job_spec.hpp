@@ -206,6 +206,10 @@ struct TapStage {
     bool operator==(const TapStage&) const = default;
 };
 
+// The kinds of stage, one struct each; the worker's records follow this order
+// (server/worker/stages/kinds.hpp).
+using StageKind = std::variant<RelaxStage, TiltStage, CompressStage, TapStage>;
+
 struct StageSpec {
     std::string name;                      // default: the kind
     std::optional<std::int64_t> max_steps; // the stage's own step cap
@@ -213,13 +217,18 @@ struct StageSpec {
     // after each tap); stop_from_run (no "stop" given): run.stop's, whatever it is.
     bool stop_from_run = true;
     std::optional<StopSpec> stop;
-    std::variant<RelaxStage, TiltStage, CompressStage, TapStage> kind;
+    StageKind kind;
 
     bool operator==(const StageSpec&) const = default;
 };
 
 std::string_view stage_kind(const StageSpec& s);   // "relax", "tilt", "compress", "tap"
 std::string_view to_string(CompressStage::Mode m); // "piston", "isotropic"
+
+struct JobSpec;
+// The protocol is the one relax stage of the default: a plain relaxation, whose progress events
+// carry no stage.
+bool plain_relaxation(const JobSpec& s);
 
 struct JobSpec {
     std::string name = "job";

@@ -8,12 +8,6 @@ std::optional<StageEnd> Relax::done(const Simulation&) const {
     return std::nullopt;
 }
 
-DriverResult<Sample> relax(Simulation& sim, const RunControls& controls, RelaxState& state,
-                           const SampleFrame& frame, const DriverCallbacks<Sample>& callbacks) {
-    Relax stage{controls.stop, state};
-    return drive(sim, stage, controls, frame, callbacks);
-}
-
 RelaxationResult relax(Simulation& sim, const RunControls& controls,
                        const std::vector<Vec3>& reference_by_id, double initial_mean_height,
                        const RelaxationCallbacks& callbacks) {
@@ -24,8 +18,9 @@ RelaxationResult relax(Simulation& sim, const RunControls& controls,
         cb.on_step = [&](const Simulation& s, double wall) {
             callbacks.on_step(s, wall, state.held);
         };
+    Relax stage{controls.stop, state};
     const DriverResult<Sample> r =
-        relax(sim, controls, state, SampleFrame{reference_by_id, initial_mean_height}, cb);
+        drive(sim, stage, controls, SampleFrame{reference_by_id, initial_mean_height}, cb);
     return {r.reason, r.message, sim.step_count(), r.wall_seconds, state.held, r.last};
 }
 

@@ -61,10 +61,6 @@ struct RelaxationResult {
     Sample last;
 };
 
-// Runs the stage from `state` (a new stage: RelaxState{}); controls.held_at_start is not read.
-DriverResult<Sample> relax(Simulation& sim, const RunControls& controls, RelaxState& state,
-                           const SampleFrame& frame, const DriverCallbacks<Sample>& callbacks = {});
-
 // Relaxes from the state `controls` gives (held_at_start when resumed). `reference_by_id`:
 // unwrapped initial positions by global id (displacements); the initial mean height normalises
 // the height series.

@@ -8,7 +8,10 @@ add_custom_target(dem_git_version
   BYPRODUCTS ${DEM_GENERATED_DIR}/dem_build_version.hpp
   COMMENT "git describe for the engine version")
 
-add_library(dem_worker_lib job_setup.cpp job_runner.cpp result_analysis.cpp stages.cpp)
+add_library(dem_worker_lib
+  job_setup.cpp job_runner.cpp job_run.cpp series.cpp checkpoint.cpp results.cpp
+  result_analysis.cpp stages.cpp
+  stages/relax.cpp stages/tilt.cpp stages/compress.cpp stages/tap.cpp)
 add_dependencies(dem_worker_lib dem_git_version)
 target_include_directories(dem_worker_lib PRIVATE ${DEM_GENERATED_DIR})
 add_library(dem::worker_lib ALIAS dem_worker_lib)

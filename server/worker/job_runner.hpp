@@ -4,7 +4,6 @@
 // with the error and log.txt, never result.h5.
 #pragma once
 
-#include "engine/protocol/relax.hpp"
 #include "proto/job_spec.hpp"
 #include "proto/worker_protocol.hpp"
 #include "server/worker/job_setup.hpp"
@@ -44,15 +43,15 @@ struct RunOptions {
 };
 
 struct JobOutcome {
-    engine::RelaxationResult relaxation;
     nlohmann::json summary;
     Exit exit = Exit::ok;
 };
 
 using EventSink = std::function<void(const proto::worker::Event&)>;
 
-// Writes out_dir/checkpoint.bin (atomically) every run.checkpoint_every_seconds of wall time and
-// on suspend; removes it once the result files are written.
+// Runs the job (job_run.hpp): writes out_dir/checkpoint.bin (atomically) every
+// run.checkpoint_every_seconds of wall time and on suspend; removes it once the result files are
+// written.
 JobOutcome run_job(const proto::JobSpec& spec, PreparedJob job, const std::string& out_dir,
                    const RunOptions& options, const EventSink& on_event);
 

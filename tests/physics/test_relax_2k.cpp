@@ -135,7 +135,7 @@ TEST(Relax2k, ReachesRestLikeThePaper) {
     const server::JobOutcome r = server::run_job(spec, std::move(job), out, {}, {});
     const auto& s = r.summary;
     std::cout << "relax 2k: " << s.dump(2) << "\n";
-    ASSERT_EQ(r.relaxation.reason, engine::StopReason::converged) << r.relaxation.message;
+    ASSERT_TRUE(s["converged"].get<bool>()) << s["stop_message"];
     EXPECT_EQ(r.exit, server::Exit::ok);
     EXPECT_LT(s["kinetic_energy_per_sphere"].get<double>(), 1e-8);
     EXPECT_NEAR(s["final_mean_height_normalised"].get<double>(), 1.0, 0.005);

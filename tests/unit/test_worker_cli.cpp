@@ -9,10 +9,13 @@
 
 #include <chrono>
 #include <csignal>
+#include <cstdint>
 #include <cstdlib>
+#include <cstring>
 #include <ctime>
 #include <filesystem>
 #include <fstream>
+#include <iterator>
 #include <optional>
 #include <sstream>
 #include <thread>
@@ -725,6 +728,102 @@ TEST_F(WorkerCli, SuspendAtStepResumesToTheSameBits) {
         EXPECT_EQ(r.code, 2) << bad;
         EXPECT_NE(r.err.find("--suspend-at-step"), std::string::npos) << r.err;
     }
+}
+
+namespace {
+
+// checkpoint.bin as its three parts: the magic, the spec text it stores, and the rest.
+struct CheckpointParts {
+    std::string magic, spec, rest;
+};
+
+CheckpointParts read_checkpoint_parts(const fs::path& path) {
+    std::ifstream f(path, std::ios::binary);
+    const std::string all((std::istreambuf_iterator<char>(f)), std::istreambuf_iterator<char>());
+    std::uint64_t n = 0;
+    std::memcpy(&n, all.data() + 8, sizeof n);
+    return {all.substr(0, 8), all.substr(16, n), all.substr(16 + n)};
+}
+
+void write_checkpoint_parts(const fs::path& path, const CheckpointParts& p) {
+    std::ofstream f(path, std::ios::binary | std::ios::trunc);
+    const std::uint64_t n = p.spec.size();
+    f << p.magic;
+    f.write(reinterpret_cast<const char*>(&n), sizeof n);
+    f << p.spec << p.rest;
+}
+
+} // namespace
+
+// A job queued across an upgrade still runs: a checkpoint of an older format is not misread but
+// restarts the job from step 0, with a line in log.txt saying why, and ends with the bits of a
+// run without a stop; a checkpoint whose printed spec lacks a field that has its default now is
+// the same spec and resumes; one of another spec is refused.
+TEST_F(WorkerCli, CheckpointsOfOlderFormatsAndSpecsAreNeverMisread) {
+    json spec = base_spec();
+    spec["run"]["max_steps"] = 2000;
+    spec["run"]["stop"] = nullptr;
+    const auto final_state = [&] {
+        auto h5 = dem::server::H5File::open_read((dir_ / "out" / "result.h5").string());
+        return std::make_pair(h5.read_doubles("/particles/final/position"),
+                              h5.read_int64("/series/step"));
+    };
+    const auto log_text = [&] {
+        std::ifstream f(dir_ / "out" / "log.txt");
+        return std::string((std::istreambuf_iterator<char>(f)), std::istreambuf_iterator<char>());
+    };
+    const int suspended = dem::proto::worker::code(dem::proto::worker::Exit::suspended);
+    ASSERT_EQ(run(spec).code, 0);
+    const auto expected = final_state();
+    const fs::path checkpoint = dir_ / "out" / "checkpoint.bin";
+
+    // Format 4's magic: the job starts again from step 0.
+    fs::remove_all(dir_ / "out");
+    ASSERT_EQ(run(spec, {"--suspend-at-step", "1200"}).code, suspended);
+    CheckpointParts parts = read_checkpoint_parts(checkpoint);
+    ASSERT_EQ(parts.magic, "DEMPCKT5");
+    parts.magic = "DEMPCKT4";
+    write_checkpoint_parts(checkpoint, parts);
+    Result r = run(spec, {"--resume"});
+    ASSERT_EQ(r.code, 0) << r.err;
+    EXPECT_NE(log_text().find("is of format 4, which this worker (format 5) does not read: the "
+                              "job restarts from step 0"),
+              std::string::npos)
+        << log_text();
+    EXPECT_EQ(final_state(), expected);
+    for (const json& e : r.events)
+        EXPECT_NE(e["event"], "resumed") << e;
+
+    // The stored spec without a field at its default: the same spec, resumed at step 1200.
+    fs::remove_all(dir_ / "out");
+    ASSERT_EQ(run(spec, {"--suspend-at-step", "1200"}).code, suspended);
+    parts = read_checkpoint_parts(checkpoint);
+    json stored = json::parse(parts.spec);
+    ASSERT_TRUE(stored["run"].contains("checkpoint_every_seconds"));
+    stored["run"].erase("checkpoint_every_seconds");
+    parts.spec = stored.dump();
+    write_checkpoint_parts(checkpoint, parts);
+    r = run(spec, {"--resume"});
+    ASSERT_EQ(r.code, 0) << r.err;
+    bool resumed = false;
+    for (const json& e : r.events)
+        resumed = resumed || (e["event"] == "resumed" && e["step"] == 1200);
+    EXPECT_TRUE(resumed);
+    EXPECT_EQ(final_state(), expected);
+
+    // Another spec (another friction coefficient) is refused, as bad input.
+    fs::remove_all(dir_ / "out");
+    ASSERT_EQ(run(spec, {"--suspend-at-step", "1200"}).code, suspended);
+    parts = read_checkpoint_parts(checkpoint);
+    stored = json::parse(parts.spec);
+    stored["model"]["mu"] = 0.3;
+    parts.spec = stored.dump();
+    write_checkpoint_parts(checkpoint, parts);
+    r = run(spec, {"--resume"});
+    EXPECT_EQ(r.code, 2);
+    ASSERT_FALSE(r.events.empty());
+    EXPECT_NE(r.events.back().dump().find("belongs to another spec"), std::string::npos)
+        << r.events.back();
 }
 
 // --vector-path prints the path the worker takes and the paths this CPU has; DEM_ISA chooses

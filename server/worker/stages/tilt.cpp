@@ -1,0 +1,105 @@
+#include "server/worker/stages/tilt.hpp"
+
+#include "server/worker/stages/record_io.hpp"
+
+#include <algorithm>
+
+namespace dem::server {
+
+namespace {
+
+using nlohmann::json;
+
+engine::TiltSettings settings_of(const proto::TiltStage& t) {
+    engine::TiltSettings s;
+    s.axis = {t.axis[0], t.axis[1], t.axis[2]};
+    s.rate = t.rate;
+    s.max_angle = t.max_angle;
+    s.avalanche_kinetic_energy = t.avalanche_kinetic_energy;
+    s.precursor_kinetic_energy = t.precursor_kinetic_energy;
+    s.after_avalanche = t.after_avalanche;
+    return s;
+}
+
+} // namespace
+
+void begin(TiltRecord& r, const proto::TiltStage&, StageContext& c) {
+    r.state = engine::begin_tilt(c.sim);
+}
+
+StageOutcome run(TiltRecord& r, const proto::TiltStage& spec, const StageRun& run) {
+    const engine::TiltSettings settings = settings_of(spec);
+    engine::Tilt stage{settings, r.state};
+    return drive_recorded(stage, run, [&](const engine::TiltSample& t) {
+        r.angle.push_back(t.angle);
+        r.sliding_fraction.push_back(t.sliding_fraction);
+    });
+}
+
+std::optional<StageQuantity> quantity(const TiltRecord& r, const proto::TiltStage&) {
+    if (r.angle.empty())
+        return std::nullopt;
+    return StageQuantity{"angle", r.angle.back()};
+}
+
+double fraction(const TiltRecord& r, const proto::TiltStage& t, const FractionInput& in) {
+    const engine::TiltState& s = r.state;
+    if (s.avalanche_angle)
+        return 0.95 + 0.05 * std::min(1.0, (in.sample.time - s.avalanche_time) /
+                                               std::max(t.after_avalanche, 1e-9));
+    return 0.95 * (in.quantity ? in.quantity->value : 0.0) / t.max_angle;
+}
+
+void summarise(const TiltRecord& r, json& o) {
+    const engine::TiltState& t = r.state;
+    o["avalanche_angle"] = optional_json(t.avalanche_angle);
+    o["sliding_fraction_before"] = optional_json(t.sliding_fraction_before);
+    json precursors = json::array();
+    for (const engine::Precursor& p : t.precursors)
+        precursors.push_back({{"angle", p.angle}, {"kinetic_energy", p.kinetic_energy}});
+    o["precursors"] = std::move(precursors);
+    o["final_angle"] = r.angle.empty() ? json(nullptr) : json(r.angle.back());
+}
+
+void write(const TiltRecord& r, H5File& h5, const std::string& series) {
+    h5.write(series + "angle", r.angle);
+    h5.write(series + "sliding_fraction", r.sliding_fraction);
+}
+
+void save(std::ostream& out, const TiltRecord& r) {
+    using namespace record_io;
+    const engine::TiltState& t = r.state;
+    put(out, t.start_step);
+    put(out, t.start_time);
+    put(out, t.gravity0);
+    put_optional(out, t.avalanche_angle);
+    put(out, t.avalanche_time);
+    put_optional(out, t.sliding_fraction_before);
+    put(out, t.last_sliding_fraction);
+    put_flag(out, t.in_burst);
+    put(out, t.burst);
+    put_vec(out, t.precursors);
+    put_flag(out, t.reached_max_angle);
+    put_vec(out, r.angle);
+    put_vec(out, r.sliding_fraction);
+}
+
+void load(std::istream& in, TiltRecord& r) {
+    using namespace record_io;
+    engine::TiltState& t = r.state;
+    get(in, t.start_step);
+    get(in, t.start_time);
+    get(in, t.gravity0);
+    t.avalanche_angle = get_optional(in);
+    get(in, t.avalanche_time);
+    t.sliding_fraction_before = get_optional(in);
+    get(in, t.last_sliding_fraction);
+    t.in_burst = get_flag(in);
+    get(in, t.burst);
+    get_vec(in, t.precursors);
+    t.reached_max_angle = get_flag(in);
+    get_vec(in, r.angle);
+    get_vec(in, r.sliding_fraction);
+}
+
+} // namespace dem::server
