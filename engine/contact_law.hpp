@@ -46,34 +46,26 @@ struct ContactForce {
     double f_n = 0; // magnitude of the (clamped) normal force
 };
 
-// Normal force magnitude alone (used by analytic helpers and the restitution solver).
-inline double hertz_normal_force(const ContactParams& p, double xi, double v_n) noexcept {
-    const double sqrt_xi = std::sqrt(xi);
+// The three pieces of the law, which contact_force composes.
+
+// Normal: Hertz with its viscoelastic damping, clamped at 0 (contacts never attract).
+inline double normal_force(const ContactParams& p, double xi, double sqrt_xi, double v_n) noexcept {
     return std::max(0.0, sqrt_xi * (p.k_n * xi - p.gamma_n * v_n));
 }
 
-// Full contact force; updates the tangential history xi_t in place. Written without branches
-// (selects only) so that the pair loop vectorises; the Coulomb rescaling is exact: a contact
-// that does not slide keeps its trial force and spring bit for bit.
-inline ContactForce contact_force(const ContactParams& p, const Vec3& n, double xi, const Vec3& v,
-                                  double m_eff, double dt, Vec3& xi_t) noexcept {
-    const double sqrt_xi = std::sqrt(xi);
-    const double v_n = dot(v, n);
-    const double f_n = std::max(0.0, sqrt_xi * (p.k_n * xi - p.gamma_n * v_n));
-    const Vec3 v_t = v - v_n * n;
+// Tangential damping: the coefficient of v_t in D, gamma_t ("viscous") or gamma_t m_eff xi^{1/2}
+// ("hertzian").
+inline double tangential_damping(const ContactParams& p, double m_eff, double sqrt_xi) noexcept {
+    return p.tangential_damping == TangentialDamping::viscous ? p.gamma_t
+                                                              : p.gamma_t * m_eff * sqrt_xi;
+}
 
-    // Spring history: integrate, then keep it in the current tangent plane.
-    Vec3 spring = xi_t + dt * v_t;
-    spring -= dot(spring, n) * n;
-
-    const double k_t_eff = p.k_t * sqrt_xi;
-    const double damp = p.tangential_damping == TangentialDamping::viscous
-                            ? p.gamma_t
-                            : p.gamma_t * m_eff * sqrt_xi;
-    const Vec3 d = damp * v_t;
-    Vec3 f_t = -(k_t_eff * spring + d);
+// Coulomb's cap on the trial force f_t = -(k_t_eff spring + d): beyond mu F_n (f_max) the contact
+// slides, f_t is scaled to f_max and the history becomes the spring that gives that force with
+// the same damping; otherwise both stay as they are, bit for bit. Selects only, no branches.
+inline void coulomb_cap(double f_max, double k_t_eff, const Vec3& d, const Vec3& spring, Vec3& f_t,
+                        Vec3& xi_t) noexcept {
     const double ft2 = norm2(f_t);
-    const double f_max = p.mu * f_n;
     const bool slides = ft2 > f_max * f_max;
     f_t *= slides ? f_max / std::sqrt(ft2) : 1.0;
     const double inv_k = k_t_eff > 0 ? 1.0 / k_t_eff : 0.0;
@@ -81,6 +73,30 @@ inline ContactForce contact_force(const ContactParams& p, const Vec3& n, double 
     xi_t.x = slides ? slid.x : spring.x;
     xi_t.y = slides ? slid.y : spring.y;
     xi_t.z = slides ? slid.z : spring.z;
+}
+
+// Normal force magnitude alone (used by analytic helpers and the restitution solver).
+inline double hertz_normal_force(const ContactParams& p, double xi, double v_n) noexcept {
+    return normal_force(p, xi, std::sqrt(xi), v_n);
+}
+
+// Full contact force; updates the tangential history xi_t in place. Written without branches
+// (selects only) so that the pair loop vectorises.
+inline ContactForce contact_force(const ContactParams& p, const Vec3& n, double xi, const Vec3& v,
+                                  double m_eff, double dt, Vec3& xi_t) noexcept {
+    const double sqrt_xi = std::sqrt(xi);
+    const double v_n = dot(v, n);
+    const double f_n = normal_force(p, xi, sqrt_xi, v_n);
+    const Vec3 v_t = v - v_n * n;
+
+    // Spring history: integrate, then keep it in the current tangent plane.
+    Vec3 spring = xi_t + dt * v_t;
+    spring -= dot(spring, n) * n;
+
+    const double k_t_eff = p.k_t * sqrt_xi;
+    const Vec3 d = tangential_damping(p, m_eff, sqrt_xi) * v_t;
+    Vec3 f_t = -(k_t_eff * spring + d);
+    coulomb_cap(p.mu * f_n, k_t_eff, d, spring, f_t, xi_t);
     return {f_n * n + f_t, cross(n, f_t), f_n};
 }
 
