@@ -18,3 +18,10 @@ dem_test(test_analysis_stress unit SOURCES test_analysis_stress.cpp LIBS dem::an
 dem_test(test_analysis_packing_fraction unit SOURCES test_analysis_packing_fraction.cpp LIBS dem::analysis)
 dem_test(test_analysis_packings unit SOURCES test_analysis_packings.cpp LIBS dem::analysis dem::proto)
 dem_test(test_worker_protocol unit SOURCES test_worker_protocol.cpp LIBS dem::proto)
+# The layering rules (engine/, proto/, server/daemon/ include only what they may): the tree, and
+# the check itself on a temporary tree that breaks each rule (tests/unit/check_include_rules.py).
+add_test(NAME IncludeRules
+         COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/check_include_rules.py ${PROJECT_SOURCE_DIR})
+add_test(NAME IncludeRules.SelfTest
+         COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/check_include_rules.py --self-test)
+set_tests_properties(IncludeRules IncludeRules.SelfTest PROPERTIES LABELS unit TIMEOUT 60)
