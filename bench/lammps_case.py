@@ -54,6 +54,12 @@ def main():
     ap.add_argument("--halt", type=float, default=0,
                     help="stop when (KE + Erot) per mobile sphere < this (checked every 100)")
     ap.add_argument("--dump", default="", help="write final positions here")
+    ap.add_argument("--dump-forces", default="", metavar="FILE",
+                    help="write each sphere's id, type, position, velocity, angular velocity, "
+                         "force and torque after the run here (sorted by id, 17 digits)")
+    ap.add_argument("--gravity-on-fixed", action="store_true",
+                    help="gravity on the fixed spheres too (it only adds to their force, as "
+                         "demd's does: for comparing forces; they are not integrated either way)")
     ap.add_argument("--write-restart", default="", metavar="FILE",
                     help="write a restart file here after the run (the state, springs included)")
     ap.add_argument("--read-restart", default="", metavar="FILE",
@@ -91,6 +97,10 @@ def main():
     dump = ""
     if a.dump:
         dump = ("write_dump all custom %s id x y z modify sort id format float %%.17g\n" % a.dump)
+    if a.dump_forces:
+        dump += ("write_dump all custom %s id type x y z vx vy vz omegax omegay omegaz fx fy fz "
+                 "tqx tqy tqz modify sort id format float %%.17g\n" % a.dump_forces)
+    weighed = "all" if a.gravity_on_fixed else "mobile"
     warm = "run %d\n" % a.warmup if a.warmup > 0 else ""
     save = "write_restart %s\n" % a.write_restart if a.write_restart else ""
     # The cylinder split across ranks in x and y, never along z (the packing fills the bottom
@@ -110,7 +120,7 @@ def main():
 {start}neighbor {a.skin} bin
 neigh_modify delay 0 every 1 check yes exclude type 2 2
 fix integrate mobile nve/sphere
-fix gravity mobile gravity 1.0 vector 0 0 -1
+fix gravity {weighed} gravity 1.0 vector 0 0 -1
 timestep {a.dt}
 thermo 1000
 {halt}# A sphere thrown over the fixed shell's rim falls off the packing (no walls): drop it.

@@ -4,6 +4,7 @@
 #include "server/h5/h5_file.hpp"
 #include "server/worker/job_setup.hpp"
 #include "shipped_examples.hpp"
+#include "worker_process.hpp"
 
 #include <gtest/gtest.h>
 #include <nlohmann/json.hpp>
@@ -26,6 +27,7 @@ namespace {
 
 using test::example_dir;
 using test::example_spec;
+using test::run_worker;
 
 std::vector<double> positions_by_id(const engine::Simulation& sim) {
     const auto& p = sim.particles();
@@ -34,31 +36,6 @@ std::vector<double> positions_by_id(const engine::Simulation& sim) {
         for (int k = 0; k < 3; ++k)
             x[3 * static_cast<std::size_t>(p.id[i]) + k] = p.position[i][k];
     return x;
-}
-
-// Runs dem-worker to the end; returns its exit status.
-int run_worker(const std::vector<std::string>& args, pid_t* pid_out = nullptr,
-               bool wait_for_it = true) {
-    const pid_t pid = fork();
-    if (pid == 0) {
-        std::vector<char*> argv;
-        std::string bin = DEM_WORKER;
-        argv.push_back(bin.data());
-        std::vector<std::string> copy = args;
-        for (auto& a : copy)
-            argv.push_back(a.data());
-        argv.push_back(nullptr);
-        std::freopen("/dev/null", "w", stdout);
-        execv(bin.c_str(), argv.data());
-        _exit(127);
-    }
-    if (pid_out)
-        *pid_out = pid;
-    if (!wait_for_it)
-        return -1;
-    int status = 0;
-    waitpid(pid, &status, 0);
-    return WIFEXITED(status) ? WEXITSTATUS(status) : -WTERMSIG(status);
 }
 
 std::string write_spec(const std::string& dir, const proto::JobSpec& spec) {
