@@ -129,7 +129,7 @@ void Simulation::compute_forces() {
         plan_.range_start.size() != static_cast<std::size_t>(ranges) + 1 || force_replan_ ||
         unbalanced()) {
         force_replan_ = false;
-        plan_scatter(ranges);
+        plan_scatter(plan_, {p_, nl_, mobile_end_, mobile_first_, cfg_.gravity}, ranges);
     }
     const ContactParams cp = cfg_.contact;
     const double dt = cfg_.dt;

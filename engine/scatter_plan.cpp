@@ -1,7 +1,7 @@
-// The scatter plan of the force loop (engine/simulation.hpp, ScatterPlan): how the pair list
+// The scatter plan of the force loop (engine/scatter_plan.hpp): how the pair list
 // splits over threads, which sphere each range adds to directly and which terms it queues, the
 // ghosts each range updates, and the halo copies of the spheres another part owns.
-#include "engine/simulation.hpp"
+#include "engine/scatter_plan.hpp"
 
 #include "engine/parallel.hpp"
 #include "engine/vector_room.hpp"
@@ -19,17 +19,24 @@ namespace {
 // The top bit of an entry of a range's `listed`: the entry holds a halo copy's index, not a plan
 // number (the plan numbers stay below it).
 constexpr std::uint32_t halo_mark = std::uint32_t{1} << 31;
+
+// The halo copies of a new plan, if `halo` (the marking listed other_part_pairs: per range, its
+// pairs whose second sphere another part owns).
+void plan_halo(ScatterPlan& plan, Particles& p, const NeighbourList& nl, bool halo,
+               const std::vector<std::vector<std::uint32_t>>& other_part_pairs);
 } // namespace
 
-void Simulation::plan_scatter(int ranges) {
+void plan_scatter(ScatterPlan& plan, const ScatterInput& in, int ranges) {
+    Particles& p = in.particles;
+    const NeighbourList& nl = in.nl;
     // Pairs [range_start[r], range_start[r + 1]) form range r. A sphere's force is summed in pair
     // order (gravity first), as one thread would: the lowest range that touches a sphere adds to it
     // directly, higher ranges queue their terms, which are added afterwards in range order.
     const double started = omp_get_wtime();
-    const std::size_t n_pairs = nl_.first.size();
-    ScatterPlan& plan = plan_;
+    const std::size_t n_pairs = nl.first.size();
     const auto n_ranges = static_cast<std::size_t>(ranges);
-    p_.keep_ghosts(ghosts_without_halo()); // the last plan's copies (a build has dropped them)
+    p.keep_ghosts(
+        ghosts_without_halo(plan, p, nl)); // the last plan's copies (a build has dropped them)
     // Shares: equal at first, then moved halfway towards what would have balanced the time of
     // the ranges since the last plan.
     const bool measured = plan.share.size() == n_ranges && plan.queued.size() == n_ranges &&
@@ -62,22 +69,22 @@ void Simulation::plan_scatter(int ranges) {
     }
     plan.range_start[n_ranges] = static_cast<std::uint32_t>(n_pairs);
     // Where the ranges' first spheres start: the split of kick and drift.
-    plan.sphere_split.assign(n_ranges + 1, mobile_end_);
+    plan.sphere_split.assign(n_ranges + 1, in.mobile_end);
     plan.sphere_split[0] = 0;
     for (std::size_t r = 1; r < n_ranges; ++r)
         plan.sphere_split[r] =
             std::max(plan.sphere_split[r - 1], plan.range_start[r] < n_pairs
-                                                   ? std::size_t{nl_.first[plan.range_start[r]]}
-                                                   : mobile_end_);
+                                                   ? std::size_t{nl.first[plan.range_start[r]]}
+                                                   : in.mobile_end);
     constexpr std::uint16_t none = std::numeric_limits<std::uint16_t>::max();
     // The last plan's marks, kept for the fixed spheres' weights (see last_range).
-    const bool same_order = plan.reorders == nl_.reorders && plan.first_range.size() == p_.n_owned;
+    const bool same_order = plan.reorders == nl.reorders && plan.first_range.size() == p.n_owned;
     std::swap(plan.first_range, plan.last_range);
     // Unmarked at first: each part's mobile spheres by its own range below (the lines of its marks
     // are then in its thread's cache), every sphere here when fixed spheres lie among the mobile
     // ones (no reorder yet). The fixed spheres get their ranges in the counting pass.
-    plan.first_range.resize(p_.n_owned);
-    if (!mobile_first_)
+    plan.first_range.resize(p.n_owned);
+    if (!in.mobile_first)
         std::fill(plan.first_range.begin(), plan.first_range.end(), none);
     // Each range lists another part's sphere or a ghost once, at its first pair: a sphere is listed
     // when its entry in the range's `listed` is not this plan's number.
@@ -88,7 +95,7 @@ void Simulation::plan_scatter(int ranges) {
     }
     plan.listed.resize(n_ranges);
     for (std::vector<std::uint32_t>& l : plan.listed)
-        l.resize(p_.size(), 0u);
+        l.resize(p.size(), 0u);
     const std::uint32_t epoch = plan.epoch;
     // Each range marks the spheres it touches; a sphere keeps the lowest mark (with one range
     // too: the marks also tell which spheres no pair touches). A range's first spheres are its own
@@ -105,7 +112,7 @@ void Simulation::plan_scatter(int ranges) {
     std::vector<std::vector<std::uint32_t>> may_queue(n_ranges);
     // With halo copies (see ScatterPlan), each range lists the pairs whose second sphere is
     // another part's, to point them at the copies.
-    const bool halo = ranges > 1 && mobile_first_;
+    const bool halo = ranges > 1 && in.mobile_first;
     std::vector<std::vector<std::uint32_t>> other_part_pairs(n_ranges);
     const auto mark_range = [&](int r) {
         const auto mine = static_cast<std::uint16_t>(r);
@@ -125,18 +132,18 @@ void Simulation::plan_scatter(int ranges) {
         };
         remote.clear();
         ghosts.clear();
-        if (mobile_first_)
+        if (in.mobile_first)
             std::fill(marks + lo, marks + hi, none);
         std::vector<std::uint32_t>& other_pairs = other_part_pairs[part];
         for (std::uint32_t k = plan.range_start[part]; k < plan.range_start[part + 1]; ++k) {
-            const std::uint32_t a = nl_.first[k], b = nl_.second[k];
+            const std::uint32_t a = nl.first[k], b = nl.second[k];
             if (own(a))
                 marks[a] = mine; // else the first sphere of the next part, whose run starts here
-            const bool ghost = b >= p_.n_owned;
-            const auto o = static_cast<std::uint32_t>(p_.owner_of(b));
+            const bool ghost = b >= p.n_owned;
+            const auto o = static_cast<std::uint32_t>(p.owner_of(b));
             if (ghost && first_time(b))
-                ghosts.push_back(b - static_cast<std::uint32_t>(p_.n_owned));
-            if (p_.fixed[o])
+                ghosts.push_back(b - static_cast<std::uint32_t>(p.n_owned));
+            if (p.fixed[o])
                 listed[o] = epoch; // its lowest range is found after the loop
             else if (own(o))
                 marks[o] = mine;
@@ -148,7 +155,7 @@ void Simulation::plan_scatter(int ranges) {
                 if (halo)
                     other_pairs.push_back(k);
             }
-            if (r > 0 && (p_.fixed[o] || !own(o) || o == lo || a == lo))
+            if (r > 0 && (p.fixed[o] || !own(o) || o == lo || a == lo))
                 maybe.push_back(k);
         }
     };
@@ -170,7 +177,7 @@ void Simulation::plan_scatter(int ranges) {
         for (const std::uint32_t i : owners_elsewhere[r])
             lower(i);
         if (plan.range_start[r] < plan.range_start[r + 1]) // a run that goes on in the next part
-            lower(nl_.first[plan.range_start[r + 1] - 1]);
+            lower(nl.first[plan.range_start[r + 1] - 1]);
     }
     // The pairs of each range with a queued end, now that every sphere has its lowest range (range
     // 0 has none: it is the lowest range of every sphere it touches).
@@ -183,8 +190,8 @@ void Simulation::plan_scatter(int ranges) {
             return;
         const auto mine = static_cast<std::uint16_t>(r);
         for (const std::uint32_t k : may_queue[part]) {
-            const bool first = plan.first_range[nl_.first[k]] != mine;
-            const bool second = plan.first_range[p_.owner_of(nl_.second[k])] != mine;
+            const bool first = plan.first_range[nl.first[k]] != mine;
+            const bool second = plan.first_range[p.owner_of(nl.second[k])] != mine;
             if (first || second)
                 ends.push_back({k, first, second});
         }
@@ -199,18 +206,18 @@ void Simulation::plan_scatter(int ranges) {
     // equal share of all), so that each thread reads the marks its range wrote. The counting
     // pass gives the chunk's fixed spheres their ranges; the placing pass, after it, lists the
     // range's queued ends.
-    const std::size_t n_owned = p_.n_owned;
+    const std::size_t n_owned = p.n_owned;
     const auto for_chunk = [&](std::size_t c, auto&& body) {
         const auto share = [&](std::size_t lo, std::size_t hi) {
             for (std::size_t i = lo + (hi - lo) * c / n_ranges;
                  i < lo + (hi - lo) * (c + 1) / n_ranges; ++i)
                 body(i);
         };
-        if (!mobile_first_)
+        if (!in.mobile_first)
             return share(0, n_owned);
         for (std::size_t i = plan.sphere_split[c]; i < plan.sphere_split[c + 1]; ++i)
             body(i);
-        share(mobile_end_, n_owned);
+        share(in.mobile_end, n_owned);
     };
     // Each chunk counts and places its spheres with counters of its own, written back once: the
     // chunks' counters share cache lines, which stores into them, one a sphere, would pass back and
@@ -227,12 +234,12 @@ void Simulation::plan_scatter(int ranges) {
         std::vector<std::uint32_t> in_range(n_ranges, 0);
         for_chunk(c, [&](std::size_t i) {
             std::uint16_t& r = plan.first_range[i];
-            if (p_.fixed[i]) {
+            if (p.fixed[i]) {
                 r = lowest_noting(i);
                 if (r == none) {
                     if (!same_order || plan.last_range[i] != none) {
-                        p_.force[i] = p_.mass[i] * cfg_.gravity;
-                        p_.torque[i] = Vec3{};
+                        p.force[i] = p.mass[i] * in.gravity;
+                        p.torque[i] = Vec3{};
                     }
                     return;
                 }
@@ -269,7 +276,7 @@ void Simulation::plan_scatter(int ranges) {
         });
     });
     // A ghost read by one range is updated by it; the rest before the ranges start.
-    const std::size_t n_ghosts = p_.n_ghosts();
+    const std::size_t n_ghosts = p.n_ghosts();
     plan.other_ghosts.clear();
     if (n_ghosts > 0) {
         constexpr std::uint16_t several = none - 1;
@@ -286,24 +293,26 @@ void Simulation::plan_scatter(int ranges) {
     plan.queued.resize(n_ranges);
     for (ScatterPlan::Queue& q : plan.queued)
         q.busy = 0;
-    if (plan.builds != nl_.builds)
+    if (plan.builds != nl.builds)
         plan.m_eff.clear(); // recomputed for the new list when the law needs it
-    plan_halo(halo, other_part_pairs);
-    plan.builds = nl_.builds;
-    plan.reorders = nl_.reorders;
+    plan_halo(plan, p, nl, halo, other_part_pairs);
+    plan.builds = nl.builds;
+    plan.reorders = nl.reorders;
     plan.seconds = omp_get_wtime() - started;
 }
 
-std::size_t Simulation::ghosts_without_halo() const noexcept {
-    const std::size_t ghosts = p_.n_ghosts();
-    return plan_.builds == nl_.builds ? std::min(plan_.halo_begin, ghosts) : ghosts;
+std::size_t ghosts_without_halo(const ScatterPlan& plan, const Particles& p,
+                                const NeighbourList& nl) noexcept {
+    const std::size_t ghosts = p.n_ghosts();
+    return plan.builds == nl.builds ? std::min(plan.halo_begin, ghosts) : ghosts;
 }
 
-void Simulation::plan_halo(bool halo,
-                           const std::vector<std::vector<std::uint32_t>>& other_part_pairs) {
-    ScatterPlan& plan = plan_;
+namespace {
+
+void plan_halo(ScatterPlan& plan, Particles& p, const NeighbourList& nl, bool halo,
+               const std::vector<std::vector<std::uint32_t>>& other_part_pairs) {
     const std::size_t n_ranges = plan.range_start.size() - 1;
-    plan.halo_begin = p_.n_ghosts();
+    plan.halo_begin = p.n_ghosts();
     plan.halo_written = false;
     plan.halo_copies.resize(n_ranges);
     for (std::vector<ScatterPlan::HaloCopy>& c : plan.halo_copies)
@@ -320,27 +329,27 @@ void Simulation::plan_halo(bool halo,
     std::size_t copies = 0;
     for (const std::vector<ScatterPlan::RemoteSphere>& remote : plan.remote)
         copies += remote.size();
-    const std::size_t needed = p_.size() + copies;
-    if (needed > p_.position.capacity())
-        p_.set_capacity(with_room_for_copies(needed));
+    const std::size_t needed = p.size() + copies;
+    if (needed > p.position.capacity())
+        p.set_capacity(with_room_for_copies(needed));
     std::vector<std::uint32_t> first_copy(n_ranges), owners;
     owners.reserve(copies);
     for (std::size_t r = 0; r < n_ranges; ++r) {
-        first_copy[r] = static_cast<std::uint32_t>(p_.size() + owners.size());
+        first_copy[r] = static_cast<std::uint32_t>(p.size() + owners.size());
         for (const ScatterPlan::RemoteSphere& s : plan.remote[r]) {
             const auto part = static_cast<std::size_t>(
                 std::upper_bound(split.begin(), split.end(), std::size_t{s.sphere}) -
                 split.begin() - 1);
             plan.halo_copies[part].push_back(
-                {s.sphere, static_cast<std::uint32_t>(p_.size() + owners.size())});
+                {s.sphere, static_cast<std::uint32_t>(p.size() + owners.size())});
             owners.push_back(s.sphere);
         }
     }
-    p_.add_ghosts(owners, Vec3{});
+    p.add_ghosts(owners, Vec3{});
     // Each range points its pairs with another part's sphere at the copies, by its own thread.
     // Its `listed` marks, which this plan no longer needs, hold each owner's copy with the top bit
     // set, which no plan number has.
-    const std::uint32_t* second = nl_.second.data();
+    const std::uint32_t* second = nl.second.data();
     std::vector<char> missing(n_ranges, 0); // a pair without a copy: thrown outside the team
     const auto point_at_copies = [&](std::ptrdiff_t rr) {
         const auto r = static_cast<std::size_t>(rr);
@@ -370,5 +379,7 @@ void Simulation::plan_halo(bool halo,
     if (std::find(missing.begin(), missing.end(), 1) != missing.end())
         throw std::logic_error("scatter plan: another part's sphere without a halo copy");
 }
+
+} // namespace
 
 } // namespace dem::engine

@@ -55,7 +55,7 @@ void Simulation::save_state(std::ostream& out) const {
     put(out, cfg_.domain.hi);
     put(out, cell_rate_);
     // Without the halo copies, which the plan remakes.
-    const std::size_t ghosts = ghosts_without_halo(), n = p_.n_owned + ghosts;
+    const std::size_t ghosts = ghosts_without_halo(plan_, p_, nl_), n = p_.n_owned + ghosts;
     put(out, static_cast<std::uint64_t>(p_.n_owned));
     for_each_sphere_array(p_, [&](const auto& v) { put_prefix(out, v, n); });
     put_prefix(out, p_.ghost_owner, ghosts);
