@@ -107,6 +107,133 @@ std::string parse_time(const std::string& flag, const std::string& value) {
     return value;
 }
 
+// The command line. `provenance` is constructed first: its `started` (created_at's default) is
+// when the worker started.
+struct WorkerArgs {
+    dem::server::Provenance provenance;
+    std::string spec_path, out_dir;
+    int threads = 0;
+    bool quiet = false;
+    bool resume = false;
+    bool term_suspends = false;
+    bool print_vector_path = false;
+    bool help = false;
+    std::optional<std::int64_t> suspend_at_step;
+    dem::proto::SpecLimits limits;
+};
+
+// Throws std::invalid_argument naming the flag.
+WorkerArgs parse_args(int argc, char** argv) {
+    WorkerArgs w;
+    for (int k = 1; k < argc; ++k) {
+        const std::string a = argv[k];
+        auto value = [&]() -> std::string {
+            if (k + 1 >= argc)
+                throw std::invalid_argument(a + " needs a value");
+            return argv[++k];
+        };
+        if (a == wp::flag::spec)
+            w.spec_path = value();
+        else if (a == wp::flag::out)
+            w.out_dir = value();
+        else if (a == wp::flag::threads)
+            w.threads = static_cast<int>(parse_count(a, value()));
+        else if (a == wp::flag::max_spheres)
+            w.limits.max_spheres = static_cast<std::size_t>(parse_count(a, value()));
+        else if (a == wp::flag::max_steps)
+            w.limits.max_steps = parse_count(a, value());
+        else if (a == wp::flag::quiet)
+            w.quiet = true;
+        else if (a == wp::flag::resume)
+            w.resume = true;
+        else if (a == wp::flag::term_suspends)
+            w.term_suspends = true;
+        else if (a == wp::flag::vector_path)
+            w.print_vector_path = true;
+        else if (a == wp::flag::suspend_at_step)
+            w.suspend_at_step = parse_count(a, value());
+        else if (a == wp::flag::job_id)
+            w.provenance.job_id = parse_label(a, value(), true);
+        else if (a == wp::flag::sweep_id)
+            w.provenance.sweep_id = parse_label(a, value(), true);
+        else if (a == wp::flag::created_at)
+            w.provenance.created_at = parse_time(a, value());
+        else if (a == wp::flag::input_name)
+            w.provenance.input_name = parse_label(a, value(), false);
+        else if (a == "--help" || a == "-h") {
+            w.help = true;
+            return w;
+        } else
+            throw std::invalid_argument("unknown option '" + a + "'");
+    }
+    if (!w.print_vector_path && (w.spec_path.empty() || w.out_dir.empty()))
+        throw std::invalid_argument("--spec and --out are required");
+    return w;
+}
+
+// --vector-path: the path taken and those the CPU has, as a JSON line.
+int print_vector_path() {
+    nlohmann::json available = nlohmann::json::array();
+    for (const dem::engine::Isa a : dem::engine::available_isas())
+        available.push_back(dem::engine::to_string(a));
+    std::cout << nlohmann::json{{"isa", dem::engine::to_string(dem::engine::active_isa())},
+                                {"available", available}}
+                     .dump()
+              << '\n';
+    return 0;
+}
+
+// The spec read and validated and the job prepared; on bad input the exit status.
+std::optional<int> load_job(const WorkerArgs& w, dem::proto::JobSpec& spec,
+                            dem::server::PreparedJob& job) {
+    try {
+        std::string text;
+        std::string base_dir;
+        std::ostringstream s;
+        if (w.spec_path == "-") {
+            s << std::cin.rdbuf();
+        } else {
+            std::ifstream f(w.spec_path);
+            if (!f)
+                return bad_input("cannot read spec '" + w.spec_path + "'");
+            s << f.rdbuf();
+            base_dir = std::filesystem::path(w.spec_path).parent_path().string();
+        }
+        text = s.str();
+        spec = dem::proto::parse_job_spec_text(text, w.limits);
+        job = dem::server::prepare_job(spec, base_dir, {w.limits.max_spheres}, w.threads);
+    } catch (const dem::proto::SpecError& e) {
+        return bad_input(e.what(), {{"field", e.field}});
+    } catch (const dem::proto::PackingError& e) {
+        return bad_input(std::string("packing: ") + e.what(),
+                         {{"field", "packing"}, {"line", e.line}});
+    } catch (const std::invalid_argument& e) {
+        return bad_input(e.what());
+    }
+    return std::nullopt;
+}
+
+int run(const WorkerArgs& w, const dem::proto::JobSpec& spec, dem::server::PreparedJob job) {
+    try {
+        const auto sink = w.quiet ? dem::server::EventSink{} : dem::server::EventSink{emit};
+        dem::server::RunOptions options;
+        options.cancel = &g_cancel;
+        options.suspend = &g_suspend;
+        options.suspend_at_step = w.suspend_at_step;
+        options.resume = w.resume;
+        options.provenance = w.provenance;
+        const auto outcome = dem::server::run_job(spec, std::move(job), w.out_dir, options, sink);
+        emit(wp::EndEvent{outcome.summary});
+        return wp::code(outcome.exit);
+    } catch (const std::invalid_argument& e) {
+        return bad_input(e.what());
+    } catch (const std::exception& e) {
+        emit(wp::ErrorEvent{"internal", e.what(), nlohmann::json::object()});
+        std::cerr << "dem-worker: " << e.what() << '\n';
+        return wp::code(wp::Exit::internal);
+    }
+}
+
 } // namespace
 
 int main(int argc, char** argv) {
@@ -119,66 +246,19 @@ int main(int argc, char** argv) {
     // whose close failed (ENOSPC) and crash inside the library, turning an I/O error that was
     // already reported into a segfault.
     H5dont_atexit();
-    // Constructed first: its `started` (created_at's default) is when the worker started.
-    dem::server::Provenance provenance;
-    std::string spec_path, out_dir;
-    int threads = 0;
-    bool quiet = false;
-    bool resume = false;
-    bool term_suspends = false;
-    bool print_vector_path = false;
-    std::optional<std::int64_t> suspend_at_step;
-    dem::proto::SpecLimits limits;
+    WorkerArgs args;
     try {
-        for (int k = 1; k < argc; ++k) {
-            const std::string a = argv[k];
-            auto value = [&]() -> std::string {
-                if (k + 1 >= argc)
-                    throw std::invalid_argument(a + " needs a value");
-                return argv[++k];
-            };
-            if (a == wp::flag::spec)
-                spec_path = value();
-            else if (a == wp::flag::out)
-                out_dir = value();
-            else if (a == wp::flag::threads)
-                threads = static_cast<int>(parse_count(a, value()));
-            else if (a == wp::flag::max_spheres)
-                limits.max_spheres = static_cast<std::size_t>(parse_count(a, value()));
-            else if (a == wp::flag::max_steps)
-                limits.max_steps = parse_count(a, value());
-            else if (a == wp::flag::quiet)
-                quiet = true;
-            else if (a == wp::flag::resume)
-                resume = true;
-            else if (a == wp::flag::term_suspends)
-                term_suspends = true;
-            else if (a == wp::flag::vector_path)
-                print_vector_path = true;
-            else if (a == wp::flag::suspend_at_step)
-                suspend_at_step = parse_count(a, value());
-            else if (a == wp::flag::job_id)
-                provenance.job_id = parse_label(a, value(), true);
-            else if (a == wp::flag::sweep_id)
-                provenance.sweep_id = parse_label(a, value(), true);
-            else if (a == wp::flag::created_at)
-                provenance.created_at = parse_time(a, value());
-            else if (a == wp::flag::input_name)
-                provenance.input_name = parse_label(a, value(), false);
-            else if (a == "--help" || a == "-h") {
-                std::cout << usage;
-                return 0;
-            } else
-                throw std::invalid_argument("unknown option '" + a + "'");
-        }
-        if (!print_vector_path && (spec_path.empty() || out_dir.empty()))
-            throw std::invalid_argument("--spec and --out are required");
+        args = parse_args(argc, argv);
     } catch (const std::invalid_argument& e) {
         std::cerr << "dem-worker: " << e.what() << '\n' << usage;
         return wp::code(wp::Exit::bad_input);
     }
+    if (args.help) {
+        std::cout << usage;
+        return 0;
+    }
 
-    std::signal(SIGTERM, term_suspends ? on_suspend : on_signal);
+    std::signal(SIGTERM, args.term_suspends ? on_suspend : on_signal);
     std::signal(SIGINT, on_signal);
     std::signal(wp::suspend_signal, on_suspend);
 
@@ -188,62 +268,12 @@ int main(int argc, char** argv) {
     } catch (const dem::engine::IsaError& e) {
         return bad_input(e.what(), {{"field", "DEM_ISA"}});
     }
-    if (print_vector_path) {
-        nlohmann::json available = nlohmann::json::array();
-        for (const dem::engine::Isa a : dem::engine::available_isas())
-            available.push_back(dem::engine::to_string(a));
-        std::cout << nlohmann::json{{"isa", dem::engine::to_string(dem::engine::active_isa())},
-                                    {"available", available}}
-                         .dump()
-                  << '\n';
-        return 0;
-    }
+    if (args.print_vector_path)
+        return print_vector_path();
 
     dem::proto::JobSpec spec;
     dem::server::PreparedJob job;
-    try {
-        std::string text;
-        std::string base_dir;
-        if (spec_path == "-") {
-            std::ostringstream s;
-            s << std::cin.rdbuf();
-            text = s.str();
-        } else {
-            std::ifstream f(spec_path);
-            if (!f)
-                return bad_input("cannot read spec '" + spec_path + "'");
-            std::ostringstream s;
-            s << f.rdbuf();
-            text = s.str();
-            base_dir = std::filesystem::path(spec_path).parent_path().string();
-        }
-        spec = dem::proto::parse_job_spec_text(text, limits);
-        job = dem::server::prepare_job(spec, base_dir, {limits.max_spheres}, threads);
-    } catch (const dem::proto::SpecError& e) {
-        return bad_input(e.what(), {{"field", e.field}});
-    } catch (const dem::proto::PackingError& e) {
-        return bad_input(std::string("packing: ") + e.what(),
-                         {{"field", "packing"}, {"line", e.line}});
-    } catch (const std::invalid_argument& e) {
-        return bad_input(e.what());
-    }
-
-    try {
-        const auto sink = quiet ? dem::server::EventSink{} : dem::server::EventSink{emit};
-        dem::server::RunOptions options;
-        options.cancel = &g_cancel;
-        options.suspend = &g_suspend;
-        options.suspend_at_step = suspend_at_step;
-        options.resume = resume;
-        options.provenance = provenance;
-        const auto outcome = dem::server::run_job(spec, std::move(job), out_dir, options, sink);
-        emit(wp::EndEvent{outcome.summary});
-        return wp::code(outcome.exit);
-    } catch (const std::invalid_argument& e) {
-        return bad_input(e.what());
-    } catch (const std::exception& e) {
-        emit(wp::ErrorEvent{"internal", e.what(), nlohmann::json::object()});
-        std::cerr << "dem-worker: " << e.what() << '\n';
-        return wp::code(wp::Exit::internal);
-    }
+    if (const std::optional<int> failed = load_job(args, spec, job))
+        return *failed;
+    return run(args, spec, std::move(job));
 }
