@@ -8,6 +8,7 @@
 #include <limits>
 #include <nlohmann/json.hpp>
 #include <set>
+#include <span>
 #include <utility>
 
 namespace dem::proto {
@@ -230,7 +231,8 @@ const std::string& string(const json& v, const std::string& field) {
 }
 
 // One of `names`; returns its index.
-std::size_t choice(const json& v, const std::string& field, Keys names) {
+std::size_t choice(const json& v, const std::string& field,
+                   std::span<const std::string_view> names) {
     const std::string& s = string(v, field);
     std::string allowed;
     std::size_t i = 0;
@@ -243,6 +245,18 @@ std::size_t choice(const json& v, const std::string& field, Keys names) {
         ++i;
     }
     fail(field, "must be " + allowed + ", got " + quote_text(s));
+}
+
+std::size_t choice(const json& v, const std::string& field, Keys names) {
+    return choice(v, field, std::span<const std::string_view>(names.begin(), names.size()));
+}
+
+// "relax, tilt, compress, tap"
+std::string stage_kind_list() {
+    std::string s;
+    for (const std::string_view name : stage_kind_names)
+        s.append(s.empty() ? "" : ", ").append(name);
+    return s;
 }
 
 template <std::size_t N>
@@ -694,10 +708,10 @@ StageSpec parse_stage(const json& j, const std::string& path, const JobSpec& spe
     const Object o(j, path);
     const json* kind = o.get("kind");
     if (kind == nullptr) {
-        fail(o.at("kind"), "missing: each stage names its kind (relax, tilt, compress, tap)");
+        fail(o.at("kind"), "missing: each stage names its kind (" + stage_kind_list() + ")");
     }
     StageSpec s;
-    const std::size_t k = choice(*kind, o.at("kind"), {"relax", "tilt", "compress", "tap"});
+    const std::size_t k = choice(*kind, o.at("kind"), stage_kind_names);
     switch (k) {
     case 0:
         o.allow({"kind", "name", "max_steps", "stop"});
@@ -939,9 +953,7 @@ SiUnits si_units(const MaterialSpec& m) {
 }
 
 std::string_view stage_kind(const StageSpec& s) {
-    constexpr std::string_view names[] = {"relax", "tilt", "compress", "tap"};
-    static_assert(std::size(names) == std::variant_size_v<decltype(StageSpec::kind)>);
-    return names[s.kind.index()];
+    return stage_kind_names[s.kind.index()];
 }
 
 bool plain_relaxation(const JobSpec& s) {

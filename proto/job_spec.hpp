@@ -209,6 +209,10 @@ struct TapStage {
 // The kinds of stage, one struct each; the worker's records follow this order
 // (server/worker/stages/kinds.hpp).
 using StageKind = std::variant<RelaxStage, TiltStage, CompressStage, TapStage>;
+// Their names in specs, in StageKind's order.
+inline constexpr std::array<std::string_view, 4> stage_kind_names = {"relax", "tilt", "compress",
+                                                                     "tap"};
+static_assert(stage_kind_names.size() == std::variant_size_v<StageKind>);
 
 struct StageSpec {
     std::string name;                      // default: the kind
