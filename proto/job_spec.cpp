@@ -60,6 +60,14 @@ std::string describe(const json& v) {
     return v.type_name();
 }
 
+// A vector as the spec writes it: "[0, 0, -1]".
+std::string describe_vector(const std::array<double, 3>& v) {
+    std::string s = "[";
+    for (std::size_t k = 0; k < v.size(); ++k)
+        s.append(k > 0 ? ", " : "").append(format_number(v[k]));
+    return s.append("]");
+}
+
 std::string join(const std::string& path, std::string_view key) {
     return path.empty() ? std::string(key) : path + "." + std::string(key);
 }
@@ -664,13 +672,21 @@ CompressStage parse_compress(const Object& o, const JobSpec& spec) {
             fail(o.at("mode"), "isotropic compression needs a box periodic on all three axes "
                                "(container.type \"box\", periodic [true, true, true])");
         }
+        if (spec.model.gravity != std::array<double, 3>{0, 0, 0}) {
+            // Under gravity a fully periodic cell free-falls: the packing never rests, and the
+            // hold's stop rule never holds.
+            fail(o.at("mode"), "isotropic compression of a periodic cell needs model.gravity "
+                               "[0, 0, 0] (under gravity the cell free-falls and never rests), "
+                               "got " +
+                                   describe_vector(spec.model.gravity));
+        }
         return c;
     }
     const int axis = gravity_axis(spec.model);
     if (axis < 0) {
         fail(o.at("mode"), "a piston moves against gravity, which must point along x, y or z "
                            "(model.gravity is " +
-                               describe(json(spec.model.gravity)) + ")");
+                               describe_vector(spec.model.gravity) + ")");
     }
     if (box.type == ContainerSpec::Type::cylinder) {
         if (box.axis != axis || spec.model.gravity[static_cast<std::size_t>(axis)] > 0) {

@@ -927,9 +927,14 @@ TEST(JobSpecProtocol, CompressAndTapErrorsNameTheField) {
     EXPECT_EQ(message(R"([{"kind": "compress", "target_stress": 2, "mode": "isotropic"}])")
                   .rfind("protocol[0].mode: isotropic compression needs a box periodic", 0),
               0u);
-    EXPECT_EQ(message(R"([{"kind": "compress", "target_stress": 2}])", {{"gravity", {1, 0, -1}}})
-                  .rfind("protocol[0].mode: a piston moves against gravity", 0),
-              0u);
+    EXPECT_EQ(message(R"([{"kind": "compress", "target_stress": 2}])", {{"gravity", {1, 0, -1}}}),
+              "protocol[0].mode: a piston moves against gravity, which must point along x, y or z "
+              "(model.gravity is [1, 0, -1])");
+    EXPECT_EQ(message(R"([{"kind": "compress", "target_stress": 2, "mode": "isotropic"}])",
+                      {{"gravity", {0, 0, -1}}},
+                      {{"type", "box"}, {"periodic", {true, true, true}}}),
+              "protocol[0].mode: isotropic compression of a periodic cell needs model.gravity "
+              "[0, 0, 0] (under gravity the cell free-falls and never rests), got [0, 0, -1]");
     EXPECT_EQ(message(R"([{"kind": "compress", "target_stress": 2}])", json::object(),
                       {{"type", "cylinder"}, {"top", 30}}),
               "protocol[0].mode: a piston needs an open top, and the cylinder has a lid "
