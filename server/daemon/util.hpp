@@ -1,8 +1,9 @@
-// Small helpers of the daemon: RFC 3339 time stamps, the SHA-256 of a file and a constant-time
+// Small helpers of the daemon: the SHA-256 of a file and a constant-time
 // comparison.
 #pragma once
 
 #include "proto/codec.hpp"
+#include "proto/rfc3339.hpp"
 
 #include <nlohmann/json.hpp>
 
@@ -16,7 +17,8 @@
 
 namespace dem::server::daemon {
 
-// base64, SHA-256, hex and random ids are proto's (shared with dem-client).
+// base64, SHA-256, hex, random ids and RFC 3339 times are proto's (shared with dem-client and
+// dem-worker).
 using proto::base64_decode;
 using proto::base64_encode;
 using proto::random_hex;
@@ -32,10 +34,8 @@ std::string sha256_file(const std::string& path);
 
 // Milliseconds since the Unix epoch (system clock).
 std::int64_t now_ms();
-// "2024-05-01T12:34:56.789Z" (UTC, millisecond precision).
-std::string format_rfc3339(std::int64_t ms_since_epoch);
-// Parses RFC 3339 date-times ("...Z" or "...+02:00", optional fraction); nullopt when invalid.
-std::optional<std::int64_t> parse_rfc3339(std::string_view text);
+using proto::format_rfc3339; // proto/rfc3339.hpp
+using proto::parse_rfc3339;
 
 // Equal contents, in time that depends only on the lengths of the inputs' SHA-256 digests (the
 // inputs are hashed first, so the comparison does not leak the length or a matching prefix).

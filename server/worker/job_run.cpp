@@ -1,6 +1,7 @@
 #include "server/worker/job_run.hpp"
 
 #include "engine/isa.hpp"
+#include "proto/rfc3339.hpp"
 #include "server/worker/checkpoint.hpp"
 #include "server/worker/results.hpp"
 
@@ -167,8 +168,10 @@ JobRun::JobRun(const proto::JobSpec& spec, PreparedJob job, const std::string& o
       controls_(controls_from(spec.run, options.cancel)), spec_text_(proto::to_json(spec).dump()),
       // Provenance (docs/results.md): created_at defaults to when this run began, and a resume
       // keeps the one its checkpoint has.
-      created_at_(
-          options.provenance.created_at.value_or(format_rfc3339_utc(options.provenance.started))),
+      created_at_(options.provenance.created_at.value_or(proto::format_rfc3339(
+          std::chrono::floor<std::chrono::milliseconds>(options.provenance.started)
+              .time_since_epoch()
+              .count()))),
       input_name_(options.provenance.input_name ? options.provenance.input_name : job_.input_name),
       host_(host_name()), sim_(std::move(job_.particles), job_.config),
       threads_(omp_get_max_threads()), stages_(records_for(spec)),

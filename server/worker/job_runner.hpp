@@ -57,10 +57,4 @@ JobOutcome run_job(const proto::JobSpec& spec, PreparedJob job, const std::strin
 
 const char* engine_version();
 
-// t as RFC 3339 UTC with milliseconds: 2026-12-21T10:00:00.123Z.
-std::string format_rfc3339_utc(std::chrono::system_clock::time_point t);
-// Whether text is an RFC 3339 date-time in UTC: YYYY-MM-DDTHH:MM:SS, optionally a '.' and 1 to 9
-// digits, then 'Z' (upper case; a real calendar date, second 60 allowed for a leap second).
-bool is_rfc3339_utc(std::string_view text);
-
 } // namespace dem::server

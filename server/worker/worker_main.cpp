@@ -4,6 +4,7 @@
 #include "engine/isa.hpp"
 #include "proto/codec.hpp"
 #include "proto/job_spec.hpp"
+#include "proto/rfc3339.hpp"
 #include "proto/worker_protocol.hpp"
 #include "server/worker/job_runner.hpp"
 #include "server/worker/job_setup.hpp"
@@ -101,7 +102,7 @@ std::string parse_label(const std::string& flag, const std::string& value, bool 
 }
 
 std::string parse_time(const std::string& flag, const std::string& value) {
-    if (!dem::server::is_rfc3339_utc(value))
+    if (!dem::proto::is_rfc3339_utc(value))
         throw std::invalid_argument(flag + ": expected an RFC 3339 UTC time such as " +
                                     "2026-12-21T10:00:00.123Z, got '" + value + "'");
     return value;
