@@ -8,7 +8,7 @@ add_library(dem::client_lib ALIAS dem_client_lib)
 target_link_libraries(dem_client_lib PUBLIC nlohmann_json::nlohmann_json)
 target_include_directories(dem_client_lib PUBLIC ${PROJECT_SOURCE_DIR})
 
-add_executable(dem-client main.cpp rpc_client.cpp)
+add_executable(dem-client main.cpp exit_codes.cpp format.cpp options.cpp rpc_client.cpp)
 target_link_libraries(dem-client PRIVATE dem::client_lib dem::proto Boost::headers
   Threads::Threads)
 target_compile_definitions(dem-client PRIVATE DEM_VERSION="${PROJECT_VERSION}"

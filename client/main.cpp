@@ -1,4 +1,7 @@
 // dem-client: the command-line client of demd (JSON-RPC over TCP). See docs/service.md.
+#include "client/exit_codes.hpp"
+#include "client/format.hpp"
+#include "client/options.hpp"
 #include "client/rpc_client.hpp"
 #include "client/sweep_args.hpp"
 #include "proto/codec.hpp"
@@ -28,21 +31,6 @@ using nlohmann::json;
 using namespace dem::client;
 
 namespace {
-
-// Exit codes (docs/service.md, "dem-client exit codes").
-enum Exit : int {
-    exit_ok = 0,
-    exit_error = 1,         // any other error (internal server error, I/O, ...)
-    exit_bad_spec = 2,      // the spec or packing is invalid (bad_spec, bad_packing)
-    exit_job_failed = 3,    // the job ended failed
-    exit_job_cancelled = 4, // the job ended cancelled
-    exit_not_found = 5,     // no such job, input or file
-    exit_connection = 6,    // cannot reach demd, or the connection broke
-    exit_unauthorized = 7,  // missing or wrong token
-    exit_refused = 8,       // a limit, a conflict, or demd is shutting down
-    exit_checksum = 9,      // a fetched file does not match its sha256
-    exit_usage = 64,        // bad command line
-};
 
 const char* usage =
     R"(usage: dem-client [--server HOST:PORT] [--json] COMMAND [ARGS]
@@ -76,165 +64,6 @@ jobs did), 1 error, 2 bad spec, 3 job failed, 4 job cancelled, 5 not found (or d
 6 connection error, 7 unauthorized, 8 refused (limit, conflict, shutting down), 9 checksum
 mismatch, 64 usage.
 )";
-
-struct UsageError : std::runtime_error {
-    using std::runtime_error::runtime_error;
-};
-
-// An option's integer value, or a usage error naming the option and what was given.
-std::int64_t integer_option(const std::string& option, const std::string& value) {
-    std::size_t used = 0;
-    long long v = 0;
-    try {
-        v = std::stoll(value, &used);
-    } catch (const std::exception&) {
-        used = 0;
-    }
-    if (value.empty() || used != value.size())
-        throw UsageError(option + ": expected an integer, got '" + value + "'");
-    return v;
-}
-
-struct Options {
-    std::string server;
-    bool json_output = false;
-    std::optional<std::string> token;
-    std::string command;
-    std::vector<std::string> args;
-};
-
-int exit_for(const RemoteError& e) {
-    if (e.code == "bad_spec" || e.code == "bad_packing")
-        return exit_bad_spec;
-    if (e.code == "not_found" || e.code == "bad_file")
-        return exit_not_found;
-    if (e.code == "unauthorized")
-        return exit_unauthorized;
-    if (e.code == "limit_exceeded" || e.code == "conflict" || e.code == "unavailable")
-        return e.details.contains("limit") &&
-                       (e.details["limit"] == "max_spheres" || e.details["limit"] == "max_steps")
-                   ? exit_bad_spec
-                   : exit_refused;
-    return exit_error;
-}
-
-int exit_for_state(const std::string& state) {
-    if (state == "succeeded")
-        return exit_ok;
-    if (state == "cancelled")
-        return exit_job_cancelled;
-    return exit_job_failed;
-}
-
-std::string read_file(const std::string& path) {
-    std::ifstream f(path, std::ios::binary);
-    if (!f)
-        throw std::runtime_error("cannot read '" + path + "'");
-    std::ostringstream s;
-    s << f.rdbuf();
-    return s.str();
-}
-
-std::string str(const json& j, const char* key) {
-    const auto it = j.find(key);
-    if (it == j.end() || it->is_null())
-        return "-";
-    return it->is_string() ? it->get<std::string>() : it->dump();
-}
-
-std::string human_duration(double s) {
-    if (!std::isfinite(s) || s < 0)
-        return "?";
-    const auto t = static_cast<long long>(std::llround(s));
-    char buf[32];
-    if (t >= 3600)
-        std::snprintf(buf, sizeof buf, "%lldh%02lldm", t / 3600, t / 60 % 60);
-    else if (t >= 60)
-        std::snprintf(buf, sizeof buf, "%lldm%02llds", t / 60, t % 60);
-    else
-        std::snprintf(buf, sizeof buf, "%llds", t);
-    return buf;
-}
-
-std::string human_bytes(double b) {
-    char buf[32];
-    if (b >= 1 << 30)
-        std::snprintf(buf, sizeof buf, "%.1f GiB", b / (1 << 30));
-    else if (b >= 1 << 20)
-        std::snprintf(buf, sizeof buf, "%.1f MiB", b / (1 << 20));
-    else if (b >= 1 << 10)
-        std::snprintf(buf, sizeof buf, "%.1f KiB", b / (1 << 10));
-    else
-        std::snprintf(buf, sizeof buf, "%.0f B", b);
-    return buf;
-}
-
-double num(const json& j, const char* key, double def = NAN) {
-    const auto it = j.find(key);
-    return it != j.end() && it->is_number() ? it->get<double>() : def;
-}
-
-// "[##########..........]  50.0%  step 12000  E/N 1.2e-07  h/h0 0.99912  ETA 1m23s"
-std::string progress_line(const json& job, bool with_id = true) {
-    const json p = job.value("progress", json(nullptr));
-    std::string s = with_id ? str(job, "id") + " " + str(job, "state") : str(job, "state");
-    if (!p.is_object())
-        return s;
-    const double f = std::clamp(num(p, "fraction", 0), 0.0, 1.0);
-    const int width = 24, filled = static_cast<int>(std::lround(f * width));
-    char buf[256];
-    std::snprintf(buf, sizeof buf, " [%s%s] %5.1f%%  step %lld  E/N %.3e  h/h0 %.5f  ETA %s",
-                  std::string(static_cast<std::size_t>(filled), '#').c_str(),
-                  std::string(static_cast<std::size_t>(width - filled), '.').c_str(), 100 * f,
-                  static_cast<long long>(num(p, "step", 0)), num(p, "kinetic_energy"),
-                  num(p, "mean_height_normalised"), human_duration(num(p, "eta_seconds")).c_str());
-    s += buf;
-    // A protocol's stage: "  stage 2 tilt 'tilt' angle 12.5", "  stage 1 compress 'piston' strain
-    // 0.0031"
-    if (const auto st = p.find("stage"); st != p.end() && st->is_object()) {
-        s += "  stage " + std::to_string(st->value("index", 0)) + " " + str(*st, "kind") + " '" +
-             str(*st, "name") + "'";
-        for (const auto& [key, value] : st->items())
-            if (key != "index" && key != "kind" && key != "name" && value.is_number()) {
-                std::snprintf(buf, sizeof buf, " %s %.4g", key.c_str(), value.get<double>());
-                s += buf;
-            }
-    }
-    return s;
-}
-
-void print_job(const json& job) {
-    std::cout << "id            " << str(job, "id") << "\n"
-              << "name          " << str(job, "name") << "\n"
-              << "state         " << str(job, "state") << "\n"
-              << "priority      " << str(job, "priority") << "\n"
-              << "submitted     " << str(job, "submitted_at") << "\n"
-              << "started       " << str(job, "started_at") << "\n"
-              << "finished      " << str(job, "finished_at") << "\n";
-    if (job.contains("executor") && job["executor"].is_string())
-        std::cout << "executor      " << str(job, "executor")
-                  << (job.value("slurm_job_id", json()).is_string()
-                          ? " (Slurm job " + str(job, "slurm_job_id") +
-                                (job.value("slurm_state", json()).is_string()
-                                     ? ", " + str(job, "slurm_state")
-                                     : std::string()) +
-                                ")"
-                          : std::string())
-                  << "\n";
-    if (job.contains("progress") && job["progress"].is_object())
-        std::cout << "progress      " << progress_line(job, false) << "\n";
-    std::cout << "stop reason   " << str(job, "stop_reason") << "\n";
-    if (job.contains("error") && job["error"].is_object())
-        std::cout << "error         " << str(job["error"], "code") << ": "
-                  << str(job["error"], "message") << "\n";
-    if (job.contains("summary") && job["summary"].is_object()) {
-        const json& s = job["summary"];
-        std::cout << "summary       steps " << str(s, "steps") << ", h/h0 "
-                  << str(s, "final_mean_height_normalised") << ", contacts/mobile "
-                  << str(s, "contact_number_mobile") << ", wall " << str(s, "wall_seconds")
-                  << " s\n";
-    }
-}
 
 class Client {
 public:
@@ -816,41 +645,6 @@ private:
     const Options& o_;
     RpcClient rpc_;
 };
-
-Options parse_options(int argc, char** argv) {
-    Options o;
-    const char* env_server = std::getenv("DEM_SERVER");
-    o.server = env_server && *env_server ? env_server : "127.0.0.1:8740";
-    if (const char* t = std::getenv("DEM_TOKEN"); t && *t)
-        o.token = t;
-    for (int k = 1; k < argc; ++k) {
-        const std::string a = argv[k];
-        if (a == "--server" || a == "--token-file") {
-            if (k + 1 >= argc)
-                throw UsageError(a + " needs a value");
-            const std::string v = argv[++k];
-            if (a == "--server") {
-                o.server = v;
-            } else {
-                std::string t = read_file(v);
-                while (!t.empty() && (t.back() == '\n' || t.back() == '\r' || t.back() == ' '))
-                    t.pop_back();
-                o.token = t.substr(0, t.find('\n'));
-            }
-        } else if (a == "--json") {
-            o.json_output = true;
-        } else if (a == "--help" || a == "-h") {
-            o.command = "help";
-        } else if (a == "--version") {
-            o.command = "client-version";
-        } else if (o.command.empty()) {
-            o.command = a;
-        } else {
-            o.args.push_back(a);
-        }
-    }
-    return o;
-}
 
 } // namespace
 
