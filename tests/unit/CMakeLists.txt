@@ -18,6 +18,7 @@ dem_test(test_analysis_stress unit SOURCES test_analysis_stress.cpp LIBS dem::an
 dem_test(test_analysis_packing_fraction unit SOURCES test_analysis_packing_fraction.cpp LIBS dem::analysis)
 dem_test(test_analysis_packings unit SOURCES test_analysis_packings.cpp LIBS dem::analysis dem::proto)
 dem_test(test_worker_protocol unit SOURCES test_worker_protocol.cpp LIBS dem::proto)
+dem_test(test_client_commands unit SOURCES test_client_commands.cpp LIBS dem::client_lib)
 # The layering rules (engine/, proto/, server/daemon/ include only what they may): the tree, and
 # the check itself on a temporary tree that breaks each rule (tests/unit/check_include_rules.py).
 add_test(NAME IncludeRules
