@@ -10,11 +10,13 @@
 
 #include <unistd.h>
 
+#include <algorithm>
 #include <chrono>
 #include <cmath>
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
+#include <initializer_list>
 #include <iostream>
 #include <sstream>
 #include <vector>
@@ -181,6 +183,31 @@ int watch(Session& s, const std::string& id, bool show) {
     return exit_for_state(state);
 }
 
+// A listing's options, as the method's params: --limit N an integer, each of text (--state S,
+// --cursor C, ...) the value as given.
+json page_params(const Session& s, std::initializer_list<std::string_view> text) {
+    json params = json::object();
+    const std::vector<std::string>& args = s.options.args;
+    for (std::size_t k = 0; k < args.size(); ++k) {
+        const std::string& a = args[k];
+        if (k + 1 >= args.size())
+            throw UsageError(s.options.command + ": " + a + " needs a value");
+        if (std::find(text.begin(), text.end(), a) != text.end())
+            params[a.substr(2)] = args[++k];
+        else if (a == "--limit")
+            params["limit"] = integer_option(a, args[++k]);
+        else
+            throw UsageError(s.options.command + ": unknown option '" + a + "'");
+    }
+    return params;
+}
+
+// After a page: "more: --cursor C" when there is a next one.
+void print_next_cursor(const json& page) {
+    if (page.contains("next_cursor") && page["next_cursor"].is_string())
+        std::cout << "more: --cursor " << page["next_cursor"].get<std::string>() << "\n";
+}
+
 int by_id(Session& s, const char* method) {
     const json r = s.rpc.call(method, {{"id", one_id(s)}});
     if (s.options.json_output)
@@ -307,19 +334,8 @@ int status(Session& s) {
 }
 
 int list(Session& s) {
-    json params = json::object();
-    for (std::size_t k = 0; k < s.options.args.size(); ++k) {
-        const std::string& a = s.options.args[k];
-        if (k + 1 >= s.options.args.size())
-            throw UsageError("list: " + a + " needs a value");
-        if (a == "--state" || a == "--name" || a == "--sweep" || a == "--since" || a == "--cursor")
-            params[a.substr(2)] = s.options.args[++k];
-        else if (a == "--limit")
-            params["limit"] = integer_option(a, s.options.args[++k]);
-        else
-            throw UsageError("list: unknown option '" + a + "'");
-    }
-    const json r = s.rpc.call("job.list", params);
+    const json r = s.rpc.call(
+        "job.list", page_params(s, {"--state", "--name", "--sweep", "--since", "--cursor"}));
     if (s.options.json_output) {
         out(r);
         return exit_ok;
@@ -336,8 +352,7 @@ int list(Session& s) {
                     str(j, "name").substr(0, 24).c_str(), str(j, "state").c_str(),
                     str(j, "priority").c_str(), str(j, "submitted_at").c_str(), prog.c_str());
     }
-    if (r.contains("next_cursor") && r["next_cursor"].is_string())
-        std::cout << "more: --cursor " << r["next_cursor"].get<std::string>() << "\n";
+    print_next_cursor(r);
     return exit_ok;
 }
 
@@ -531,19 +546,7 @@ int sweep_table(Session& s) {
 }
 
 int sweep_list(Session& s) {
-    json params = json::object();
-    for (std::size_t k = 0; k < s.options.args.size(); ++k) {
-        const std::string& a = s.options.args[k];
-        if (k + 1 >= s.options.args.size())
-            throw UsageError("sweep-list: " + a + " needs a value");
-        if (a == "--cursor")
-            params["cursor"] = s.options.args[++k];
-        else if (a == "--limit")
-            params["limit"] = integer_option(a, s.options.args[++k]);
-        else
-            throw UsageError("sweep-list: unknown option '" + a + "'");
-    }
-    const json r = s.rpc.call("sweep.list", params);
+    const json r = s.rpc.call("sweep.list", page_params(s, {"--cursor"}));
     if (s.options.json_output) {
         out(r);
         return exit_ok;
@@ -553,8 +556,7 @@ int sweep_list(Session& s) {
         std::printf("%-20s  %-24s  %-9s  %5s  %s\n", str(sw, "id").c_str(),
                     str(sw, "name").substr(0, 24).c_str(), str(sw, "state").c_str(),
                     str(sw, "size").c_str(), str(sw, "created_at").c_str());
-    if (r.contains("next_cursor") && r["next_cursor"].is_string())
-        std::cout << "more: --cursor " << r["next_cursor"].get<std::string>() << "\n";
+    print_next_cursor(r);
     return exit_ok;
 }
 
