@@ -124,60 +124,55 @@ void write_stage(H5File& h5, std::size_t k, const StageRecord& s) {
     h5.write_attribute(g, "stop_reason", s.stop_reason);
 }
 
+namespace {
+
+// A record's common fields in the checkpoint, in order (stages/record_io.hpp).
+template <class Io, class Record>
+void common_fields(Io& io, Record& s) {
+    io(s.started);
+    io(s.ended);
+    io(s.kind);
+    io(s.name);
+    io(s.start_step);
+    io(s.end_step);
+    io(s.stop_reason);
+    io(s.mean_displacement);
+    io(s.max_displacement);
+    io(s.start_position);
+    io(s.final_position);
+    io(s.series.step);
+    io(s.series.time);
+    io(s.series.kinetic_energy);
+    io(s.series.mean_height);
+}
+
+} // namespace
+
 void save_stages(std::ostream& out, const std::vector<StageRecord>& stages, std::size_t current) {
-    using namespace record_io;
-    put(out, static_cast<std::uint64_t>(stages.size()));
-    put(out, static_cast<std::uint64_t>(current));
+    record_io::Writer w(out);
+    w(static_cast<std::uint64_t>(stages.size()));
+    w(static_cast<std::uint64_t>(current));
     for (const StageRecord& s : stages) {
-        put_flag(out, s.started);
-        put_flag(out, s.ended);
-        put_string(out, s.kind);
-        put_string(out, s.name);
-        put(out, s.start_step);
-        put(out, s.end_step);
-        put_string(out, s.stop_reason);
-        put(out, s.mean_displacement);
-        put(out, s.max_displacement);
-        put_vec(out, s.start_position);
-        put_vec(out, s.final_position);
-        put_vec(out, s.series.step);
-        for (const std::vector<double>* v :
-             {&s.series.time, &s.series.kinetic_energy, &s.series.mean_height})
-            put_vec(out, *v);
-        put(out, static_cast<std::uint32_t>(s.own.index()));
+        common_fields(w, s);
+        w(static_cast<std::uint32_t>(s.own.index()));
         std::visit([&](const auto& own) { save(out, own); }, s.own);
     }
 }
 
 std::size_t load_stages(std::istream& in, std::vector<StageRecord>& stages) {
-    using namespace record_io;
+    record_io::Reader r(in);
     std::uint64_t n = 0, current = 0;
-    get(in, n);
-    get(in, current);
+    r(n);
+    r(current);
     if (n != stages.size() || current > n)
         throw std::runtime_error("checkpoint corrupt: its protocol has " + std::to_string(n) +
                                  " stages, the spec's " + std::to_string(stages.size()));
     for (StageRecord& s : stages) {
-        s.started = get_flag(in);
-        s.ended = get_flag(in);
-        s.kind = get_string(in);
-        s.name = get_string(in);
-        get(in, s.start_step);
-        get(in, s.end_step);
-        s.stop_reason = get_string(in);
-        get(in, s.mean_displacement);
-        get(in, s.max_displacement);
-        get_vec(in, s.start_position);
-        get_vec(in, s.final_position);
-        get_vec(in, s.series.step);
-        for (std::vector<double>* v :
-             {&s.series.time, &s.series.kinetic_energy, &s.series.mean_height}) {
-            get_vec(in, *v);
-            if (v->size() != s.series.step.size())
-                throw std::runtime_error("checkpoint corrupt: stage series");
-        }
+        common_fields(r, s);
+        record_io::same_lengths("stage series", s.series.step, s.series.time,
+                                s.series.kinetic_energy, s.series.mean_height);
         std::uint32_t kind = 0;
-        get(in, kind);
+        r(kind);
         if (kind != s.own.index())
             throw std::runtime_error("checkpoint corrupt: stage '" + s.name + "' of kind " +
                                      std::to_string(kind) + ", the spec's is " +

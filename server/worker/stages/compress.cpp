@@ -94,64 +94,52 @@ void write(const CompressRecord& r, H5File& h5, const std::string& series) {
     h5.write(series + "contact_number", r.contact_number);
 }
 
+namespace {
+
+// The record's fields in the checkpoint, in order (record_io.hpp).
+template <class Io, class Record>
+void fields(Io& io, Record& r) {
+    auto& c = r.state;
+    io.enumeration(c.phase, engine::CompressState::Phase::done);
+    io(c.start_step);
+    io(c.start_time);
+    io(c.piston.up);
+    io(c.piston.bottom);
+    io(c.piston.area);
+    io(c.piston_wall);
+    io(c.height0);
+    io(c.length0);
+    io(c.held);
+    io(c.last_stress);
+    io(c.strain_at_target);
+    io(c.loaded_strain);
+    io(c.loaded_stress);
+    io(c.residual_strain);
+    io(c.loading_strain);
+    io(c.loading_stress);
+    io(r.strain);
+    io(r.stress);
+    io(r.packing_fraction);
+    io(r.contact_number);
+    io(r.stress_tensor);
+}
+
+} // namespace
+
 void save(std::ostream& out, const CompressRecord& r) {
-    using namespace record_io;
-    const engine::CompressState& c = r.state;
-    put(out, static_cast<std::int32_t>(c.phase));
-    put(out, c.start_step);
-    put(out, c.start_time);
-    put(out, c.piston.up);
-    put(out, c.piston.bottom);
-    put(out, c.piston.area);
-    put(out, static_cast<std::uint64_t>(c.piston_wall));
-    put(out, c.height0);
-    put(out, c.length0);
-    put(out, c.held);
-    put(out, c.last_stress);
-    put_optional(out, c.strain_at_target);
-    put_optional(out, c.loaded_strain);
-    put_optional(out, c.loaded_stress);
-    put_optional(out, c.residual_strain);
-    put_vec(out, c.loading_strain);
-    put_vec(out, c.loading_stress);
-    for (const std::vector<double>* v :
-         {&r.strain, &r.stress, &r.packing_fraction, &r.contact_number, &r.stress_tensor})
-        put_vec(out, *v);
+    record_io::Writer w(out);
+    fields(w, r);
 }
 
 void load(std::istream& in, CompressRecord& r) {
-    using namespace record_io;
-    engine::CompressState& c = r.state;
-    std::int32_t phase = 0;
-    get(in, phase);
-    if (phase < 0 || phase > static_cast<std::int32_t>(engine::CompressState::Phase::done))
-        throw std::runtime_error("checkpoint corrupt: compress phase " + std::to_string(phase));
-    c.phase = static_cast<engine::CompressState::Phase>(phase);
-    get(in, c.start_step);
-    get(in, c.start_time);
-    get(in, c.piston.up);
-    get(in, c.piston.bottom);
-    get(in, c.piston.area);
-    std::uint64_t wall = 0;
-    get(in, wall);
-    c.piston_wall = static_cast<std::size_t>(wall);
-    get(in, c.height0);
-    get(in, c.length0);
-    get(in, c.held);
-    get(in, c.last_stress);
-    c.strain_at_target = get_optional(in);
-    c.loaded_strain = get_optional(in);
-    c.loaded_stress = get_optional(in);
-    c.residual_strain = get_optional(in);
-    get_vec(in, c.loading_strain);
-    get_vec(in, c.loading_stress);
-    if (c.loading_strain.size() != c.loading_stress.size())
-        throw std::runtime_error("checkpoint corrupt: compress loading branch");
-    for (std::vector<double>* v :
-         {&r.strain, &r.stress, &r.packing_fraction, &r.contact_number, &r.stress_tensor})
-        get_vec(in, *v);
-    if (r.stress.size() != r.strain.size() || r.stress_tensor.size() != 6 * r.strain.size())
-        throw std::runtime_error("checkpoint corrupt: compress series");
+    record_io::Reader reader(in);
+    fields(reader, r);
+    record_io::same_lengths("compress loading branch", r.state.loading_strain,
+                            r.state.loading_stress);
+    record_io::same_lengths("compress series", r.strain, r.stress, r.packing_fraction,
+                            r.contact_number);
+    if (r.stress_tensor.size() != 6 * r.strain.size())
+        throw std::runtime_error("checkpoint corrupt: compress stress tensor");
 }
 
 } // namespace dem::server

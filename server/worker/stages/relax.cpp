@@ -38,12 +38,24 @@ void summarise(const RelaxRecord&, nlohmann::json&) {}
 
 void write(const RelaxRecord&, H5File&, const std::string&) {}
 
+namespace {
+
+// The record's fields in the checkpoint, in order (record_io.hpp).
+template <class Io, class Record>
+void fields(Io& io, Record& r) {
+    io(r.state.held);
+}
+
+} // namespace
+
 void save(std::ostream& out, const RelaxRecord& r) {
-    record_io::put(out, r.state.held);
+    record_io::Writer w(out);
+    fields(w, r);
 }
 
 void load(std::istream& in, RelaxRecord& r) {
-    record_io::get(in, r.state.held);
+    record_io::Reader reader(in);
+    fields(reader, r);
 }
 
 } // namespace dem::server

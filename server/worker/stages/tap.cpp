@@ -81,42 +81,37 @@ void write(const TapRecord& r, H5File& h5, const std::string& series) {
     h5.write(series + "contact_number", contacts);
 }
 
+namespace {
+
+// The record's fields in the checkpoint, in order (record_io.hpp).
+template <class Io, class Record>
+void fields(Io& io, Record& r) {
+    auto& t = r.state;
+    io(t.start_step);
+    io(t.start_time);
+    io(t.gravity0);
+    io(t.tap);
+    io(t.shaking);
+    io(t.shake_start);
+    io(t.held);
+    io(t.before);
+    io(t.taps);
+    io(r.tap);
+    io(r.vessel_displacement);
+    io(r.vessel_acceleration);
+}
+
+} // namespace
+
 void save(std::ostream& out, const TapRecord& r) {
-    using namespace record_io;
-    static_assert(sizeof(engine::TapRecord) == sizeof(std::int64_t) + 3 * sizeof(double));
-    const engine::TapState& t = r.state;
-    put(out, t.start_step);
-    put(out, t.start_time);
-    put(out, t.gravity0);
-    put(out, t.tap);
-    put_flag(out, t.shaking);
-    put(out, t.shake_start);
-    put(out, t.held);
-    put(out, t.before);
-    put_vec(out, t.taps);
-    put_vec(out, r.tap);
-    put_vec(out, r.vessel_displacement);
-    put_vec(out, r.vessel_acceleration);
+    record_io::Writer w(out);
+    fields(w, r);
 }
 
 void load(std::istream& in, TapRecord& r) {
-    using namespace record_io;
-    engine::TapState& t = r.state;
-    get(in, t.start_step);
-    get(in, t.start_time);
-    get(in, t.gravity0);
-    get(in, t.tap);
-    t.shaking = get_flag(in);
-    get(in, t.shake_start);
-    get(in, t.held);
-    get(in, t.before);
-    get_vec(in, t.taps);
-    get_vec(in, r.tap);
-    get_vec(in, r.vessel_displacement);
-    get_vec(in, r.vessel_acceleration);
-    if (r.vessel_displacement.size() != r.tap.size() ||
-        r.vessel_acceleration.size() != r.tap.size())
-        throw std::runtime_error("checkpoint corrupt: tap series");
+    record_io::Reader reader(in);
+    fields(reader, r);
+    record_io::same_lengths("tap series", r.tap, r.vessel_displacement, r.vessel_acceleration);
 }
 
 } // namespace dem::server

@@ -66,40 +66,38 @@ void write(const TiltRecord& r, H5File& h5, const std::string& series) {
     h5.write(series + "sliding_fraction", r.sliding_fraction);
 }
 
+namespace {
+
+// The record's fields in the checkpoint, in order (record_io.hpp).
+template <class Io, class Record>
+void fields(Io& io, Record& r) {
+    auto& t = r.state;
+    io(t.start_step);
+    io(t.start_time);
+    io(t.gravity0);
+    io(t.avalanche_angle);
+    io(t.avalanche_time);
+    io(t.sliding_fraction_before);
+    io(t.last_sliding_fraction);
+    io(t.in_burst);
+    io(t.burst);
+    io(t.precursors);
+    io(t.reached_max_angle);
+    io(r.angle);
+    io(r.sliding_fraction);
+}
+
+} // namespace
+
 void save(std::ostream& out, const TiltRecord& r) {
-    using namespace record_io;
-    const engine::TiltState& t = r.state;
-    put(out, t.start_step);
-    put(out, t.start_time);
-    put(out, t.gravity0);
-    put_optional(out, t.avalanche_angle);
-    put(out, t.avalanche_time);
-    put_optional(out, t.sliding_fraction_before);
-    put(out, t.last_sliding_fraction);
-    put_flag(out, t.in_burst);
-    put(out, t.burst);
-    put_vec(out, t.precursors);
-    put_flag(out, t.reached_max_angle);
-    put_vec(out, r.angle);
-    put_vec(out, r.sliding_fraction);
+    record_io::Writer w(out);
+    fields(w, r);
 }
 
 void load(std::istream& in, TiltRecord& r) {
-    using namespace record_io;
-    engine::TiltState& t = r.state;
-    get(in, t.start_step);
-    get(in, t.start_time);
-    get(in, t.gravity0);
-    t.avalanche_angle = get_optional(in);
-    get(in, t.avalanche_time);
-    t.sliding_fraction_before = get_optional(in);
-    get(in, t.last_sliding_fraction);
-    t.in_burst = get_flag(in);
-    get(in, t.burst);
-    get_vec(in, t.precursors);
-    t.reached_max_angle = get_flag(in);
-    get_vec(in, r.angle);
-    get_vec(in, r.sliding_fraction);
+    record_io::Reader reader(in);
+    fields(reader, r);
+    record_io::same_lengths("tilt series", r.angle, r.sliding_fraction);
 }
 
 } // namespace dem::server
