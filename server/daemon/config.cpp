@@ -160,6 +160,18 @@ bool is_switch(const std::string& key) {
 
 } // namespace
 
+std::string to_string(ExecutorKind k) {
+    return k == ExecutorKind::slurm ? "slurm" : "local";
+}
+
+std::optional<ExecutorKind> parse_executor_kind(const std::string& word) {
+    if (word == "local")
+        return ExecutorKind::local;
+    if (word == "slurm")
+        return ExecutorKind::slurm;
+    return std::nullopt;
+}
+
 std::string Endpoint::to_string() const {
     if (!enabled)
         return "off";
@@ -242,9 +254,10 @@ void apply_setting(Config& c, const std::string& key, const std::string& value,
     else if (key == "cors-origin")
         c.cors_origin = cors_origin(value, w);
     else if (key == "executor") {
-        if (value != "local" && value != "slurm")
+        const auto kind = parse_executor_kind(value);
+        if (!kind)
             throw ConfigError(w + ": expected local or slurm, got '" + value + "'");
-        c.executor = value;
+        c.executor = *kind;
     } else if (key == "slurm.partition")
         c.slurm.partition = slurm_word(value, w);
     else if (key == "slurm.account")
@@ -400,7 +413,7 @@ void finish_config(Config& c, const std::string& argv0) {
     c.worker_binary = fs::absolute(c.worker_binary).string();
     if (c.slurm.worker.empty())
         c.slurm.worker = c.worker_binary;
-    if (c.executor == "slurm" && c.slurm.worker.front() != '/')
+    if (c.executor == ExecutorKind::slurm && c.slurm.worker.front() != '/')
         throw ConfigError("slurm.worker: expected an absolute path (as the compute nodes see "
                           "it), got '" +
                           c.slurm.worker + "'");

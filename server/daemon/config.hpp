@@ -22,6 +22,14 @@ struct Endpoint {
     std::string to_string() const;
 };
 
+// Where jobs run: worker processes on this machine, or one Slurm batch job each.
+enum class ExecutorKind { local, slurm };
+
+// "local", "slurm": the flag's word, and the job object's `executor`.
+std::string to_string(ExecutorKind k);
+// The kind a word names, or nullopt.
+std::optional<ExecutorKind> parse_executor_kind(const std::string& word);
+
 // The Slurm executor's settings (docs/cluster.md).
 struct SlurmSettings {
     std::string partition;               // sbatch --partition; "": the cluster's default
@@ -44,7 +52,7 @@ struct Config {
     bool allow_packing_paths = false;
     std::string cors_origin; // the origin (or "*") allowed to call the HTTP API; "": none
     int io_threads = 1;
-    std::string executor = "local"; // where jobs run: "local" (worker processes) or "slurm"
+    ExecutorKind executor = ExecutorKind::local;
     SlurmSettings slurm;
 
     // Limits, each with its own error (docs/service.md).

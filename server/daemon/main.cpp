@@ -102,7 +102,7 @@ int main(int argc, char** argv) {
             return exit_ok;
         config = std::move(*parsed);
         finish_config(config, argv[0]);
-        if (config.executor == "local")
+        if (config.executor == ExecutorKind::local)
             vector_path = local_vector_path(config);
     } catch (const ConfigError& e) {
         std::cerr << "demd: " << e.what() << '\n';

@@ -81,7 +81,7 @@ void Service::start_job(const JobRecord& r) {
     const bool resuming = worker_can_resume_ && fs::exists(fs::path(dir) / wp::checkpoint_file);
     if (resuming)
         argv.emplace_back(wp::flag::resume);
-    if (config_.executor == "slurm") {
+    if (config_.executor == ExecutorKind::slurm) {
         try {
             start_slurm_job(r, argv, threads, max_wall_seconds);
         } catch (const std::exception& e) {

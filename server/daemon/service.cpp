@@ -75,7 +75,7 @@ void Service::start() {
     if (!worker_can_resume_)
         log_warning("dem-worker has no --resume: jobs interrupted by a stop or crash of demd "
                     "restart from the beginning");
-    if (config_.executor == "slurm")
+    if (config_.executor == ExecutorKind::slurm)
         check_slurm();
     recover();
     wait_sigchld();
