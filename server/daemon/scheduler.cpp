@@ -1,9 +1,9 @@
 // The queue: starts queued jobs, highest priority first, while workers are free.
 #include "server/daemon/service.hpp"
 
-#include "server/daemon/service_internal.hpp"
+#include "server/daemon/log.hpp"
+#include "server/daemon/running_job.hpp"
 #include "server/daemon/util.hpp"
-#include "server/daemon/worker_process.hpp"
 
 #include "proto/job_spec.hpp"
 
@@ -15,7 +15,6 @@ namespace dem::server::daemon {
 
 namespace fs = std::filesystem;
 using nlohmann::json;
-using Clock = std::chrono::steady_clock;
 namespace wp = proto::worker;
 
 void Service::schedule() {
@@ -81,45 +80,13 @@ void Service::start_job(const JobRecord& r) {
     const bool resuming = worker_can_resume_ && fs::exists(fs::path(dir) / wp::checkpoint_file);
     if (resuming)
         argv.emplace_back(wp::flag::resume);
-    if (config_.executor == ExecutorKind::slurm) {
-        try {
-            start_slurm_job(r, argv, threads, max_wall_seconds);
-        } catch (const std::exception& e) {
-            running_.erase(r.id);
-            fail_to_start(std::string("cannot hand the job to Slurm: ") + e.what());
-        }
-        return;
-    }
-    SpawnedWorker w;
     try {
-        w = spawn_worker(argv, dir + "/worker.stderr", wp::suspend_signal);
+        executor(config_.executor)
+            .start(r, WorkerLaunch{std::move(argv), threads, max_wall_seconds, resuming});
     } catch (const std::exception& e) {
-        fail_to_start(std::string("cannot start dem-worker: ") + e.what());
-        return;
+        running_.erase(r.id);
+        fail_to_start(e.what());
     }
-    try {
-        store_->set_worker_pid(r.id, w.pid); // for a restarted demd to recognise the worker
-        store_->set_executor(r.id, "local", std::nullopt);
-    } catch (const std::exception& e) {
-        log_warning("job " + r.id + ": cannot record its worker's pid: " + e.what());
-    }
-    auto j = std::make_shared<RunningJob>(strand_, w.stdout_fd);
-    j->id = r.id;
-    j->dir = dir;
-    j->pid = w.pid;
-    j->cancel_requested = r.cancel_requested;
-    j->last_store = j->last_output = Clock::now();
-    if (r.progress) {
-        try {
-            j->progress = json::parse(*r.progress);
-        } catch (const json::exception&) {
-        }
-    }
-    running_[r.id] = j;
-    log_info("job " + r.id + ": started (pid " + std::to_string(w.pid) + ", attempt " +
-             std::to_string(r.attempts + 1) + (resuming ? ", resuming" : "") + ")");
-    notify(r.id, "state");
-    read_worker(j);
 }
 
 } // namespace dem::server::daemon

@@ -1,27 +1,25 @@
 // Service: its start (recovery of an earlier demd's jobs), the API's rules for submit, cancel
-// and inputs, and the stop. The queue is in scheduler.cpp, the workers in
-// worker_supervisor.cpp, the watchers in watchers.cpp.
+// and inputs, and the stop. The queue is in scheduler.cpp, the workers' lines and ends in
+// worker_supervisor.cpp, the watchers in watchers.cpp; the executors run the workers.
 #include "server/daemon/service.hpp"
 
 #include "server/daemon/files.hpp"
+#include "server/daemon/local_executor.hpp"
 #include "server/daemon/log.hpp"
+#include "server/daemon/running_job.hpp"
 #include "server/daemon/service_internal.hpp"
+#include "server/daemon/slurm_executor.hpp"
 #include "server/daemon/util.hpp"
 #include "server/daemon/worker_process.hpp"
 
 #include "proto/job_spec.hpp"
 
 #include <boost/asio/post.hpp>
-#include <boost/asio/read_until.hpp>
-
-#include <sys/wait.h>
-#include <unistd.h>
 
 #include <csignal>
 #include <filesystem>
 #include <fstream>
 #include <sstream>
-#include <thread>
 
 #ifndef DEM_VERSION
 #define DEM_VERSION "0.0.0"
@@ -36,8 +34,13 @@ namespace wp = proto::worker;
 
 Service::Service(asio::io_context& io, const Config& config, Metrics& metrics)
     : io_(io), config_(config), metrics_(metrics), strand_(asio::make_strand(io)),
-      sigchld_(strand_, SIGCHLD), tick_timer_(strand_), shutdown_timer_(strand_),
-      started_(Clock::now()), slurm_timer_(strand_) {}
+      tick_timer_(strand_), shutdown_timer_(strand_), started_(Clock::now()) {
+    ExecutorHost& host = *this;
+    executors_[static_cast<std::size_t>(ExecutorKind::local)] =
+        std::make_unique<LocalExecutor>(strand_, config_, host);
+    executors_[static_cast<std::size_t>(ExecutorKind::slurm)] =
+        std::make_unique<SlurmExecutor>(strand_, config_, host);
+}
 
 Service::~Service() = default;
 
@@ -75,40 +78,21 @@ void Service::start() {
     if (!worker_can_resume_)
         log_warning("dem-worker has no --resume: jobs interrupted by a stop or crash of demd "
                     "restart from the beginning");
-    if (config_.executor == ExecutorKind::slurm)
-        check_slurm();
+    executor(config_.executor).check();
     recover();
-    wait_sigchld();
+    for (const auto& e : executors_)
+        e->run();
     housekeeping();
-    poll_slurm();
     asio::post(strand_, [this] { guarded("schedule", [&] { schedule(); }); });
 }
 
 void Service::recover() {
     for (const JobRecord& r : store_->with_state(state::running)) {
-        const std::string dir = job_dir(r.id);
-        // A batch job of an earlier demd runs on: follow it again.
-        if (r.executor == std::optional<std::string>("slurm")) {
-            reattach_slurm(r);
+        // A batch job of an earlier demd runs on: followed again. A worker process is stopped.
+        // No executor recorded (a store older than v4): a local worker.
+        const auto kind = parse_executor_kind(r.executor.value_or(""));
+        if (executor(kind.value_or(ExecutorKind::local)).reattach(r))
             continue;
-        }
-        if (r.worker_pid) {
-            const auto pid = static_cast<pid_t>(*r.worker_pid);
-            const std::vector<std::string> needles{"dem-worker", dir};
-            if (process_matches(pid, needles)) {
-                log_info("job " + r.id + ": worker " + std::to_string(pid) +
-                         " of an earlier demd is still running: asking it to checkpoint");
-                ::kill(pid, wp::suspend_signal);
-                const auto deadline = Clock::now() + to_ms(config_.shutdown_grace);
-                while (process_matches(pid, needles) && Clock::now() < deadline)
-                    std::this_thread::sleep_for(std::chrono::milliseconds(50));
-                if (process_matches(pid, needles)) {
-                    ::kill(pid, SIGKILL);
-                    for (int k = 0; k < 100 && process_matches(pid, needles); ++k)
-                        std::this_thread::sleep_for(std::chrono::milliseconds(20));
-                }
-            }
-        }
         if (r.cancel_requested) {
             JobOutcome o;
             o.state = state::cancelled;
@@ -280,18 +264,15 @@ void Service::cancel(const std::string& id, Reply done) {
     if (!r->cancel_requested)
         store_->request_cancel(id);
     j->cancel_requested = true;
-    log_info("job " + id + ": cancelling (" +
-             (j->on_slurm ? "scancel of Slurm job " + j->slurm_id
-                          : "SIGTERM to worker " + std::to_string(j->pid)) +
-             ")");
-    signal_worker(*j, SIGTERM);
+    log_info("job " + id + ": cancelling (" + j->executor.describe_cancel(*j) + ")");
+    j->executor.signal(*j, SIGTERM);
     j->kill_timer.expires_after(to_ms(config_.cancel_grace));
     j->kill_timer.async_wait([this, j](const boost::system::error_code& ec) {
         if (ec || j->exited)
             return;
         log_warning("job " + j->id + ": worker ignored SIGTERM for " +
                     std::to_string(config_.cancel_grace) + " s: SIGKILL");
-        signal_worker(*j, SIGKILL);
+        j->executor.signal(*j, SIGKILL);
     });
     notify(id, "state");
 }
@@ -354,18 +335,16 @@ void Service::shutdown(std::function<void()> done) {
     shutdown_done_ = std::move(done);
     for (auto it = running_.begin(); it != running_.end();) {
         const auto& [id, j] = *it;
-        if (j->on_slurm) {
-            // It runs on the cluster without demd; the next start re-attaches to it.
-            log_info("job " + id + ": left running as Slurm job " +
-                     (j->slurm_id.empty() ? std::string("(being submitted)") : j->slurm_id));
+        if (j->executor.survives_shutdown()) {
+            // It runs on without demd; the next start re-attaches to it.
+            log_info("job " + id + ": left running as " + j->executor.describe(*j));
             j->finalized = true;
             it = running_.erase(it);
             continue;
         }
         j->suspend_requested = true;
-        log_info("job " + id + ": asking worker " + std::to_string(j->pid) +
-                 " to checkpoint and stop");
-        signal_worker(*j, wp::suspend_signal);
+        log_info("job " + id + ": asking " + j->executor.describe(*j) + " to checkpoint and stop");
+        j->executor.signal(*j, wp::suspend_signal);
         ++it;
     }
     shutdown_timer_.expires_after(to_ms(config_.shutdown_grace));
@@ -383,7 +362,7 @@ void Service::shutdown(std::function<void()> done) {
 void Service::kill_all() {
     for (const auto& [id, j] : running_) {
         j->suspend_requested = true;
-        signal_worker(*j, SIGKILL);
+        j->executor.signal(*j, SIGKILL);
     }
 }
 
@@ -398,9 +377,8 @@ void Service::check_shutdown_done() {
     stopped_ = true;
     shutdown_timer_.cancel();
     tick_timer_.cancel();
-    slurm_timer_.cancel();
-    boost::system::error_code ignored;
-    sigchld_.cancel(ignored);
+    for (const auto& e : executors_)
+        e->stop();
     auto done = std::move(shutdown_done_);
     shutdown_done_ = nullptr;
     done();

@@ -1,28 +1,24 @@
-// The core of demd: the job store, the queue and the worker pool. Everything here runs on one
-// strand (strand()): the SQLite connection, the table of running workers and the watchers are
-// only touched from it. Worker processes report through their stdout pipes (read on the
-// strand) and SIGCHLD; progress is pushed to watchers from here, and the transports post the
+// The core of demd: the job store, the queue and the table of running jobs. Everything here
+// runs on one strand (strand()): the SQLite connection, the running table and the watchers are
+// only touched from it. The executors (executor.hpp) run the workers and report their lines
+// and ends back here; progress is pushed to watchers from here, and the transports post the
 // answers back to their own connection strands.
 #pragma once
 
 #include "server/daemon/config.hpp"
 #include "server/daemon/errors.hpp"
+#include "server/daemon/executor.hpp"
 #include "server/daemon/job_store.hpp"
 #include "server/daemon/metrics.hpp"
-#include "server/daemon/run_command.hpp"
-#include "server/daemon/slurm.hpp"
 
 #include "proto/worker_protocol.hpp"
 
 #include <boost/asio/io_context.hpp>
-#include <boost/asio/posix/stream_descriptor.hpp>
-#include <boost/asio/signal_set.hpp>
 #include <boost/asio/steady_timer.hpp>
 #include <boost/asio/strand.hpp>
-#include <boost/asio/streambuf.hpp>
-#include <boost/asio/thread_pool.hpp>
 #include <nlohmann/json.hpp>
 
+#include <array>
 #include <chrono>
 #include <functional>
 #include <map>
@@ -34,6 +30,7 @@
 namespace dem::server::daemon {
 
 namespace asio = boost::asio;
+using Strand = asio::strand<asio::io_context::executor_type>;
 
 // The answer to one API call: a result (with the HTTP status to use) or an error.
 struct Outcome {
@@ -98,9 +95,9 @@ ExitDecision classify_worker_exit(const WorkerExit& w);
 // The job object of both APIs (docs/service.md). live_progress overrides the stored progress.
 nlohmann::json job_to_json(const JobRecord& r, const nlohmann::json* live_progress = nullptr);
 
-class Service {
+class Service : private ExecutorHost {
 public:
-    using Strand = asio::strand<asio::io_context::executor_type>;
+    using Strand = daemon::Strand;
     // kind: "state" (first event, and on every state change), "progress", "end" (final job).
     using WatchFn = std::function<void(const std::string& kind, const nlohmann::json& job)>;
 
@@ -148,23 +145,26 @@ public:
     void kill_all(); // a second stop signal: SIGKILL the workers now (jobs stay queued)
     bool shutting_down() const { return shutting_down_; }
 
-    std::string job_dir(const std::string& id) const;
+    std::string job_dir(const std::string& id) const override;
     std::string input_path(const std::string& id) const;
 
 private:
-    struct RunningJob;
+    // What the executors call (ExecutorHost).
+    JobStore& store() override { return *store_; }
+    const std::map<std::string, std::shared_ptr<RunningJob>>& running() const override {
+        return running_;
+    }
+    void follow(const std::shared_ptr<RunningJob>& j) override;
+    void worker_line(RunningJob& j, const std::string& line) override;
+    void worker_ended(const std::shared_ptr<RunningJob>& j) override; // -> the job's end
+    void job_changed(const std::string& id) override;
 
+    // The executor of that kind: the configured one starts jobs; a job an earlier demd left
+    // running goes back to the one that started it.
+    Executor& executor(ExecutorKind k) { return *executors_[static_cast<std::size_t>(k)]; }
     void schedule();
-    void signal_worker(const RunningJob& j, int sig);
     void start_job(const JobRecord& r);
-    void read_worker(const std::shared_ptr<RunningJob>& j);
-    void on_worker_line(RunningJob& j, const std::string& line);
-    void wait_sigchld();
     void housekeeping(); // every second: reap, watchdog, retries, retention
-    void reap();
-    void kill_stalled(); // the watchdog: workers silent for worker_stall_seconds
-    void maybe_finalize(const std::shared_ptr<RunningJob>& j);
-    void finalize(const std::shared_ptr<RunningJob>& j);
     void notify(const std::string& id, const std::string& kind);
     // Tells the job's watchers of its end with this object, and drops them.
     void end_watchers(const std::string& id, const nlohmann::json& job);
@@ -173,22 +173,6 @@ private:
     void recover();
     void check_shutdown_done();
 
-    // The Slurm executor (slurm_executor.cpp).
-    void check_slurm(); // at start: the tools answer, the data folder is writable
-    void start_slurm_job(const JobRecord& r, std::vector<std::string> argv, int threads,
-                         double max_wall_seconds);
-    void on_sbatch(const std::shared_ptr<RunningJob>& j, const CommandResult& res,
-                   std::int64_t attempt);
-    void reattach_slurm(const JobRecord& r); // a running job of an earlier demd
-    // The running-table entry of a job on Slurm (its batch job's id, "" while sbatch runs).
-    std::shared_ptr<RunningJob> follow_batch_job(const JobRecord& r, const std::string& slurm_id);
-    void end_batch_job(const std::shared_ptr<RunningJob>& j, int wait_status); // -> finalize
-    void read_slurm_events(RunningJob& j);
-    void poll_slurm(); // every slurm.poll_seconds: events, squeue, sacct
-    void on_slurm_poll(const std::map<std::string, std::string>& listed,
-                       const std::map<std::string, std::optional<slurm::SacctRecord>>& gone);
-    void finish_slurm_job(const std::shared_ptr<RunningJob>& j);
-    void signal_slurm(const RunningJob& j, int sig); // scancel
     // The checks and the worker's spec of one job to be stored; its folder with spec.json.
     std::optional<ApiError> prepare_job(const PreparedSubmit& p, JobRecord& r,
                                         nlohmann::json& worker_spec);
@@ -217,7 +201,6 @@ private:
     Metrics& metrics_;
     Strand strand_;
     std::unique_ptr<JobStore> store_;
-    asio::signal_set sigchld_;
     asio::steady_timer tick_timer_;
     std::chrono::steady_clock::time_point last_retention_{};
     asio::steady_timer shutdown_timer_;
@@ -237,9 +220,9 @@ private:
     std::uint64_t next_token_ = 1;
     std::chrono::steady_clock::time_point started_;
 
-    asio::steady_timer slurm_timer_;
-    bool slurm_polling_ = false;      // a squeue/sacct round is under way
-    asio::thread_pool slurm_pool_{1}; // runs the Slurm commands; last: joined first
+    // Indexed by ExecutorKind; last: destroyed first (the Slurm executor's command thread
+    // joined before what its answers reach).
+    std::array<std::unique_ptr<Executor>, 2> executors_;
 };
 
 } // namespace dem::server::daemon

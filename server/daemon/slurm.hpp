@@ -1,6 +1,6 @@
 // The Slurm executor's pure parts (docs/cluster.md): the batch script that runs dem-worker in
 // a job's folder, the sbatch command line, and reading what sbatch, squeue and sacct print. The
-// service (slurm_executor.cpp) runs the commands (run_command.hpp) and drives them.
+// executor (slurm_executor.hpp) runs the commands (run_command.hpp) and drives them.
 #pragma once
 
 #include "server/daemon/config.hpp"

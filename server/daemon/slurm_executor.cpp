@@ -1,12 +1,10 @@
-// The Slurm executor (docs/cluster.md): each job one batch job (sbatch) running dem-worker in
-// the job's folder on a shared filesystem. demd reads the worker's events from events.jsonl,
-// polls squeue and sacct for the batch job's state, scancels it, and re-attaches to it after a
-// restart. The commands run on a thread of their own; their answers come back to the strand.
-#include "server/daemon/service.hpp"
+// The Slurm executor: sbatch, the events file, squeue/sacct polls, scancel, and re-attaching
+// to a batch job after a restart (slurm_executor.hpp).
+#include "server/daemon/slurm_executor.hpp"
 
-#include "server/daemon/run_command.hpp"
+#include "server/daemon/log.hpp"
+#include "server/daemon/running_job.hpp"
 #include "server/daemon/service_internal.hpp"
-#include "server/daemon/slurm.hpp"
 #include "server/daemon/util.hpp"
 #include "server/daemon/worker_process.hpp"
 
@@ -14,6 +12,7 @@
 
 #include <sys/wait.h>
 
+#include <algorithm>
 #include <csignal>
 #include <filesystem>
 #include <fstream>
@@ -54,7 +53,10 @@ std::string first_line(const std::string& text) {
 
 } // namespace
 
-void Service::check_slurm() {
+SlurmExecutor::SlurmExecutor(Strand& strand, const Config& config, ExecutorHost& host)
+    : strand_(strand), config_(config), host_(host), timer_(strand) {}
+
+void SlurmExecutor::check() {
     // The tools must be there, and the data folder writable: the compute nodes write into it.
     const CommandResult v = run_command({"sbatch", "--version"}, command_timeout);
     if (v.status != 0)
@@ -76,9 +78,26 @@ void Service::check_slurm() {
              config_.slurm.worker + " as their dem-worker");
 }
 
-void Service::start_slurm_job(const JobRecord& r, std::vector<std::string> argv, int threads,
-                              double max_wall_seconds) {
-    const std::string dir = job_dir(r.id);
+void SlurmExecutor::run() {
+    poll_slurm();
+}
+
+void SlurmExecutor::stop() {
+    stopped_ = true;
+    timer_.cancel();
+}
+
+void SlurmExecutor::start(const JobRecord& r, WorkerLaunch launch) {
+    try {
+        submit(r, std::move(launch));
+    } catch (const std::exception& e) {
+        throw std::runtime_error(std::string("cannot hand the job to Slurm: ") + e.what());
+    }
+}
+
+void SlurmExecutor::submit(const JobRecord& r, WorkerLaunch launch) {
+    const std::string dir = host_.job_dir(r.id);
+    std::vector<std::string>& argv = launch.argv;
     argv[0] = config_.slurm.worker;
     // Always --resume: a batch job Slurm starts again (requeued, its node died) continues from
     // its last checkpoint; SIGTERM then checkpoints instead of cancelling.
@@ -99,14 +118,14 @@ void Service::start_slurm_job(const JobRecord& r, std::vector<std::string> argv,
     const auto j = follow_batch_job(r, "");
     // The events of earlier attempts were read then.
     const std::string events = slurm::file_in(dir, slurm::events_file);
-    j->events_read = fs::exists(events) ? fs::file_size(events) : 0;
+    std::get<BatchHandle>(j->handle).events_read = fs::exists(events) ? fs::file_size(events) : 0;
     std::vector<std::string> cmd = {"sbatch"};
     const auto args = slurm::sbatch_args(
-        config_.slurm, r.id, dir, threads,
-        slurm::time_limit_minutes(max_wall_seconds, config_.slurm.signal_seconds));
+        config_.slurm, r.id, dir, launch.threads,
+        slurm::time_limit_minutes(launch.max_wall_seconds, config_.slurm.signal_seconds));
     cmd.insert(cmd.end(), args.begin(), args.end());
     const std::int64_t attempt = r.attempts + 1;
-    asio::post(slurm_pool_, [this, j, cmd, attempt] {
+    asio::post(pool_, [this, j, cmd, attempt] {
         const CommandResult res = run_command(cmd, command_timeout);
         asio::post(strand_, [this, j, res, attempt] {
             guarded("sbatch", [&] { on_sbatch(j, res, attempt); });
@@ -114,8 +133,8 @@ void Service::start_slurm_job(const JobRecord& r, std::vector<std::string> argv,
     });
 }
 
-void Service::on_sbatch(const std::shared_ptr<RunningJob>& j, const CommandResult& res,
-                        std::int64_t attempt) {
+void SlurmExecutor::on_sbatch(const std::shared_ptr<RunningJob>& j, const CommandResult& res,
+                              std::int64_t attempt) {
     if (j->finalized)
         return;
     const auto id = res.status == 0 ? slurm::parse_sbatch_id(res.out) : std::nullopt;
@@ -127,15 +146,15 @@ void Service::on_sbatch(const std::shared_ptr<RunningJob>& j, const CommandResul
         end_batch_job(j, W_EXITCODE(1, 0));
         return;
     }
-    j->slurm_id = *id;
-    store_->set_executor(j->id, "slurm", *id);
+    std::get<BatchHandle>(j->handle).slurm_id = *id;
+    host_.store().set_executor(j->id, to_string(ExecutorKind::slurm), *id);
     log_info("job " + j->id + ": Slurm job " + *id + " (attempt " + std::to_string(attempt) + ")");
     if (j->cancel_requested) // cancelled while sbatch ran
-        signal_slurm(*j, SIGTERM);
-    notify(j->id, "state");
+        signal(*j, SIGTERM);
+    host_.job_changed(j->id);
 }
 
-void Service::reattach_slurm(const JobRecord& r) {
+bool SlurmExecutor::reattach(const JobRecord& r) {
     std::string sid = r.slurm_job_id.value_or("");
     if (sid.empty()) {
         // demd stopped between sbatch and recording its answer: find the batch job by name.
@@ -146,76 +165,78 @@ void Service::reattach_slurm(const JobRecord& r) {
             sid = found.begin()->first;
     }
     if (sid.empty()) {
-        store_->requeue(r.id);
-        log_info("job " + r.id + ": no Slurm job found for it; queued to start again");
-        return;
+        log_info("job " + r.id + ": no Slurm job found for it");
+        return false;
     }
     follow_batch_job(r, sid); // its events file read from the start: the latest progress
     log_info("job " + r.id + ": re-attached to Slurm job " + sid);
+    return true;
 }
 
-std::shared_ptr<Service::RunningJob> Service::follow_batch_job(const JobRecord& r,
-                                                               const std::string& slurm_id) {
-    auto j = std::make_shared<RunningJob>(strand_, -1);
+std::shared_ptr<RunningJob> SlurmExecutor::follow_batch_job(const JobRecord& r,
+                                                            const std::string& slurm_id) {
+    auto j = std::make_shared<RunningJob>(*this, strand_, std::in_place_type<BatchHandle>);
     j->id = r.id;
-    j->dir = job_dir(r.id);
-    j->on_slurm = true;
-    j->slurm_id = slurm_id;
+    j->dir = host_.job_dir(r.id);
+    std::get<BatchHandle>(j->handle).slurm_id = slurm_id;
     j->cancel_requested = r.cancel_requested;
     j->last_store = j->last_output = Clock::now();
     if (r.progress)
         j->progress = parse_json_or_null(*r.progress);
-    running_[r.id] = j;
-    store_->set_executor(r.id, "slurm",
-                         slurm_id.empty() ? std::nullopt : std::optional<std::string>(slurm_id));
+    host_.follow(j);
+    host_.store().set_executor(r.id, to_string(ExecutorKind::slurm),
+                               slurm_id.empty() ? std::nullopt
+                                                : std::optional<std::string>(slurm_id));
     return j;
 }
 
-void Service::end_batch_job(const std::shared_ptr<RunningJob>& j, int wait_status) {
+void SlurmExecutor::end_batch_job(const std::shared_ptr<RunningJob>& j, int wait_status) {
     j->wait_status = wait_status;
-    j->exited = j->eof = true;
+    j->exited = true;
     j->finalized = true;
-    finalize(j);
+    host_.worker_ended(j);
 }
 
-void Service::read_slurm_events(RunningJob& j) {
+void SlurmExecutor::read_events(RunningJob& j) {
+    BatchHandle& h = std::get<BatchHandle>(j.handle);
     const std::string path = slurm::file_in(j.dir, slurm::events_file);
     std::ifstream f(path, std::ios::binary);
     if (!f)
         return;
-    f.seekg(static_cast<std::streamoff>(j.events_read));
+    f.seekg(static_cast<std::streamoff>(h.events_read));
     std::string chunk((std::istreambuf_iterator<char>(f)), std::istreambuf_iterator<char>());
     if (chunk.empty())
         return;
-    j.events_read += chunk.size();
-    std::string text = std::move(j.events_partial) + chunk;
-    j.events_partial.clear();
+    h.events_read += chunk.size();
+    std::string text = std::move(h.events_partial) + chunk;
+    h.events_partial.clear();
     std::size_t at = 0;
     for (std::size_t nl; (nl = text.find('\n', at)) != std::string::npos; at = nl + 1)
-        on_worker_line(j, text.substr(at, nl + 1 - at));
-    j.events_partial = text.substr(at);
+        host_.worker_line(j, text.substr(at, nl + 1 - at));
+    h.events_partial = text.substr(at);
 }
 
-void Service::poll_slurm() {
-    slurm_timer_.expires_after(to_ms(config_.slurm.poll_seconds));
-    slurm_timer_.async_wait([this](const boost::system::error_code& ec) {
+void SlurmExecutor::poll_slurm() {
+    timer_.expires_after(to_ms(config_.slurm.poll_seconds));
+    timer_.async_wait([this](const boost::system::error_code& ec) {
         if (ec || stopped_)
             return;
         std::vector<std::string> ids;
-        for (const auto& entry : running_) {
+        for (const auto& entry : host_.running()) {
             RunningJob& j = *entry.second;
-            if (!j.on_slurm || j.finalized)
+            const auto* h = std::get_if<BatchHandle>(&j.handle);
+            if (!h || j.finalized)
                 continue;
-            guarded("slurm events", [&] { read_slurm_events(j); });
-            if (!j.slurm_id.empty())
-                ids.push_back(j.slurm_id);
+            guarded("slurm events", [&] { read_events(j); });
+            if (!h->slurm_id.empty())
+                ids.push_back(h->slurm_id);
         }
-        if (ids.empty() || slurm_polling_) {
+        if (ids.empty() || polling_) {
             poll_slurm();
             return;
         }
-        slurm_polling_ = true;
-        asio::post(slurm_pool_, [this, ids] {
+        polling_ = true;
+        asio::post(pool_, [this, ids] {
             const CommandResult q =
                 run_command({"squeue", "-h", "-o", "%i %T", "--me"}, command_timeout);
             std::map<std::string, std::optional<slurm::SacctRecord>> gone;
@@ -230,12 +251,12 @@ void Service::poll_slurm() {
                                                    .out,
                                                sid);
                 asio::post(strand_, [this, listed, gone] {
-                    slurm_polling_ = false;
-                    guarded("slurm poll", [&] { on_slurm_poll(listed, gone); });
+                    polling_ = false;
+                    guarded("slurm poll", [&] { on_poll(listed, gone); });
                 });
             } else {
                 asio::post(strand_, [this, q] {
-                    slurm_polling_ = false;
+                    polling_ = false;
                     log_warning("squeue failed (status " + std::to_string(q.status) +
                                 "): " + first_line(q.err) + "; asking again");
                 });
@@ -245,40 +266,42 @@ void Service::poll_slurm() {
     });
 }
 
-void Service::on_slurm_poll(const std::map<std::string, std::string>& listed,
+void SlurmExecutor::on_poll(const std::map<std::string, std::string>& listed,
                             const std::map<std::string, std::optional<slurm::SacctRecord>>& gone) {
     std::vector<std::shared_ptr<RunningJob>> ended;
-    for (const auto& [id, j] : running_) {
-        if (!j->on_slurm || j->finalized || j->slurm_id.empty())
+    for (const auto& [id, j] : host_.running()) {
+        auto* h = std::get_if<BatchHandle>(&j->handle);
+        if (!h || j->finalized || h->slurm_id.empty())
             continue;
-        if (const auto it = listed.find(j->slurm_id); it != listed.end()) {
-            const bool changed = j->slurm_state != it->second;
-            j->slurm_state = it->second;
-            j->slurm_misses = 0;
+        if (const auto it = listed.find(h->slurm_id); it != listed.end()) {
+            const bool changed = h->slurm_state != it->second;
+            h->slurm_state = it->second;
+            h->slurm_misses = 0;
             if (changed) // PENDING -> RUNNING: a waiting job has no progress to tell it by
-                notify(id, "state");
+                host_.job_changed(id);
             continue;
         }
-        const auto g = gone.find(j->slurm_id);
+        const auto g = gone.find(h->slurm_id);
         if (g == gone.end())
             continue; // submitted after this poll began
         const bool final_in_sacct = g->second && is_final_state(g->second->state);
         // Neither queued nor known to accounting twice in a row: it ended (a cluster without
         // accounting, or one that forgot it).
-        if (!final_in_sacct && ++j->slurm_misses < 2)
+        if (!final_in_sacct && ++h->slurm_misses < 2)
             continue;
-        j->slurm_state = g->second ? g->second->state : "gone";
+        h->slurm_state = g->second ? g->second->state : "gone";
         ended.push_back(j);
     }
     for (const auto& j : ended)
-        finish_slurm_job(j);
+        finish(j);
 }
 
-void Service::finish_slurm_job(const std::shared_ptr<RunningJob>& j) {
-    read_slurm_events(*j);
-    if (!j->events_partial.empty())
-        on_worker_line(*j, j->events_partial + "\n");
-    j->events_partial.clear();
+void SlurmExecutor::finish(const std::shared_ptr<RunningJob>& j) {
+    BatchHandle& h = std::get<BatchHandle>(j->handle);
+    read_events(*j);
+    if (!h.events_partial.empty())
+        host_.worker_line(*j, h.events_partial + "\n");
+    h.events_partial.clear();
     std::ifstream f(slurm::file_in(j->dir, slurm::exit_file));
     int status = -1;
     int wait_status = 0;
@@ -286,23 +309,24 @@ void Service::finish_slurm_job(const std::shared_ptr<RunningJob>& j) {
         wait_status = W_EXITCODE(status, 0);
     } else if (j->cancel_requested) {
         wait_status = W_EXITCODE(wp::code(wp::Exit::cancelled), 0);
-    } else if (ended_under_the_worker(j->slurm_state)) {
-        log_warning("job " + j->id + ": Slurm job " + j->slurm_id + " ended " + j->slurm_state +
+    } else if (ended_under_the_worker(h.slurm_state)) {
+        log_warning("job " + j->id + ": Slurm job " + h.slurm_id + " ended " + h.slurm_state +
                     " without its worker's exit: queued to resume");
         wait_status = W_EXITCODE(wp::code(wp::Exit::suspended), 0);
     } else {
-        const std::string message = "Slurm job " + j->slurm_id + " ended " + j->slurm_state +
+        const std::string message = "Slurm job " + h.slurm_id + " ended " + h.slurm_state +
                                     " without running dem-worker to its end: " +
                                     file_tail(slurm::file_in(j->dir, slurm::log_file), 300);
         j->error_event = wp::ErrorEvent{"internal", message, json::object()};
         wait_status = W_EXITCODE(1, 0);
     }
-    log_info("job " + j->id + ": Slurm job " + j->slurm_id + " ended (" + j->slurm_state + ")");
+    log_info("job " + j->id + ": Slurm job " + h.slurm_id + " ended (" + h.slurm_state + ")");
     end_batch_job(j, wait_status);
 }
 
-void Service::signal_slurm(const RunningJob& j, int sig) {
-    if (j.slurm_id.empty())
+void SlurmExecutor::signal(RunningJob& j, int sig) {
+    const BatchHandle& h = std::get<BatchHandle>(j.handle);
+    if (h.slurm_id.empty())
         return; // sbatch is under way: on_sbatch cancels it once it has an id
     // A cancel interrupts the worker (SIGINT: results written; SIGTERM would checkpoint, as
     // for a requeue); SIGKILL ends the batch job; the rest goes to the batch shell as is.
@@ -311,15 +335,31 @@ void Service::signal_slurm(const RunningJob& j, int sig) {
         cmd.insert(cmd.end(), {"--batch", "--signal=INT"});
     else if (sig != SIGKILL)
         cmd.insert(cmd.end(), {"--batch", "--signal=" + signal_name(sig).substr(3)});
-    cmd.push_back(j.slurm_id);
+    cmd.push_back(h.slurm_id);
     const std::string id = j.id;
-    asio::post(slurm_pool_, [this, cmd, id] {
+    asio::post(pool_, [this, cmd, id] {
         const CommandResult r = run_command(cmd, command_timeout);
         if (r.status != 0)
             asio::post(strand_, [r, id] {
                 log_warning("job " + id + ": scancel failed: " + first_line(r.err));
             });
     });
+}
+
+std::string SlurmExecutor::describe(const RunningJob& j) const {
+    const std::string& sid = std::get<BatchHandle>(j.handle).slurm_id;
+    return "Slurm job " + (sid.empty() ? std::string("(being submitted)") : sid);
+}
+
+std::string SlurmExecutor::describe_cancel(const RunningJob& j) const {
+    return "scancel of Slurm job " + std::get<BatchHandle>(j.handle).slurm_id;
+}
+
+// A batch job's state in Slurm (PENDING, RUNNING, ...) while demd follows it.
+void SlurmExecutor::add_live_fields(const RunningJob& j, json& job) const {
+    const std::string& state = std::get<BatchHandle>(j.handle).slurm_state;
+    if (!state.empty())
+        job["slurm_state"] = state;
 }
 
 } // namespace dem::server::daemon

@@ -1,6 +1,7 @@
 // The watchers of jobs (job.watch, SSE): who is told of what, and how often.
 #include "server/daemon/service.hpp"
 
+#include "server/daemon/running_job.hpp"
 #include "server/daemon/service_internal.hpp"
 
 namespace dem::server::daemon {
@@ -38,9 +39,8 @@ json Service::job_json(const JobRecord& r) {
     json j = it != running_.end() && !it->second->progress.is_null()
                  ? job_to_json(r, &it->second->progress)
                  : job_to_json(r);
-    // A batch job's state in Slurm (PENDING, RUNNING, ...) while demd follows it.
-    if (it != running_.end() && it->second->on_slurm && !it->second->slurm_state.empty())
-        j["slurm_state"] = it->second->slurm_state;
+    if (it != running_.end())
+        it->second->executor.add_live_fields(*it->second, j);
     return j;
 }
 

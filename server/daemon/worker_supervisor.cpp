@@ -1,17 +1,16 @@
-// The running workers: their event lines, their exits (SIGCHLD and a sweep), and what each
-// exit does to its job.
+// The running jobs: their workers' event lines, the housekeeping tick, and what each worker's
+// end does to its job. The executors read the lines and see the ends.
 #include "server/daemon/service.hpp"
 
+#include "server/daemon/running_job.hpp"
 #include "server/daemon/service_internal.hpp"
 #include "server/daemon/util.hpp"
 #include "server/daemon/worker_process.hpp"
 
 #include <boost/asio/post.hpp>
-#include <boost/asio/read_until.hpp>
 
 #include <sys/wait.h>
 
-#include <csignal>
 #include <filesystem>
 #include <fstream>
 
@@ -37,37 +36,15 @@ std::optional<json> read_json_file(const std::string& path) {
 
 } // namespace
 
-// Only a child not yet reaped is signalled: once waitpid has returned, its pid may be reused.
-void Service::signal_worker(const RunningJob& j, int sig) {
-    if (j.on_slurm)
-        signal_slurm(j, sig);
-    else if (!j.exited)
-        ::kill(j.pid, sig);
+void Service::follow(const std::shared_ptr<RunningJob>& j) {
+    running_[j->id] = j;
 }
 
-void Service::read_worker(const std::shared_ptr<RunningJob>& j) {
-    asio::async_read_until(
-        j->pipe, j->buf, '\n', [this, j](const boost::system::error_code& ec, std::size_t n) {
-            if (!ec) {
-                const auto data = j->buf.data();
-                std::string line(asio::buffers_begin(data),
-                                 asio::buffers_begin(data) + static_cast<std::ptrdiff_t>(n));
-                j->buf.consume(n);
-                guarded("worker output", [&] { on_worker_line(*j, line); });
-                read_worker(j);
-                return;
-            }
-            if (ec == asio::error::not_found) { // a line longer than the buffer: drop it
-                j->buf.consume(j->buf.size());
-                read_worker(j);
-                return;
-            }
-            j->eof = true;
-            guarded("worker end", [&] { maybe_finalize(j); });
-        });
+void Service::job_changed(const std::string& id) {
+    notify(id, "state");
 }
 
-void Service::on_worker_line(RunningJob& j, const std::string& line) {
+void Service::worker_line(RunningJob& j, const std::string& line) {
     j.last_output = Clock::now();
     const std::optional<wp::Event> e = wp::parse_event(line);
     if (!e)
@@ -88,24 +65,16 @@ void Service::on_worker_line(RunningJob& j, const std::string& line) {
     }
 }
 
-void Service::wait_sigchld() {
-    sigchld_.async_wait([this](const boost::system::error_code& ec, int) {
-        if (ec || stopped_)
-            return;
-        guarded("reap", [&] { reap(); });
-        if (!stopped_)
-            wait_sigchld();
-    });
-}
-
 void Service::housekeeping() {
     // A safety net beside SIGCHLD (signals coalesce).
     tick_timer_.expires_after(std::chrono::seconds(1));
     tick_timer_.async_wait([this](const boost::system::error_code& ec) {
         if (ec || stopped_)
             return;
-        guarded("reap", [&] { reap(); });
-        guarded("watchdog", [&] { kill_stalled(); });
+        for (const auto& e : executors_) {
+            guarded("reap", [&] { e->poll(); });
+            guarded("watchdog", [&] { e->kill_stalled(); });
+        }
         // After a store error (disk full), ends not yet recorded and jobs not yet started are
         // retried here: nothing else may come to wake them.
         guarded("recording ends", [&] { retry_pending_ends(); });
@@ -116,21 +85,6 @@ void Service::housekeeping() {
         if (!stopped_)
             housekeeping();
     });
-}
-
-void Service::kill_stalled() {
-    const auto now = Clock::now();
-    for (const auto& [id, j] : running_) {
-        // A batch job may wait in Slurm's queue for hours; its time limit is Slurm's.
-        if (j->on_slurm || j->exited || j->stalled ||
-            now - j->last_output < to_ms(config_.worker_stall_seconds))
-            continue;
-        j->stalled = true;
-        log_error("job " + id + ": its worker " + std::to_string(j->pid) + " wrote nothing for " +
-                  std::to_string(config_.worker_stall_seconds) +
-                  " s (stopped or hung): killing it");
-        signal_worker(*j, SIGKILL);
-    }
 }
 
 void Service::record_end(const PendingEnd& e) {
@@ -157,52 +111,9 @@ void Service::retry_pending_ends() {
     }
 }
 
-void Service::reap() {
-    std::vector<std::shared_ptr<RunningJob>> jobs;
-    for (const auto& [id, j] : running_)
-        if (!j->exited && !j->on_slurm) // a batch job has no pid here
-            jobs.push_back(j);
-    for (const auto& j : jobs) {
-        int status = 0;
-        const pid_t r = ::waitpid(j->pid, &status, WNOHANG);
-        if (r == j->pid) {
-            j->exited = true;
-            j->wait_status = status;
-            maybe_finalize(j);
-        } else if (r < 0 && errno == ECHILD) {
-            j->exited = true;
-            j->wait_status = W_EXITCODE(255, 0);
-            maybe_finalize(j);
-        }
-    }
-}
-
-void Service::maybe_finalize(const std::shared_ptr<RunningJob>& j) {
-    if (!j->exited || j->finalized)
-        return;
-    if (!j->eof) {
-        // Exited, but the pipe is still open (a grandchild holding it?): wait a little.
-        j->eof_timer.expires_after(std::chrono::seconds(2));
-        j->eof_timer.async_wait([this, j](const boost::system::error_code& ec) {
-            if (ec || j->finalized)
-                return;
-            j->eof = true;
-            boost::system::error_code ignored;
-            j->pipe.close(ignored);
-            guarded("worker end", [&] { maybe_finalize(j); });
-        });
-        return;
-    }
-    j->finalized = true;
-    finalize(j);
-}
-
-void Service::finalize(const std::shared_ptr<RunningJob>& j) {
-    boost::system::error_code ignored;
-    j->pipe.close(ignored);
+void Service::worker_ended(const std::shared_ptr<RunningJob>& j) {
     j->kill_timer.cancel();
     j->notify_timer.cancel();
-    j->eof_timer.cancel();
 
     WorkerExit w;
     w.exited = WIFEXITED(j->wait_status);
