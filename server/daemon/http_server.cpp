@@ -1,6 +1,7 @@
 #include "server/daemon/http_server.hpp"
 
 #include "server/daemon/assets.hpp"
+#include "server/daemon/file_response.hpp"
 #include "server/daemon/http_range.hpp"
 #include "server/daemon/http_routes.hpp"
 #include "server/daemon/jsonrpc.hpp"
@@ -10,8 +11,6 @@
 #include <boost/asio/write.hpp>
 #include <boost/beast/core.hpp>
 #include <boost/beast/http.hpp>
-
-#include <unistd.h>
 
 #include <array>
 #include <chrono>
@@ -35,63 +34,6 @@ constexpr const char* server_name = "demd/" DEM_VERSION;
 
 std::chrono::milliseconds ms(double seconds) {
     return std::chrono::milliseconds(static_cast<std::int64_t>(seconds * 1000.0));
-}
-
-// A body that streams [offset, offset + length) of an open file in 64 KiB pieces.
-struct FileRangeBody {
-    struct value_type {
-        std::shared_ptr<UniqueFd> fd;
-        std::uint64_t offset = 0;
-        std::uint64_t length = 0;
-    };
-
-    static std::uint64_t size(const value_type& v) { return v.length; }
-
-    class writer {
-    public:
-        using const_buffers_type = asio::const_buffer;
-
-        template <bool isRequest, class Fields>
-        writer(const http::header<isRequest, Fields>&, const value_type& body) : body_(body) {}
-
-        void init(beast::error_code& ec) { ec = {}; }
-
-        boost::optional<std::pair<const_buffers_type, bool>> get(beast::error_code& ec) {
-            if (done_ >= body_.length) {
-                ec = {};
-                return boost::none;
-            }
-            const std::size_t want = static_cast<std::size_t>(
-                std::min<std::uint64_t>(buf_.size(), body_.length - done_));
-            ssize_t n;
-            do {
-                n = ::pread(body_.fd->get(), buf_.data(), want,
-                            static_cast<off_t>(body_.offset + done_));
-            } while (n < 0 && errno == EINTR);
-            if (n <= 0) { // read error, or the file shrank under us
-                ec = beast::errc::make_error_code(beast::errc::io_error);
-                return boost::none;
-            }
-            done_ += static_cast<std::uint64_t>(n);
-            ec = {};
-            return {{asio::const_buffer(buf_.data(), static_cast<std::size_t>(n)),
-                     done_ < body_.length}};
-        }
-
-    private:
-        const value_type& body_;
-        std::uint64_t done_ = 0;
-        std::array<char, 64 * 1024> buf_{};
-    };
-};
-
-std::string http_date(std::int64_t ms_since_epoch) {
-    const std::time_t t = static_cast<std::time_t>(ms_since_epoch / 1000);
-    std::tm tm{};
-    gmtime_r(&t, &tm);
-    char buf[64];
-    std::strftime(buf, sizeof buf, "%a, %d %b %Y %H:%M:%S GMT", &tm);
-    return buf;
 }
 
 class HttpSession : public std::enable_shared_from_this<HttpSession> {
@@ -538,56 +480,13 @@ private:
                         keep_alive_, "416");
             return;
         }
-        const bool partial = range.kind == RangeRequest::Kind::partial;
-        auto res = std::make_shared<http::response<FileRangeBody>>(
-            partial ? http::status::partial_content : http::status::ok, req_.version());
-        res->set(http::field::server, server_name);
-        res->set(http::field::content_type, content_type_of(name));
-        res->set(http::field::accept_ranges, "bytes");
-        res->set(http::field::etag, f.etag);
-        res->set(http::field::last_modified, http_date(f.modified_ms));
-        res->set(http::field::content_disposition, "attachment; filename=\"" + name + "\"");
-        set_cors(*res);
-        if (partial)
-            res->set(http::field::content_range, "bytes " + std::to_string(range.first) + "-" +
-                                                     std::to_string(range.last) + "/" +
-                                                     std::to_string(f.size));
-        res->body().fd = f.fd;
-        res->body().offset = partial ? range.first : 0;
-        res->body().length = partial ? range.length() : f.size;
-        res->keep_alive(keep_alive_);
-        res->content_length(res->body().length);
-        count(partial ? 206 : 200);
-        if (head) {
-            auto sr = std::make_shared<http::response_serializer<FileRangeBody>>(*res);
-            stream_.expires_after(ms(config_.request_timeout));
-            http::async_write_header(
-                stream_, *sr,
-                [self = shared_from_this(), res, sr](beast::error_code ec, std::size_t) {
-                    self->after_write(ec, res->keep_alive());
-                });
-            return;
-        }
-        auto sr = std::make_shared<http::response_serializer<FileRangeBody>>(*res);
-        write_file_part(res, sr);
-    }
-
-    void write_file_part(const std::shared_ptr<http::response<FileRangeBody>>& res,
-                         const std::shared_ptr<http::response_serializer<FileRangeBody>>& sr) {
-        // A deadline per piece, so a large download is not cut by request_timeout.
-        stream_.expires_after(ms(config_.request_timeout));
-        http::async_write_some(
-            stream_, *sr, [self = shared_from_this(), res, sr](beast::error_code ec, std::size_t) {
-                if (ec) {
-                    self->close();
-                    return;
-                }
-                if (!sr->is_done()) {
-                    self->write_file_part(res, sr);
-                    return;
-                }
-                self->after_write(ec, res->keep_alive());
-            });
+        FileResponse res = file_response(f, name, range, req_.version(), keep_alive_);
+        res.set(http::field::server, server_name);
+        set_cors(res);
+        count(res.result_int());
+        write_file_response(stream_, std::move(res), head, ms(config_.request_timeout),
+                            [self = shared_from_this(), keep_alive = keep_alive_](
+                                beast::error_code ec) { self->after_write(ec, keep_alive); });
     }
 
     // ---- Server-Sent Events ----
