@@ -6,6 +6,7 @@
 #include "server/daemon/http_routes.hpp"
 #include "server/daemon/jsonrpc.hpp"
 #include "server/daemon/log.hpp"
+#include "server/daemon/sse_session.hpp"
 #include "server/daemon/util.hpp"
 
 #include <boost/asio/write.hpp>
@@ -14,7 +15,6 @@
 
 #include <array>
 #include <chrono>
-#include <deque>
 
 #ifndef DEM_VERSION
 #define DEM_VERSION "0.0.0"
@@ -40,9 +40,8 @@ class HttpSession : public std::enable_shared_from_this<HttpSession> {
 public:
     HttpSession(tcp::socket socket, Api& api, const Config& config, Metrics& metrics,
                 ConnectionSlot slot, SessionTable& table, ByteBudget& bodies)
-        : stream_(std::move(socket)), sse_timer_(stream_.get_executor()), api_(api),
-          config_(config), metrics_(metrics), slot_(std::move(slot)), table_(table),
-          bodies_(bodies) {}
+        : stream_(std::move(socket)), api_(api), config_(config), metrics_(metrics),
+          slot_(std::move(slot)), table_(table), bodies_(bodies) {}
 
     void start() {
         auto self = shared_from_this();
@@ -452,7 +451,7 @@ private:
     }
 
     void drain() {
-        stream_.async_read_some(asio::buffer(sse_in_),
+        stream_.async_read_some(asio::buffer(drained_),
                                 [self = shared_from_this()](beast::error_code ec, std::size_t) {
                                     if (ec) {
                                         self->close();
@@ -489,166 +488,52 @@ private:
                                 beast::error_code ec) { self->after_write(ec, keep_alive); });
     }
 
-    // ---- Server-Sent Events ----
+    // ---- Server-Sent Events: subscribed here, streamed by an SseSession from the header on ----
 
     void start_events(const std::string& id) {
-        sse_id_ = id;
+        events_job_ = id;
         auto self = shared_from_this();
         const auto ex = stream_.get_executor();
         api_.watch(
             {{"id", id}},
             [self, ex](const std::string& kind, const json& job) {
-                asio::post(ex, [self, kind, job] { self->sse_event(kind, job); });
+                asio::post(ex, [self, kind, job] { self->job_event(kind, job); });
             },
             [self, ex](std::optional<ApiError> e, std::uint64_t token) {
                 asio::post(ex, [self, e, token] {
                     if (e) {
-                        if (!self->sse_started_)
+                        if (!self->sse_)
                             self->respond_error(*e, self->keep_alive_);
                         return;
                     }
-                    if (self->closed_ || self->sse_ended_) {
+                    if (self->closed_ || (self->sse_ && self->sse_->ended())) {
                         self->api_.unwatch(token);
                         return;
                     }
-                    self->sse_token_ = token;
+                    self->watch_token_ = token;
                 });
             });
     }
 
-    void sse_begin() {
-        sse_started_ = true;
-        count(200);
-        stream_.expires_never();
-        std::string head = "HTTP/1.1 200 OK\r\nServer: " + std::string(server_name) +
-                           "\r\nContent-Type: text/event-stream\r\nCache-Control: no-cache\r\n"
-                           "X-Accel-Buffering: no\r\nConnection: close\r\n";
-        if (const std::string origin = cors_origin(); !origin.empty())
-            head += "Access-Control-Allow-Origin: " + origin + "\r\nVary: Origin\r\n";
-        head += "\r\n";
-        sse_queue(std::move(head));
-        sse_watch_close();
-        sse_tick();
-    }
-
-    void sse_event(const std::string& kind, const json& job) {
-        if (closed_ || sse_ended_)
+    // The first event answers the request: the stream's header, then its events.
+    void job_event(const std::string& kind, const json& job) {
+        if (closed_)
             return;
-        if (!sse_started_)
-            sse_begin();
-        if (kind == "end") {
-            // The last samples first: the stream ends with the end event.
-            sse_end_job_ = job;
-            sse_end_pending_ = true;
-            sse_series();
-            return;
+        if (!sse_) {
+            count(200);
+            std::string fields;
+            if (const std::string origin = cors_origin(); !origin.empty())
+                fields = "Access-Control-Allow-Origin: " + origin + "\r\nVary: Origin\r\n";
+            auto self = shared_from_this();
+            sse_ = std::make_shared<SseSession>(stream_, self, api_, config_, events_job_,
+                                                server_name, std::move(fields),
+                                                [weak = std::weak_ptr<HttpSession>(self)] {
+                                                    if (auto s = weak.lock())
+                                                        s->close();
+                                                });
+            sse_->begin();
         }
-        if (kind == "progress" && sse_out_.size() > 64)
-            return; // a slow reader: skip intermediate progress
-        sse_send(kind, job);
-        sse_series();
-    }
-
-    void sse_send(const std::string& kind, const json& data) {
-        sse_queue("id: " + std::to_string(++sse_seq_) + "\nevent: " + kind +
-                  "\ndata: " + data.dump(-1, ' ', false, json::error_handler_t::replace) + "\n\n");
-    }
-
-    // A series event with the samples after the last one sent (job.series), one query at a
-    // time; a slow reader gets them later, in one event, instead of a growing queue.
-    void sse_series() {
-        if (sse_series_busy_) {
-            sse_series_again_ = true;
-            return;
-        }
-        if (sse_out_.size() > 64 && !sse_end_pending_)
-            return;
-        sse_series_busy_ = true;
-        sse_series_again_ = false;
-        const auto ex = stream_.get_executor();
-        api_.call("job.series", {{"id", sse_id_}, {"since", sse_series_step_}},
-                  [self = shared_from_this(), ex](Outcome o) {
-                      asio::post(ex, [self, o = std::move(o)] { self->sse_series_answer(o); });
-                  });
-    }
-
-    void sse_series_answer(const Outcome& o) {
-        sse_series_busy_ = false;
-        if (closed_ || sse_ended_)
-            return;
-        bool more = false;
-        if (!o.error && o.result.contains("step") && !o.result["step"].empty()) {
-            sse_series_step_ = o.result["step"].back().get<std::int64_t>();
-            more = o.result["step"].size() >= config_.max_series_samples;
-            sse_send("series", o.result);
-        }
-        if (more || sse_series_again_) {
-            sse_series();
-            return;
-        }
-        if (sse_end_pending_) {
-            sse_end_pending_ = false;
-            sse_send("end", sse_end_job_);
-            sse_ended_ = true;
-            sse_close_after_write_ = true;
-        }
-    }
-
-    void sse_queue(std::string s) {
-        sse_out_.push_back(std::move(s));
-        if (!sse_writing_)
-            sse_write();
-    }
-
-    void sse_write() {
-        if (sse_out_.empty() || closed_) {
-            if (sse_close_after_write_ && sse_out_.empty())
-                close();
-            return;
-        }
-        sse_writing_ = true;
-        sse_write_started_ = Clock::now();
-        asio::async_write(stream_.socket(), asio::buffer(sse_out_.front()),
-                          [self = shared_from_this()](beast::error_code ec, std::size_t) {
-                              self->sse_writing_ = false;
-                              if (ec) {
-                                  self->close();
-                                  return;
-                              }
-                              self->sse_out_.pop_front();
-                              self->sse_write();
-                          });
-    }
-
-    void sse_watch_close() {
-        // Anything from the client, or its close, ends the stream.
-        stream_.socket().async_read_some(
-            asio::buffer(sse_in_), [self = shared_from_this()](beast::error_code ec, std::size_t) {
-                if (ec) {
-                    self->close();
-                    return;
-                }
-                self->sse_watch_close();
-            });
-    }
-
-    void sse_tick() {
-        sse_timer_.expires_after(std::chrono::seconds(1));
-        sse_timer_.async_wait([self = shared_from_this()](beast::error_code ec) {
-            if (ec || self->closed_)
-                return;
-            const auto now = Clock::now();
-            if (self->sse_writing_ &&
-                now - self->sse_write_started_ > ms(self->config_.request_timeout)) {
-                self->close();
-                return;
-            }
-            if (++self->sse_idle_ticks_ >= 15) {
-                self->sse_idle_ticks_ = 0;
-                self->sse_queue(": keep-alive\n\n");
-            }
-            self->sse_tick();
-        });
+        sse_->event(kind, job);
     }
 
     void close() {
@@ -658,11 +543,13 @@ private:
         beast::error_code ignored;
         stream_.socket().shutdown(tcp::socket::shutdown_both, ignored);
         stream_.close();
-        sse_timer_.cancel();
-        if (sse_token_ != 0)
-            api_.unwatch(sse_token_);
-        sse_token_ = 0;
-        sse_ended_ = true;
+        if (sse_) {
+            sse_->stop();
+            sse_.reset(); // it holds this session while its handlers run
+        }
+        if (watch_token_ != 0)
+            api_.unwatch(watch_token_);
+        watch_token_ = 0;
         slot_.reset();
         release_body();
         metrics_.connection_closed("http");
@@ -670,7 +557,6 @@ private:
     }
 
     beast::tcp_stream stream_;
-    asio::steady_timer sse_timer_;
     Api& api_;
     const Config& config_;
     Metrics& metrics_;
@@ -689,22 +575,10 @@ private:
     bool closed_ = false;
     Clock::time_point t0_{};
 
-    bool sse_started_ = false;
-    bool sse_ended_ = false;
-    bool sse_writing_ = false;
-    bool sse_close_after_write_ = false;
-    std::uint64_t sse_token_ = 0;
-    std::uint64_t sse_seq_ = 0;
-    std::string sse_id_;                // the job watched
-    std::int64_t sse_series_step_ = -1; // the last sample sent
-    bool sse_series_busy_ = false;      // a job.series query is under way
-    bool sse_series_again_ = false;     // progress came during it: ask again after
-    bool sse_end_pending_ = false;      // the job ended: its end event follows the last samples
-    json sse_end_job_;
-    int sse_idle_ticks_ = 0;
-    std::deque<std::string> sse_out_;
-    std::array<char, 512> sse_in_{};
-    Clock::time_point sse_write_started_{};
+    std::string events_job_;          // the job whose events this connection asked for
+    std::uint64_t watch_token_ = 0;   // its job.watch subscription
+    std::shared_ptr<SseSession> sse_; // the event stream, once its header is due
+    std::array<char, 512> drained_{}; // what linger_close reads and drops
 };
 
 } // namespace
