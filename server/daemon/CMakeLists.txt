@@ -22,12 +22,12 @@ add_custom_command(OUTPUT ${embedded_cpp}
   COMMENT "Embedding the dashboard and the OpenAPI document" VERBATIM)
 
 add_library(dem_daemon_lib ${embedded_cpp} assets.cpp
-  api.cpp config.cpp errors.cpp file_response.cpp files.cpp http_range.cpp http_routes.cpp
-  http_server.cpp job_results.cpp job_object.cpp job_store.cpp jsonrpc.cpp listener.cpp
-  local_executor.cpp log.cpp metrics.cpp rpc_server.cpp job_lifecycle.cpp run_command.cpp
-  scheduler.cpp service.cpp sqlite.cpp sse_session.cpp sweep_points.cpp sweep_table.cpp slurm.cpp
-  slurm_executor.cpp sweeps.cpp util.cpp watchers.cpp worker_exit.cpp worker_process.cpp
-  worker_supervisor.cpp)
+  api.cpp api_files.cpp api_jobs.cpp api_sweeps.cpp config.cpp errors.cpp file_response.cpp
+  files.cpp http_range.cpp http_routes.cpp http_server.cpp job_results.cpp job_object.cpp
+  job_store.cpp jsonrpc.cpp listener.cpp local_executor.cpp log.cpp metrics.cpp rpc_server.cpp
+  job_lifecycle.cpp run_command.cpp scheduler.cpp service.cpp sqlite.cpp sse_session.cpp
+  sweep_points.cpp sweep_table.cpp slurm.cpp slurm_executor.cpp sweeps.cpp util.cpp watchers.cpp
+  worker_exit.cpp worker_process.cpp worker_supervisor.cpp)
 add_library(dem::daemon_lib ALIAS dem_daemon_lib)
 target_include_directories(dem_daemon_lib PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(dem_daemon_lib PUBLIC dem::proto dem::h5 Boost::headers SQLite::SQLite3
