@@ -36,6 +36,82 @@ std::chrono::milliseconds ms(double seconds) {
     return std::chrono::milliseconds(static_cast<std::int64_t>(seconds * 1000.0));
 }
 
+// The answer to a request that could not be read; nullopt: the connection just closes (the
+// client closed it, went silent, or sent what is not HTTP at all).
+std::optional<ApiError> read_error(beast::error_code ec, const Config& config) {
+    if (ec == http::error::end_of_stream || ec == beast::error::timeout ||
+        ec == asio::error::operation_aborted || ec == asio::error::connection_reset)
+        return std::nullopt;
+    if (ec == http::error::body_limit)
+        return ApiError(ErrorCode::limit_exceeded,
+                        "request body larger than the limit of " +
+                            std::to_string(config.max_request_bytes) +
+                            " bytes (limit max_request_bytes)",
+                        {{"limit", "max_request_bytes"}, {"value", config.max_request_bytes}}, 413);
+    if (ec == http::error::header_limit)
+        return ApiError(ErrorCode::limit_exceeded, "request header too large",
+                        {{"limit", "header_bytes"}}, 431);
+    if (ec.category() == beast::http::make_error_code(http::error::bad_target).category())
+        return ApiError(ErrorCode::invalid_request, "malformed HTTP request: " + ec.message());
+    return std::nullopt;
+}
+
+// The health check and the embedded files (the dashboard's pages sign in themselves) are
+// answered without a token; an error route needs none to be refused.
+bool needs_token(HttpRoute::Kind kind) {
+    return kind != HttpRoute::Kind::error && kind != HttpRoute::Kind::health &&
+           kind != HttpRoute::Kind::asset;
+}
+
+// The token of an "Authorization: Bearer TOKEN" header, or nullopt.
+template <class Fields>
+std::optional<std::string> bearer_token(const Fields& req) {
+    const auto it = req.find(http::field::authorization);
+    if (it == req.end())
+        return std::nullopt;
+    std::string_view v(it->value().data(), it->value().size());
+    if (v.size() < 7)
+        return std::nullopt;
+    std::string scheme(v.substr(0, 7));
+    for (char& c : scheme)
+        c = static_cast<char>(std::tolower(static_cast<unsigned char>(c)));
+    if (scheme != "bearer ")
+        return std::nullopt;
+    v.remove_prefix(7);
+    while (!v.empty() && v.front() == ' ')
+        v.remove_prefix(1);
+    while (!v.empty() && v.back() == ' ')
+        v.remove_suffix(1);
+    return std::string(v);
+}
+
+// The origin allowed to call the API from a browser, when the request comes from it.
+template <class Fields>
+std::string cors_origin(const Config& config, const Fields& req) {
+    if (config.cors_origin.empty())
+        return "";
+    const auto it = req.find(http::field::origin);
+    if (it == req.end())
+        return "";
+    if (config.cors_origin == "*" || it->value() == config.cors_origin)
+        return config.cors_origin;
+    return "";
+}
+
+// The CORS headers of an answer to req.
+template <class Message, class Fields>
+void set_cors(Message& res, const Config& config, const Fields& req) {
+    if (config.cors_origin.empty())
+        return;
+    res.set(http::field::vary, "Origin");
+    const std::string origin = cors_origin(config, req);
+    if (origin.empty())
+        return;
+    res.set(http::field::access_control_allow_origin, origin);
+    res.set(http::field::access_control_expose_headers,
+            "Content-Range, Content-Length, ETag, Last-Modified, Accept-Ranges");
+}
+
 class HttpSession : public std::enable_shared_from_this<HttpSession> {
 public:
     HttpSession(tcp::socket socket, Api& api, const Config& config, Metrics& metrics,
@@ -105,42 +181,18 @@ private:
     void on_read(beast::error_code ec) {
         if (closed_)
             return;
-        if (ec == http::error::end_of_stream || ec == beast::error::timeout ||
-            ec == asio::error::operation_aborted || ec == asio::error::connection_reset) {
-            close();
+        if (ec) {
+            const std::optional<ApiError> e = read_error(ec, config_);
+            if (!e) {
+                close();
+                return;
+            }
+            t0_ = Clock::now();
+            pattern_ = "unknown";
+            respond_error(*e, false);
             return;
         }
         t0_ = Clock::now();
-        if (ec == http::error::body_limit) {
-            pattern_ = "unknown";
-            respond_error(
-                ApiError(ErrorCode::limit_exceeded,
-                         "request body larger than the limit of " +
-                             std::to_string(config_.max_request_bytes) +
-                             " bytes (limit max_request_bytes)",
-                         {{"limit", "max_request_bytes"}, {"value", config_.max_request_bytes}},
-                         413),
-                false);
-            return;
-        }
-        if (ec == http::error::header_limit) {
-            pattern_ = "unknown";
-            respond_error(ApiError(ErrorCode::limit_exceeded, "request header too large",
-                                   {{"limit", "header_bytes"}}, 431),
-                          false);
-            return;
-        }
-        if (ec) {
-            if (ec.category() == beast::http::make_error_code(http::error::bad_target).category()) {
-                pattern_ = "unknown";
-                respond_error(
-                    ApiError(ErrorCode::invalid_request, "malformed HTTP request: " + ec.message()),
-                    false);
-            } else {
-                close();
-            }
-            return;
-        }
         req_ = parser_->release();
         handle();
     }
@@ -148,13 +200,6 @@ private:
     // After the headers, before the body: a request that needs the token and lacks it, or whose
     // body would pass the budget of all bodies being received, is answered at once and its body
     // never read (the connection then closes).
-    // The health check and the embedded files (the dashboard's pages sign in themselves) are
-    // answered without a token; an error route needs none to be refused.
-    static bool needs_token(HttpRoute::Kind kind) {
-        return kind != HttpRoute::Kind::error && kind != HttpRoute::Kind::health &&
-               kind != HttpRoute::Kind::asset;
-    }
-
     bool admit() {
         const auto& h = parser_->get();
         const HttpRoute route =
@@ -195,34 +240,13 @@ private:
         reserved_ = 0;
     }
 
-    template <class Fields>
-    static std::optional<std::string> bearer_token(const Fields& req_) {
-        const auto it = req_.find(http::field::authorization);
-        if (it == req_.end())
-            return std::nullopt;
-        std::string_view v(it->value().data(), it->value().size());
-        if (v.size() < 7)
-            return std::nullopt;
-        std::string scheme(v.substr(0, 7));
-        for (char& c : scheme)
-            c = static_cast<char>(std::tolower(static_cast<unsigned char>(c)));
-        if (scheme != "bearer ")
-            return std::nullopt;
-        v.remove_prefix(7);
-        while (!v.empty() && v.front() == ' ')
-            v.remove_prefix(1);
-        while (!v.empty() && v.back() == ' ')
-            v.remove_suffix(1);
-        return std::string(v);
-    }
-
     void handle() {
         const std::string verb(req_.method_string());
         const std::string target(req_.target());
         HttpRoute route = route_request(verb, target);
         pattern_ = route.pattern;
         keep_alive_ = req_.keep_alive();
-        if (verb == "OPTIONS" && !cors_origin().empty() && route.error &&
+        if (verb == "OPTIONS" && !cors_origin(config_, req_).empty() && route.error &&
             route.error->code == ErrorCode::method_not_allowed) {
             respond_preflight(route.error->details["allow"].get<std::string>());
             return;
@@ -341,31 +365,6 @@ private:
         send_string(std::move(res), std::move(body), type, keep_alive_, std::to_string(status));
     }
 
-    // The origin allowed to call the API from a browser, when the request comes from it.
-    std::string cors_origin() const {
-        if (config_.cors_origin.empty())
-            return "";
-        const auto it = req_.find(http::field::origin);
-        if (it == req_.end())
-            return "";
-        if (config_.cors_origin == "*" || it->value() == config_.cors_origin)
-            return config_.cors_origin;
-        return "";
-    }
-
-    template <class Message>
-    void set_cors(Message& res) const {
-        if (config_.cors_origin.empty())
-            return;
-        res.set(http::field::vary, "Origin");
-        const std::string origin = cors_origin();
-        if (origin.empty())
-            return;
-        res.set(http::field::access_control_allow_origin, origin);
-        res.set(http::field::access_control_expose_headers,
-                "Content-Range, Content-Length, ETag, Last-Modified, Accept-Ranges");
-    }
-
     // A CORS preflight (OPTIONS) of a route the origin may call: 204 with what it may send.
     void respond_preflight(const std::string& allow) {
         http::response<http::string_body> res{http::status::no_content, req_.version()};
@@ -406,7 +405,7 @@ private:
         res.set(http::field::content_type, type);
         if (res.find(http::field::cache_control) == res.end())
             res.set(http::field::cache_control, "no-store");
-        set_cors(res);
+        set_cors(res, config_, req_);
         res.keep_alive(keep_alive);
         res.body() = std::move(body);
         res.prepare_payload();
@@ -481,7 +480,7 @@ private:
         }
         FileResponse res = file_response(f, name, range, req_.version(), keep_alive_);
         res.set(http::field::server, server_name);
-        set_cors(res);
+        set_cors(res, config_, req_);
         count(res.result_int());
         write_file_response(stream_, std::move(res), head, ms(config_.request_timeout),
                             [self = shared_from_this(), keep_alive = keep_alive_](
@@ -522,7 +521,7 @@ private:
         if (!sse_) {
             count(200);
             std::string fields;
-            if (const std::string origin = cors_origin(); !origin.empty())
+            if (const std::string origin = cors_origin(config_, req_); !origin.empty())
                 fields = "Access-Control-Allow-Origin: " + origin + "\r\nVary: Origin\r\n";
             auto self = shared_from_this();
             sse_ = std::make_shared<SseSession>(stream_, self, api_, config_, events_job_,
