@@ -14,4 +14,3 @@ target_compile_definitions(dem_client_lib PUBLIC BOOST_ASIO_NO_DEPRECATED)
 
 add_executable(dem-client main.cpp)
 target_link_libraries(dem-client PRIVATE dem::client_lib)
-target_compile_definitions(dem-client PRIVATE DEM_VERSION="${PROJECT_VERSION}")

@@ -4,15 +4,12 @@
 #include "client/exit_codes.hpp"
 #include "client/options.hpp"
 #include "client/rpc_client.hpp"
+#include "proto/version.hpp"
 
 #include <nlohmann/json.hpp>
 
 #include <iostream>
 #include <string>
-
-#ifndef DEM_VERSION
-#define DEM_VERSION "0.0.0"
-#endif
 
 using nlohmann::json;
 using namespace dem::client;
@@ -30,7 +27,7 @@ int main(int argc, char** argv) {
         return exit_ok;
     }
     if (o.command == "client-version") {
-        std::cout << "dem-client " << DEM_VERSION << "\n";
+        std::cout << "dem-client " << dem::proto::version() << "\n";
         return exit_ok;
     }
     if (o.command.empty()) {

@@ -32,7 +32,7 @@ add_library(dem::daemon_lib ALIAS dem_daemon_lib)
 target_include_directories(dem_daemon_lib PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(dem_daemon_lib PUBLIC dem::proto dem::h5 Boost::headers SQLite::SQLite3
   OpenSSL::Crypto Threads::Threads)
-target_compile_definitions(dem_daemon_lib PUBLIC DEM_VERSION="${PROJECT_VERSION}"
+target_compile_definitions(dem_daemon_lib PUBLIC
   BOOST_ASIO_NO_DEPRECATED BOOST_BEAST_USE_STD_STRING_VIEW)
 
 add_executable(demd main.cpp)

@@ -2,16 +2,13 @@
 // (ping, version, metrics, health); the jobs', sweeps' and files' methods are in api_jobs.cpp,
 // api_sweeps.cpp and api_files.cpp.
 #include "server/daemon/api.hpp"
+#include "proto/version.hpp"
 
 #include "server/daemon/api_internal.hpp"
 #include "server/daemon/metrics.hpp"
 #include "server/daemon/util.hpp"
 
 #include <boost/asio/post.hpp>
-
-#ifndef DEM_VERSION
-#define DEM_VERSION "0.0.0"
-#endif
 
 namespace dem::server::daemon {
 
@@ -147,7 +144,7 @@ void Api::ping(const Params&, Reply reply) {
 }
 
 void Api::version(const Params&, Reply reply) {
-    reply(Outcome::ok({{"version", DEM_VERSION},
+    reply(Outcome::ok({{"version", proto::version()},
                        {"api", 1},
                        {"methods", methods()},
                        {"job_files", job_file_names}}));

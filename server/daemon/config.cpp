@@ -1,4 +1,5 @@
 #include "server/daemon/config.hpp"
+#include "proto/version.hpp"
 
 #include <sys/stat.h>
 #include <unistd.h>
@@ -11,10 +12,6 @@
 #include <iostream>
 #include <limits>
 #include <thread>
-
-#ifndef DEM_VERSION
-#define DEM_VERSION "0.0.0"
-#endif
 
 namespace dem::server::daemon {
 
@@ -330,7 +327,7 @@ std::optional<Config> parse_command_line(int argc, char** argv) {
             return std::nullopt;
         }
         if (a == "--version") {
-            std::cout << "demd " << DEM_VERSION << '\n';
+            std::cout << "demd " << proto::version() << '\n';
             return std::nullopt;
         }
         if (a.rfind("--", 0) != 0)

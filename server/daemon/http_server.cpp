@@ -1,4 +1,5 @@
 #include "server/daemon/http_server.hpp"
+#include "proto/version.hpp"
 
 #include "server/daemon/assets.hpp"
 #include "server/daemon/file_response.hpp"
@@ -16,10 +17,6 @@
 #include <array>
 #include <chrono>
 
-#ifndef DEM_VERSION
-#define DEM_VERSION "0.0.0"
-#endif
-
 namespace dem::server::daemon {
 
 namespace beast = boost::beast;
@@ -30,7 +27,8 @@ using Clock = std::chrono::steady_clock;
 
 namespace {
 
-constexpr const char* server_name = "demd/" DEM_VERSION;
+// The Server header: "demd/VERSION".
+const std::string server_name = std::string("demd/") + proto::version();
 
 std::chrono::milliseconds ms(double seconds) {
     return std::chrono::milliseconds(static_cast<std::int64_t>(seconds * 1000.0));

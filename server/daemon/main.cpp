@@ -1,4 +1,5 @@
 // demd: the DEM job daemon (docs/service.md).
+#include "proto/version.hpp"
 #include "proto/worker_protocol.hpp"
 #include "server/daemon/api.hpp"
 #include "server/daemon/config.hpp"
@@ -25,10 +26,6 @@
 #include <filesystem>
 #include <iostream>
 #include <thread>
-
-#ifndef DEM_VERSION
-#define DEM_VERSION "0.0.0"
-#endif
 
 namespace fs = std::filesystem;
 using namespace dem::server::daemon;
@@ -149,7 +146,7 @@ int main(int argc, char** argv) {
         }
 
         const json info = {{"pid", ::getpid()},
-                           {"version", DEM_VERSION},
+                           {"version", dem::proto::version()},
                            {"data_dir", config.data_dir},
                            {"rpc", endpoint_json(config.rpc, rpc.port())},
                            {"http", endpoint_json(config.http, http.port())},
@@ -159,7 +156,7 @@ int main(int argc, char** argv) {
         Endpoint rpc_at = config.rpc, http_at = config.http;
         rpc_at.port = rpc.port();
         http_at.port = http.port();
-        std::cout << "demd " << DEM_VERSION << ": rpc " << rpc_at.to_string() << " http "
+        std::cout << "demd " << dem::proto::version() << ": rpc " << rpc_at.to_string() << " http "
                   << http_at.to_string() << " data " << config.data_dir << std::endl;
         log_info("listening: rpc " + rpc_at.to_string() + ", http " + http_at.to_string() + "; " +
                  std::to_string(config.workers) + " worker(s) x " +

@@ -2,6 +2,7 @@
 // and inputs, and the stop. The queue is in scheduler.cpp, the workers' lines and ends in
 // worker_supervisor.cpp, the watchers in watchers.cpp; the executors run the workers.
 #include "server/daemon/service.hpp"
+#include "proto/version.hpp"
 
 #include "server/daemon/files.hpp"
 #include "server/daemon/local_executor.hpp"
@@ -20,10 +21,6 @@
 #include <filesystem>
 #include <fstream>
 #include <sstream>
-
-#ifndef DEM_VERSION
-#define DEM_VERSION "0.0.0"
-#endif
 
 namespace dem::server::daemon {
 
@@ -300,7 +297,7 @@ std::pair<std::string, std::string> Service::job_dir_and_state(const std::string
 json Service::health() {
     const auto counts = store_->count_by_state();
     return {{"status", shutting_down_ ? "stopping" : "ok"},
-            {"version", DEM_VERSION},
+            {"version", proto::version()},
             {"uptime_seconds", std::chrono::duration<double>(Clock::now() - started_).count()},
             {"queued", counts.at(state::queued)},
             {"running", counts.at(state::running)},

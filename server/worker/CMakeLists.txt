@@ -16,7 +16,6 @@ add_dependencies(dem_worker_lib dem_git_version)
 target_include_directories(dem_worker_lib PRIVATE ${DEM_GENERATED_DIR})
 add_library(dem::worker_lib ALIAS dem_worker_lib)
 target_link_libraries(dem_worker_lib PUBLIC dem::engine dem::analysis dem::protocol dem::proto dem::h5)
-target_compile_definitions(dem_worker_lib PRIVATE DEM_VERSION="${PROJECT_VERSION}")
 
 add_executable(dem-worker worker_main.cpp)
 target_link_libraries(dem-worker PRIVATE dem::worker_lib)
