@@ -60,7 +60,8 @@ def main():
                 out = work / f"{name}-{isa}-{label}"
                 env = dict(os.environ, DEM_ISA=isa)
                 code = subprocess.run([worker, "--spec", str(spec_path), "--out", str(out),
-                                       "--quiet"], env=env).returncode
+                                       "--quiet"], env=env,
+                                      stdout=subprocess.DEVNULL).returncode
                 if code != 0:
                     print(f"{name} {isa} {label}: exit {code}")
                     failed += 1

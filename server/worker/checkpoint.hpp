@@ -9,6 +9,7 @@
 #include "server/worker/series.hpp"
 #include "server/worker/stages.hpp"
 
+#include <chrono>
 #include <cstddef>
 #include <optional>
 #include <string>
@@ -32,6 +33,31 @@ struct CheckpointContent {
 // and the cause when it cannot.
 void write_checkpoint(const std::string& path, const CheckpointContent& content,
                       const engine::Simulation& sim);
+
+// The job's checkpoints: written every `every_seconds` of wall time (asked at each consistent
+// point a stage reports) and when the run is suspended.
+class Checkpointer {
+public:
+    Checkpointer(std::string path, double every_seconds)
+        : path_(std::move(path)), every_seconds_(every_seconds) {}
+
+    const std::string& path() const { return path_; }
+    bool due() const {
+        return std::chrono::duration<double>(std::chrono::steady_clock::now() - last_).count() >=
+               every_seconds_;
+    }
+    void write(const CheckpointContent& content, const engine::Simulation& sim) {
+        write_checkpoint(path_, content, sim);
+        last_ = std::chrono::steady_clock::now();
+    }
+    // The interval counts from now (the run starts or resumes).
+    void start_clock() { last_ = std::chrono::steady_clock::now(); }
+
+private:
+    std::string path_;
+    double every_seconds_ = 0;
+    std::chrono::steady_clock::time_point last_ = std::chrono::steady_clock::now();
+};
 
 struct Resumed {
     double wall_seconds = 0;

@@ -159,9 +159,11 @@ void ProgressReporter::sample(const engine::Sample& s, const proto::worker::Stag
 JobRun::JobRun(const proto::JobSpec& spec, PreparedJob job, const std::string& out_dir,
                const RunOptions& options, const EventSink& on_event)
     : spec_(spec), job_(std::move(job)), out_dir_(out_dir),
-      checkpoint_path_((fs::path(out_dir) / proto::worker::checkpoint_file).string()),
+      checkpointer_((fs::path(out_dir) / proto::worker::checkpoint_file).string(),
+                    spec.run.checkpoint_every_seconds),
       options_(options), on_event_(on_event),
-      resuming_((fs::create_directories(out_dir), options.resume && fs::exists(checkpoint_path_))),
+      resuming_(
+          (fs::create_directories(out_dir), options.resume && fs::exists(checkpointer_.path()))),
       log_(fs::path(out_dir) / "log.txt", resuming_ ? std::ios::app : std::ios::trunc),
       n_(job_.particles.n_owned),
       initial_mean_height_(engine::measure(job_.particles, job_.config.gravity, {}).mean_height),
@@ -211,7 +213,7 @@ void JobRun::begin() {
 
 void JobRun::resume() {
     if (resuming_) {
-        const CheckpointRead read = read_checkpoint(checkpoint_path_, spec_, spec_text_,
+        const CheckpointRead read = read_checkpoint(checkpointer_.path(), spec_, spec_text_,
                                                     job_.input_sha256, sim_, series_, stages_);
         if (read.resumed) {
             const Resumed& r = *read.resumed;
@@ -234,7 +236,7 @@ void JobRun::resume() {
     series_log_ =
         std::make_unique<SeriesLog>((fs::path(out_dir_) / proto::series::file_name).string(),
                                     series_, [this](const std::string& line) { say(line); });
-    last_checkpoint_ = steady::now();
+    checkpointer_.start_clock();
 }
 
 void JobRun::on_sample(const engine::Sample& s, const proto::worker::StageProgress& stage) {
@@ -248,14 +250,11 @@ void JobRun::on_sample(const engine::Sample& s, const proto::worker::StageProgre
 
 void JobRun::write_checkpoint_now(const engine::Simulation& sim, double wall_seconds) {
     const std::string provenance = provenance_text();
-    write_checkpoint(checkpoint_path_,
-                     {spec_text_, provenance, wall_seconds, series_, stages_, current_}, sim);
-    last_checkpoint_ = steady::now();
+    checkpointer_.write({spec_text_, provenance, wall_seconds, series_, stages_, current_}, sim);
 }
 
 void JobRun::checkpoint_if_due(const engine::Simulation& sim, double wall_seconds) {
-    if (std::chrono::duration<double>(steady::now() - last_checkpoint_).count() <
-        spec_.run.checkpoint_every_seconds)
+    if (!checkpointer_.due())
         return;
     write_checkpoint_now(sim, wall_seconds);
     if (on_event_)
@@ -368,7 +367,7 @@ JobOutcome JobRun::finish() {
     out.summary = write_results(
         {out_dir_, spec_, job_, sim_, series_, stages_, initial_mean_height_, provenance, end});
     std::error_code ignored;
-    fs::remove(checkpoint_path_, ignored);
+    fs::remove(checkpointer_.path(), ignored);
     say("end: " + out.summary["stop_reason"].get<std::string>() + " (" + last_.message +
         ") after " + std::to_string(end.steps) + " steps, " + std::to_string(end.wall_seconds) +
         " s");

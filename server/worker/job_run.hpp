@@ -1,10 +1,12 @@
 // One job's run, stage by stage (docs/experiments.md): the simulation, the series and its live
-// log, the stage records, the progress reports and the checkpoints. run_job (job_runner.hpp)
-// drives it: begin, resume, run_stages, finish.
+// log, the stage records, the progress reports (ProgressReporter) and the checkpoints
+// (Checkpointer, checkpoint.hpp). run_job (job_runner.hpp) drives it: begin, resume,
+// run_stages, finish.
 #pragma once
 
 #include "engine/simulation.hpp"
 #include "proto/job_spec.hpp"
+#include "server/worker/checkpoint.hpp"
 #include "server/worker/job_runner.hpp"
 #include "server/worker/job_setup.hpp"
 #include "server/worker/series.hpp"
@@ -82,7 +84,8 @@ private:
 
     const proto::JobSpec& spec_;
     PreparedJob job_;
-    std::string out_dir_, checkpoint_path_;
+    std::string out_dir_;
+    Checkpointer checkpointer_;
     const RunOptions& options_;
     const EventSink& on_event_;
     bool resuming_ = false;
@@ -100,7 +103,6 @@ private:
     std::size_t current_ = 0; // the stage running, or stages_.size() once all have ended
     std::unique_ptr<SeriesLog> series_log_;
     ProgressReporter progress_;
-    std::chrono::steady_clock::time_point last_checkpoint_ = std::chrono::steady_clock::now();
     StageOutcome last_;     // of the last stage run
     bool completed_ = true; // every stage ended by its own rule
 };
