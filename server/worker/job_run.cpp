@@ -88,6 +88,13 @@ std::optional<std::string> host_name() {
     return std::string(buf);
 }
 
+// Makes the output folder; whether the run continues from a checkpoint there.
+bool resumes(const std::string& out_dir, const RunOptions& options,
+             const std::string& checkpoint_path) {
+    fs::create_directories(out_dir);
+    return options.resume && fs::exists(checkpoint_path);
+}
+
 std::vector<StageRecord> records_for(const proto::JobSpec& spec) {
     std::vector<StageRecord> r;
     for (const proto::StageSpec& st : spec.protocol)
@@ -162,8 +169,7 @@ JobRun::JobRun(const proto::JobSpec& spec, PreparedJob job, const std::string& o
       checkpointer_((fs::path(out_dir) / proto::worker::checkpoint_file).string(),
                     spec.run.checkpoint_every_seconds),
       options_(options), on_event_(on_event),
-      resuming_(
-          (fs::create_directories(out_dir), options.resume && fs::exists(checkpointer_.path()))),
+      resuming_(resumes(out_dir, options, checkpointer_.path())),
       log_(fs::path(out_dir) / "log.txt", resuming_ ? std::ios::app : std::ios::trunc),
       n_(job_.particles.n_owned),
       initial_mean_height_(engine::measure(job_.particles, job_.config.gravity, {}).mean_height),
