@@ -39,10 +39,9 @@ struct RunControls {
     // flags (every pass of the loop: each 16 steps and each sample).
     std::int64_t suspend_at_step = std::numeric_limits<std::int64_t>::max();
 
-    // Continuing from a checkpoint: the state of the stop rule and the wall time already spent;
+    // Continuing from a checkpoint (the stage's state is its own): the wall time already spent;
     // the sample of the current step was taken before the checkpoint.
     bool resumed = false;
-    std::int64_t held_at_start = 0;
     double wall_seconds_before = 0;
 };
 

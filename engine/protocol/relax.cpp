@@ -11,17 +11,11 @@ std::optional<StageEnd> Relax::done(const Simulation&) const {
 RelaxationResult relax(Simulation& sim, const RunControls& controls,
                        const std::vector<Vec3>& reference_by_id, double initial_mean_height,
                        const RelaxationCallbacks& callbacks) {
-    RelaxState state{controls.held_at_start};
-    DriverCallbacks<Sample> cb;
-    cb.on_sample = callbacks.on_sample;
-    if (callbacks.on_step)
-        cb.on_step = [&](const Simulation& s, double wall) {
-            callbacks.on_step(s, wall, state.held);
-        };
+    RelaxState state;
     Relax stage{controls.stop, state};
     const DriverResult<Sample> r =
-        drive(sim, stage, controls, SampleFrame{reference_by_id, initial_mean_height}, cb);
-    return {r.reason, r.message, sim.step_count(), r.wall_seconds, state.held, r.last};
+        drive(sim, stage, controls, SampleFrame{reference_by_id, initial_mean_height}, callbacks);
+    return {r.reason, r.message, sim.step_count(), r.wall_seconds, r.last};
 }
 
 } // namespace dem::engine

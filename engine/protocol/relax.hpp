@@ -46,22 +46,17 @@ private:
     bool stopping() const { return any_stop_criterion(stop); }
 };
 
-struct RelaxationCallbacks {
-    std::function<void(const Sample&)> on_sample; // every sample_every steps and at the end
-    // As DriverCallbacks::on_step; `held`: consecutive checks that met the stop rule so far.
-    std::function<void(const Simulation&, double wall_seconds, std::int64_t held)> on_step;
-};
+using RelaxationCallbacks = DriverCallbacks<Sample>;
 
 struct RelaxationResult {
     StopReason reason = StopReason::max_steps;
     std::string message;
     std::int64_t steps = 0;
     double wall_seconds = 0; // including wall_seconds_before
-    std::int64_t held = 0;   // stop-rule state at the end (for a checkpoint when suspended)
     Sample last;
 };
 
-// Relaxes from the state `controls` gives (held_at_start when resumed). `reference_by_id`:
+// Relaxes a new stage (the stop rule not yet met). `reference_by_id`:
 // unwrapped initial positions by global id (displacements); the initial mean height normalises
 // the height series.
 RelaxationResult relax(Simulation& sim, const RunControls& controls,

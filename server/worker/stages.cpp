@@ -25,18 +25,6 @@ decltype(auto) visit_kind(const proto::StageSpec& stage, Record& record, F&& f) 
         record.own);
 }
 
-proto::worker::StageProgress progress_of(const proto::StageSpec& stage, std::size_t index,
-                                         const StageRecord& rec) {
-    proto::worker::StageProgress p{static_cast<std::int64_t>(index), rec.kind, rec.name, {}, 0.0};
-    const std::optional<StageQuantity> q = visit_kind(
-        stage, rec, [](const auto& own, const auto& spec) { return quantity(own, spec); });
-    if (q) {
-        p.quantity = q->name;
-        p.value = q->value;
-    }
-    return p;
-}
-
 // The record of the kind at `index` of proto::StageKind (kinds.hpp: the same order).
 template <std::size_t I = 0>
 KindRecord record_of_kind(std::size_t index) {
@@ -50,6 +38,18 @@ KindRecord record_of_kind(std::size_t index) {
 }
 
 } // namespace
+
+proto::worker::StageProgress stage_progress(const proto::StageSpec& stage, std::size_t index,
+                                            const StageRecord& rec) {
+    proto::worker::StageProgress p{static_cast<std::int64_t>(index), rec.kind, rec.name, {}, 0.0};
+    const std::optional<StageQuantity> q = visit_kind(
+        stage, rec, [](const auto& own, const auto& spec) { return quantity(own, spec); });
+    if (q) {
+        p.quantity = q->name;
+        p.value = q->value;
+    }
+    return p;
+}
 
 void StageSeries::add(const engine::Sample& s) {
     step.push_back(s.step);
@@ -74,7 +74,7 @@ StageOutcome run_stage(const proto::StageSpec& stage, std::size_t index, StageRe
     StageRun run{c, controls,
                  [&](const engine::Sample& s) {
                      rec.series.add(s);
-                     hooks.on_sample(s, progress_of(stage, index, rec));
+                     hooks.on_sample(s, stage_progress(stage, index, rec));
                  },
                  hooks.on_step};
     return visit_kind(stage, rec,
@@ -84,17 +84,10 @@ StageOutcome run_stage(const proto::StageSpec& stage, std::size_t index, StageRe
 double stage_fraction(const proto::StageSpec& stage, const StageRecord& rec,
                       const engine::Sample& s, const std::optional<proto::StopSpec>& stop,
                       double steps_fraction, double& energy_peak) {
-    const std::optional<StageQuantity> q = visit_kind(
-        stage, rec, [](const auto& own, const auto& spec) { return quantity(own, spec); });
-    const FractionInput in{s, q, stop, energy_peak};
-    const double own = visit_kind(
-        stage, rec, [&](const auto& r, const auto& spec) { return fraction(r, spec, in); });
+    const double own = visit_kind(stage, rec, [&](const auto& r, const auto& spec) {
+        return fraction(r, spec, FractionInput{s, quantity(r, spec), stop, energy_peak});
+    });
     return std::clamp(std::max(steps_fraction, own), 0.0, 1.0);
-}
-
-proto::worker::StageProgress stage_progress(const proto::StageSpec& stage, std::size_t index,
-                                            const StageRecord& rec) {
-    return progress_of(stage, index, rec);
 }
 
 json stage_summary(const StageRecord& s) {
