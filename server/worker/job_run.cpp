@@ -305,13 +305,12 @@ void JobRun::run_stages() {
         const bool stage_resumed = controls_.resumed && rec.started;
         if (!rec.started) {
             rec.started = true;
-            rec.kind = std::string(proto::stage_kind(st));
             rec.name = st.name;
             rec.start_step = sim_.step_count();
             rec.start_position = positions_by_id(true);
             begin_stage(st, rec, context);
-            say("stage " + std::to_string(current_) + " (" + rec.kind + " '" + rec.name +
-                "') begins at step " + std::to_string(rec.start_step));
+            say("stage " + std::to_string(current_) + " (" + std::string(kind_name(rec)) + " '" +
+                rec.name + "') begins at step " + std::to_string(rec.start_step));
         }
         engine::RunControls stage_controls = controls_;
         stage_controls.resumed = stage_resumed;

@@ -41,7 +41,8 @@ KindRecord record_of_kind(std::size_t index) {
 
 proto::worker::StageProgress stage_progress(const proto::StageSpec& stage, std::size_t index,
                                             const StageRecord& rec) {
-    proto::worker::StageProgress p{static_cast<std::int64_t>(index), rec.kind, rec.name, {}, 0.0};
+    proto::worker::StageProgress p{
+        static_cast<std::int64_t>(index), std::string(kind_name(rec)), rec.name, {}, 0.0};
     const std::optional<StageQuantity> q = visit_kind(
         stage, rec, [](const auto& own, const auto& spec) { return quantity(own, spec); });
     if (q) {
@@ -49,6 +50,10 @@ proto::worker::StageProgress stage_progress(const proto::StageSpec& stage, std::
         p.value = q->value;
     }
     return p;
+}
+
+std::string_view kind_name(const StageRecord& record) {
+    return proto::stage_kind_names[record.own.index()];
 }
 
 void StageSeries::add(const engine::Sample& s) {
@@ -91,7 +96,7 @@ double stage_fraction(const proto::StageSpec& stage, const StageRecord& rec,
 }
 
 json stage_summary(const StageRecord& s) {
-    json o = {{"kind", s.kind},
+    json o = {{"kind", kind_name(s)},
               {"name", s.name},
               {"steps", s.end_step - s.start_step},
               {"start_step", s.start_step},
@@ -112,7 +117,7 @@ void write_stage(H5File& h5, std::size_t k, const StageRecord& s) {
     h5.write(series + "mean_height", s.series.mean_height);
     std::visit([&](const auto& own) { write(own, h5, series); }, s.own);
     write_rows3(h5, g + "/final/position", s.final_position);
-    h5.write_attribute(g, "kind", s.kind);
+    h5.write_attribute(g, "kind", std::string(kind_name(s)));
     h5.write_attribute(g, "name", s.name);
     h5.write_attribute(g, "stop_reason", s.stop_reason);
 }
@@ -124,7 +129,6 @@ template <class Io, class Record>
 void common_fields(Io& io, Record& s) {
     io(s.started);
     io(s.ended);
-    io(s.kind);
     io(s.name);
     io(s.start_step);
     io(s.end_step);

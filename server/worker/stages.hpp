@@ -20,6 +20,7 @@
 #include <optional>
 #include <ostream>
 #include <string>
+#include <string_view>
 #include <vector>
 
 namespace dem::server {
@@ -27,7 +28,7 @@ namespace dem::server {
 struct StageRecord {
     bool started = false;
     bool ended = false;
-    std::string kind, name;
+    std::string name;
     std::int64_t start_step = 0, end_step = 0;
     std::string stop_reason;
     double mean_displacement = 0, max_displacement = 0; // mobile spheres, stage start to end
@@ -39,6 +40,8 @@ struct StageRecord {
 
 // A record of the stage's kind, not started.
 StageRecord make_stage_record(const proto::StageSpec& stage);
+// Its kind's name in specs ("relax", "tilt", ...).
+std::string_view kind_name(const StageRecord& record);
 
 // The kind's state at the stage's start (a tilt notes gravity, a piston is placed, ...).
 void begin_stage(const proto::StageSpec& stage, StageRecord& record, StageContext& context);
